@@ -1,0 +1,153 @@
+"""The `merit` command: one entry point whose subcommands import only what they need.
+
+`merit serve` must not import mujoco and `merit worker` must not import SQLAlchemy, so every
+handler imports its module inside the function that runs it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+DEFAULT_SERVER = "http://127.0.0.1:8000"
+
+BENCHMARKS = {
+    "latency": "benchmarks.latency",
+    "paper-1d": "benchmarks.paper_1d",
+    "pd": "benchmarks.pd",
+    "grasp": "benchmarks.grasp",
+    "service": "benchmarks.service",
+    "peers": "benchmarks.peers",
+    "fuzz": "benchmarks.fuzz",
+}
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from app.serve import run
+
+    return run(args)
+
+
+def _db(args: argparse.Namespace) -> int:
+    from app.db import upgrade_database
+
+    upgrade_database(args.db)
+    print(f"database at {args.db} is at the newest revision")
+    return 0
+
+
+def _worker(args: argparse.Namespace) -> int:
+    from sim_worker.worker import run
+
+    return run(args)
+
+
+def _dashboard(args: argparse.Namespace) -> int:
+    from dashboard.app import run
+
+    return run(args)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from app.demo import run
+
+    return run(args)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import importlib
+
+    module = importlib.import_module(BENCHMARKS[args.name])
+    result: int = module.main(args.bench_args)
+    return result
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="merit",
+        description=(
+            "Merit tunes a robot's parameters with few, safe trials: a Gaussian-process model "
+            "of the return and the mode search of Kroemer & Peters (2011) over its upper "
+            "confidence bound, served over HTTP to workers that run the episodes."
+        ),
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    default_db = os.environ.get("MERIT_DB", "sqlite:///merit.db")
+    serve = sub.add_parser("serve", help="run the REST server (upgrades the database first)")
+    serve.add_argument("--db", default=default_db, help="database URL (default: %(default)s)")
+    serve.add_argument("--host", default=os.environ.get("MERIT_HOST", "127.0.0.1"))
+    serve.add_argument("--port", type=int, default=int(os.environ.get("MERIT_PORT", "8000")))
+    serve.add_argument(
+        "--token",
+        default=os.environ.get("MERIT_TOKEN"),
+        help="require 'Authorization: Bearer TOKEN' on every endpoint but /v1/health",
+    )
+    serve.add_argument("--workers", type=int, default=1, help="uvicorn worker processes")
+    serve.add_argument(
+        "--lease-seconds",
+        type=float,
+        default=float(os.environ.get("MERIT_LEASE_SECONDS", "900")),
+        help="how long an asked trial stays pending without a heartbeat (default: %(default)s)",
+    )
+    serve.add_argument("--log-level", default="info")
+    serve.set_defaults(handler=_serve)
+
+    db = sub.add_parser("db", help="database maintenance")
+    db_sub = db.add_subparsers(dest="db_command", required=True, metavar="ACTION")
+    upgrade = db_sub.add_parser("upgrade", help="upgrade the schema to the newest revision")
+    upgrade.add_argument("--db", default=default_db, help="database URL (default: %(default)s)")
+    upgrade.set_defaults(handler=_db)
+
+    worker = sub.add_parser("worker", help="run MuJoCo episodes for a study: ask, run, tell")
+    worker.add_argument("task", choices=["pd", "grasp"], help="which robot task to run")
+    worker.add_argument("--server", default=os.environ.get("MERIT_SERVER", DEFAULT_SERVER))
+    worker.add_argument("--study", default=None, help="study name (default: the task's name)")
+    worker.add_argument("--episodes", type=int, default=50, help="episodes to run, initial ones included")
+    worker.add_argument("--seed", type=int, default=0)
+    worker.add_argument("--token", default=os.environ.get("MERIT_TOKEN"))
+    worker.add_argument("--name", default=None, help="worker name stored with each trial")
+    worker.add_argument("--render", default=None, metavar="DIR", help="save a picture of the best episode")
+    worker.set_defaults(handler=_worker)
+
+    dash = sub.add_parser("dashboard", help="serve the live viser dashboard")
+    dash.add_argument("--server", default=os.environ.get("MERIT_SERVER", DEFAULT_SERVER))
+    dash.add_argument("--host", default="127.0.0.1")
+    dash.add_argument("--port", type=int, default=8080)
+    dash.add_argument("--study", default=None, help="study to show first")
+    dash.add_argument("--token", default=os.environ.get("MERIT_TOKEN"))
+    dash.set_defaults(handler=_dashboard)
+
+    demo = sub.add_parser("demo", help="server + dashboard + a worker on the embedded default")
+    demo.add_argument("--task", choices=["pd", "grasp"], default="pd")
+    demo.add_argument("--db", default="sqlite:///merit-demo.db")
+    demo.add_argument("--port", type=int, default=8000, help="server port")
+    demo.add_argument("--dashboard-port", type=int, default=8080)
+    demo.add_argument("--episodes", type=int, default=130)
+    demo.add_argument("--seed", type=int, default=0)
+    demo.set_defaults(handler=_demo)
+
+    bench = sub.add_parser(
+        "bench",
+        help="run a benchmark and write results/",
+        description="Benchmarks: " + ", ".join(BENCHMARKS) + ". `merit bench NAME --help` for each.",
+    )
+    bench.add_argument("name", choices=sorted(BENCHMARKS))
+    bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="the benchmark's own options")
+    bench.set_defaults(handler=_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
