@@ -112,12 +112,33 @@ def build_parser() -> argparse.ArgumentParser:
     worker.add_argument("--render", default=None, metavar="DIR", help="save a picture of the best episode")
     worker.set_defaults(handler=_worker)
 
-    dash = sub.add_parser("dashboard", help="serve the live viser dashboard")
-    dash.add_argument("--server", default=os.environ.get("MERIT_SERVER", DEFAULT_SERVER))
-    dash.add_argument("--host", default="127.0.0.1")
-    dash.add_argument("--port", type=int, default=8080)
-    dash.add_argument("--study", default=None, help="study to show first")
-    dash.add_argument("--token", default=os.environ.get("MERIT_TOKEN"))
+    dash = sub.add_parser(
+        "dashboard",
+        help="serve the live viser dashboard",
+        description=(
+            "A viser page that reads the REST API about once a second: trial counts, best "
+            "return, plots A-C of the paper's Fig. 4, a merit slice and the tried poses in 3D. "
+            "It never touches the database; it keeps running while the server restarts."
+        ),
+    )
+    dash.add_argument(
+        "--server",
+        default=os.environ.get("MERIT_SERVER", DEFAULT_SERVER),
+        help="URL of `merit serve` (default: %(default)s)",
+    )
+    dash.add_argument(
+        "--host", default="127.0.0.1", help="address to bind (default: %(default)s, this machine)"
+    )
+    dash.add_argument(
+        "--port", type=int, default=8080, help="page port, 0 for any free one (default: %(default)s)"
+    )
+    dash.add_argument("--study", default=None, help="study to show first (default: the first)")
+    dash.add_argument(
+        "--token", default=os.environ.get("MERIT_TOKEN"), help="bearer token of the server"
+    )
+    dash.add_argument(
+        "--interval", type=float, default=1.0, help="seconds between polls (default: %(default)s)"
+    )
     dash.set_defaults(handler=_dashboard)
 
     demo = sub.add_parser("demo", help="server + dashboard + a worker on the embedded default")

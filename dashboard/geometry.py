@@ -1,0 +1,378 @@
+"""Pure 3D transforms: trials to hand frames, arm postures to points, rewards to colours.
+
+Notation: ``n`` trials, ``T`` samples of a trajectory, ``k`` joints of the arm chain. Positions
+are metres in the object's (grasp) or the world's (PD) frame; quaternions are ``wxyz``.
+
+The study's ``metadata`` comes from whichever worker made the study, so every field is read
+defensively: a missing or malformed field falls back to a documented default instead of
+breaking the page.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from matplotlib import colormaps
+from scipy.spatial.transform import Rotation
+
+Trial = Mapping[str, Any]
+Study = Mapping[str, Any]
+
+PENDING_COLOR = (255, 140, 0)
+FAILED_COLOR = (150, 150, 150)
+BEST_COLOR = (230, 30, 30)
+
+# A table-tennis paddle (ITTF blade, a common handle), drawn when the study stores none.
+DEFAULT_PADDLE = {
+    "blade_radius": 0.075,
+    "blade_thickness": 0.008,
+    "handle_length": 0.10,
+    "handle_radius": 0.014,
+}
+# The PD worker's 4-DoF PA-10-like arm (sim_worker/tasks/pd.py), drawn when a study stores
+# no geometry: pedestal, upper arm, forearm up to the wrist, home posture, reference.
+DEFAULT_ARM: dict[str, Any] = {
+    "pedestal_height": 0.317,
+    "link_lengths": {"upper_arm": 0.45, "forearm": 0.48},
+    "wrist_offset": 0.50,
+    "home": {"shoulder_quaternion": [0.955336, 0.0, 0.295520, 0.0], "elbow": 1.2},
+}
+DEFAULT_REFERENCE: dict[str, Any] = {
+    # The paper's reference is a 2 Hz joint-space sinusoid (Sec. III-B).
+    "frequency": 2.0,
+    "shoulder_amplitude": [0.10, 0.10, 0.08],
+    "shoulder_phase": [0.0, 1.5707963, 3.1415927],
+    "elbow_amplitude": 0.15,
+}
+
+
+def _floats(value: Any, length: int | None = None) -> np.ndarray | None:
+    """Give ``value`` as a finite float array (of ``length`` if given), None if it is not one."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if array.size == 0 or not np.all(np.isfinite(array)):
+        return None
+    if length is not None and array.shape != (length,):
+        return None
+    return array
+
+
+def reward_colors(rewards: np.ndarray) -> np.ndarray:
+    """Give (n, 3) uint8 viridis colours for rewards in [0, 1]: dark is low, yellow is high."""
+    values = np.clip(np.nan_to_num(np.asarray(rewards, dtype=float), nan=0.0), 0.0, 1.0)
+    rgba = colormaps["viridis"](values)  # (n, 4) in [0, 1]
+    return np.round(255 * np.asarray(rgba)[:, :3]).astype(np.uint8).reshape(-1, 3)
+
+
+@dataclass(frozen=True)
+class PoseLayout:
+    """Where a pose sits in a study's parameters: three position and three rotation names."""
+
+    position: tuple[str, str, str]
+    rotation: tuple[str, str, str]
+    kind: str  # "rpy" (extrinsic x-y-z Euler angles, radians) or "rotvec" (axis × angle)
+
+
+_RPY_NAMES = (("roll", "pitch", "yaw"), ("rx", "ry", "rz"), ("ax", "ay", "az"))
+_POSITION_NAMES = (("x", "y", "z"), ("px", "py", "pz"), ("tx", "ty", "tz"))
+
+
+def _find_triple(names: Sequence[str], candidates: Sequence[Sequence[str]]) -> tuple | None:
+    """Give the first candidate triple whose names all occur, exactly or as name suffixes.
+
+    Exact names win over suffixes, so "x" finds `x` before `hand_x`; matching is
+    case-insensitive.
+    """
+    lowered = [n.lower() for n in names]
+
+    def find(wanted: str) -> str | None:
+        for i, low in enumerate(lowered):
+            if low == wanted:
+                return names[i]
+        for i, low in enumerate(lowered):
+            if low.endswith("_" + wanted):
+                return names[i]
+        return None
+
+    for triple in candidates:
+        found = tuple(find(w) for w in triple)
+        if all(found) and len(set(found)) == 3:
+            return found
+    return None
+
+
+def pose_layout(names: Sequence[str], metadata: Mapping[str, Any]) -> PoseLayout | None:
+    """Give how a 6-D hand pose is spread over the parameters, None when there are fewer than 6.
+
+    ``metadata["pose"]`` may say it explicitly:
+    ``{"position": [3 names], "rotation": [3 names], "rotation_kind": "rpy" | "rotvec"}``.
+    Otherwise names like x/y/z and roll/pitch/yaw are recognised, and failing that the first
+    three parameters are the position and the next three a rotation vector.
+    """
+    names = list(names)
+    hint = metadata.get("pose") if isinstance(metadata.get("pose"), Mapping) else {}
+    assert isinstance(hint, Mapping)
+    position, rotation = hint.get("position"), hint.get("rotation")
+    if (
+        isinstance(position, list | tuple)
+        and isinstance(rotation, list | tuple)
+        and len(position) == 3
+        and len(rotation) == 3
+        and set(position) | set(rotation) <= set(names)
+    ):
+        kind = "rotvec" if hint.get("rotation_kind") == "rotvec" else "rpy"
+        return PoseLayout(tuple(position), tuple(rotation), kind)
+    if len(names) < 6:
+        return None
+    pos = _find_triple(names, _POSITION_NAMES)
+    rot = _find_triple(names, _RPY_NAMES)
+    if pos and rot:
+        return PoseLayout(pos, rot, "rpy")
+    return PoseLayout(tuple(names[:3]), tuple(names[3:6]), "rotvec")  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class HandFrames:
+    """Every tried hand pose as a frame, with what the page needs to colour and mark it."""
+
+    positions: np.ndarray  # (n, 3)
+    wxyzs: np.ndarray  # (n, 4)
+    colors: np.ndarray  # (n, 3) uint8: viridis by reward, orange pending, grey failed
+    pending: np.ndarray  # (n,) bool
+    best: int | None  # index of the best complete trial, None when there is none
+
+
+def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
+    """Give the hand frames of all trials that carry a full pose (paper Sec. III-C)."""
+    names = [str(p["name"]) for p in study.get("parameters", [])]
+    layout = pose_layout(names, study.get("metadata") or {})
+    positions, rotations, colors, pending, rewards = [], [], [], [], []
+    if layout is not None:
+        for trial in trials:
+            params = trial.get("params") or {}
+            pos = _floats([params.get(n) for n in layout.position], 3)
+            rot = _floats([params.get(n) for n in layout.rotation], 3)
+            if pos is None or rot is None:
+                continue
+            positions.append(pos)
+            rotations.append(rot)
+            state = trial.get("state")
+            reward = trial.get("reward")
+            ok = state == "complete" and isinstance(reward, int | float)
+            rewards.append(float(reward) if ok else -math.inf)  # type: ignore[arg-type]
+            pending.append(state == "pending")
+            if ok:
+                colors.append(reward_colors(np.array([reward]))[0])
+            else:
+                colors.append(np.array(PENDING_COLOR if state == "pending" else FAILED_COLOR))
+    n = len(positions)
+    if n == 0:
+        return HandFrames(
+            np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 3), np.uint8), np.zeros(0, bool), None
+        )
+    rot_array = np.asarray(rotations)  # (n, 3)
+    assert layout is not None
+    rotation = (
+        Rotation.from_rotvec(rot_array)
+        if layout.kind == "rotvec"
+        else Rotation.from_euler("xyz", rot_array)
+    )
+    reward_array = np.asarray(rewards)
+    best = int(np.argmax(reward_array)) if np.isfinite(reward_array).any() else None
+    return HandFrames(
+        np.asarray(positions),
+        rotation.as_quat(scalar_first=True),  # (n, 4) wxyz
+        np.asarray(colors, dtype=np.uint8),
+        np.asarray(pending, dtype=bool),
+        best,
+    )
+
+
+def paddle_geometry(metadata: Mapping[str, Any]) -> dict[str, float]:
+    """Give the paddle's blade radius and thickness and its handle length and radius (metres).
+
+    Read from ``metadata["object"]`` (or ``metadata["paddle"]``) when the worker stored them,
+    key by key, else the defaults of a standard table-tennis paddle.
+    """
+    stored = metadata.get("object") or metadata.get("paddle") or {}
+    geometry = dict(DEFAULT_PADDLE)
+    if isinstance(stored, Mapping):
+        for key in geometry:
+            value = stored.get(key)
+            if isinstance(value, int | float) and math.isfinite(value) and value > 0:
+                geometry[key] = float(value)
+    return geometry
+
+
+@dataclass(frozen=True)
+class ArmModel:
+    """The PD arm: a ball-joint shoulder on a pedestal, an elbow hinge about y, links along +z.
+
+    Its reference (Sec. III-B, as the PD worker runs it): the shoulder follows
+    q_home ⊗ exp(a_s ⊙ sin(2π f t + ψ)) and the elbow θ_home + a_e sin(2π f t).
+    """
+
+    base: np.ndarray  # (3,) shoulder position
+    upper_arm: float  # shoulder to elbow
+    forearm: float  # elbow to wrist (the hand point)
+    home_shoulder: Rotation
+    home_elbow: float
+    frequency: float  # Hz
+    shoulder_amplitude: np.ndarray  # (3,) rad, rotation-vector components
+    shoulder_phase: np.ndarray  # (3,) rad
+    elbow_amplitude: float  # rad
+
+
+def _section(metadata: Mapping[str, Any], key: str) -> Mapping[str, Any]:
+    """Give ``metadata[key]`` when it is an object, else an empty one."""
+    value = metadata.get(key)
+    return value if isinstance(value, Mapping) else {}
+
+
+def arm_model(metadata: Mapping[str, Any]) -> ArmModel:
+    """Give the arm to draw from a PD study's metadata, with defaults for what it lacks.
+
+    Read: ``arm.pedestal_height``, ``arm.link_lengths.upper_arm``, ``arm.wrist_offset``
+    (else ``arm.link_lengths.forearm``), ``arm.home.shoulder_quaternion`` (wxyz),
+    ``arm.home.elbow``, and ``reference.frequency``, ``.shoulder_amplitude``,
+    ``.shoulder_phase``, ``.elbow_amplitude``.
+    """
+    arm, reference = _section(metadata, "arm"), _section(metadata, "reference")
+    links, home = _section(arm, "link_lengths"), _section(arm, "home")
+    default_links = DEFAULT_ARM["link_lengths"]
+    forearm = _scalar(arm.get("wrist_offset"), _scalar(links.get("forearm"), 0.0))
+    quaternion = _floats(home.get("shoulder_quaternion"), 4)
+    if quaternion is None or np.linalg.norm(quaternion) < 1e-9:
+        quaternion = np.asarray(DEFAULT_ARM["home"]["shoulder_quaternion"])
+    shoulder_amplitude = _floats(reference.get("shoulder_amplitude"), 3)
+    shoulder_phase = _floats(reference.get("shoulder_phase"), 3)
+    elbow = _floats(home.get("elbow"))
+    elbow_amplitude = _floats(reference.get("elbow_amplitude"))
+    return ArmModel(
+        base=np.array(
+            [0.0, 0.0, _scalar(arm.get("pedestal_height"), DEFAULT_ARM["pedestal_height"])]
+        ),
+        upper_arm=_scalar(links.get("upper_arm"), default_links["upper_arm"]),
+        forearm=forearm if forearm > 0 else DEFAULT_ARM["wrist_offset"],
+        home_shoulder=Rotation.from_quat(quaternion, scalar_first=True),
+        home_elbow=float(elbow.ravel()[0]) if elbow is not None else DEFAULT_ARM["home"]["elbow"],
+        frequency=_scalar(reference.get("frequency"), DEFAULT_REFERENCE["frequency"]),
+        shoulder_amplitude=(
+            shoulder_amplitude
+            if shoulder_amplitude is not None
+            else np.asarray(DEFAULT_REFERENCE["shoulder_amplitude"])
+        ),
+        shoulder_phase=(
+            shoulder_phase
+            if shoulder_phase is not None
+            else np.asarray(DEFAULT_REFERENCE["shoulder_phase"])
+        ),
+        elbow_amplitude=(
+            float(elbow_amplitude.ravel()[0])
+            if elbow_amplitude is not None
+            else DEFAULT_REFERENCE["elbow_amplitude"]
+        ),
+    )
+
+
+def _scalar(value: Any, default: float) -> float:
+    """Give ``value`` when it is a positive finite number, else ``default``."""
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    return float(value) if number and math.isfinite(value) and value > 0 else default
+
+
+def arm_points(arm: ArmModel, shoulder: Rotation, elbow: float) -> np.ndarray:
+    """Give the (3, 3) positions of shoulder, elbow and wrist for one posture."""
+    up = np.array([0.0, 0.0, 1.0])
+    elbow_pos = arm.base + shoulder.apply(arm.upper_arm * up)
+    wrist_pos = elbow_pos + (shoulder * Rotation.from_euler("y", elbow)).apply(arm.forearm * up)
+    return np.stack([arm.base, elbow_pos, wrist_pos])
+
+
+def home_points(arm: ArmModel) -> np.ndarray:
+    """Give the (3, 3) shoulder, elbow and wrist positions at the home posture."""
+    return arm_points(arm, arm.home_shoulder, arm.home_elbow)
+
+
+def reference_path(arm: ArmModel, samples: int = 100) -> np.ndarray:
+    """Give the (T, 3) wrist path over one period of the joint-space reference."""
+    t = np.linspace(0.0, 1.0 / arm.frequency, samples)  # (T,)
+    phase = 2 * np.pi * arm.frequency * t
+    # φ(t) = a_s ⊙ sin(2π f t + ψ), read as a rotation vector in the home frame.
+    phi = arm.shoulder_amplitude * np.sin(phase[:, None] + arm.shoulder_phase)  # (T, 3)
+    shoulders = arm.home_shoulder * Rotation.from_rotvec(phi)
+    elbows = arm.home_elbow + arm.elbow_amplitude * np.sin(phase)  # (T,)
+    return np.stack([arm_points(arm, shoulders[i], elbows[i])[-1] for i in range(samples)])
+
+
+_HAND_PATH_KEYS = ("ee_trajectory", "end_effector_trajectory", "ee_path", "hand_path")
+_JOINT_PATH_KEYS = ("joint_trajectory", "q_trajectory", "qpos")
+
+
+def tracked_path(arm: ArmModel, info: Mapping[str, Any]) -> np.ndarray | None:
+    """Give the (T, 3) hand path a trial's ``info`` records, None when it records none.
+
+    Accepts a wrist path (T, 3) under one of ``ee_trajectory``, ``end_effector_trajectory``,
+    ``ee_path``, ``hand_path``, or joint positions (T, 5: shoulder quaternion wxyz, elbow)
+    under ``joint_trajectory``, ``q_trajectory``, ``qpos``, run through forward kinematics.
+    """
+    for key in _HAND_PATH_KEYS:
+        path = _floats(info.get(key))
+        if path is not None and path.ndim == 2 and path.shape[1] == 3 and len(path) >= 2:
+            return path
+    for key in _JOINT_PATH_KEYS:
+        joints = _floats(info.get(key))
+        if joints is not None and joints.ndim == 2 and joints.shape[1] == 5 and len(joints) >= 2:
+            shoulders = Rotation.from_quat(joints[:, :4], scalar_first=True)
+            return np.stack(
+                [arm_points(arm, shoulders[i], joints[i, 4])[-1] for i in range(len(joints))]
+            )
+    return None
+
+
+def path_segments(path: np.ndarray) -> np.ndarray:
+    """Give a (T, 3) polyline as (T − 1, 2, 3) segments, the form viser draws."""
+    return np.stack([path[:-1], path[1:]], axis=1)
+
+
+@dataclass(frozen=True)
+class TrialCloud:
+    """Trials as points over the first three parameters, scaled into the unit cube."""
+
+    points: np.ndarray  # (n, 3) in [0, 1]; a missing dimension sits at 0.5
+    colors: np.ndarray  # (n, 3) uint8
+
+
+def trial_cloud(study: Study, trials: Sequence[Trial]) -> TrialCloud:
+    """Give the point cloud for a study that is neither a grasp nor a PD study."""
+    specs = list(study.get("parameters", []))[:3]
+    points, colors = [], []
+    for trial in trials:
+        params = trial.get("params") or {}
+        coords = np.full(3, 0.5)
+        for i, spec in enumerate(specs):
+            value = params.get(spec["name"])
+            if isinstance(value, int | float):
+                coords[i] = (value - spec["low"]) / (spec["high"] - spec["low"])
+        points.append(coords)
+        state, reward = trial.get("state"), trial.get("reward")
+        if state == "complete" and isinstance(reward, int | float):
+            colors.append(reward_colors(np.array([reward]))[0])
+        else:
+            colors.append(np.array(PENDING_COLOR if state == "pending" else FAILED_COLOR))
+    return TrialCloud(
+        np.asarray(points, dtype=float).reshape(-1, 3),
+        np.asarray(colors, dtype=np.uint8).reshape(-1, 3),
+    )
+
+
+def task_of(study: Study) -> str:
+    """Give how to draw a study: "grasp", "pd" or "generic" (from ``metadata["task"]``)."""
+    task = (study.get("metadata") or {}).get("task")
+    return task if task in ("grasp", "pd") else "generic"

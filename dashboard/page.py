@@ -1,0 +1,119 @@
+"""The dashboard's GUI panel: every handle created once here, updated in place by the app.
+
+Plot titles follow the paper's Fig. 4 so a reader can put the two side by side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+TITLE_RETURN = "A · Return per trial"
+TITLE_SHIFT = "B · Shift between trials (width units)"
+TITLE_CONFIDENCE = "C · Merit share from confidence (%)"
+TITLE_SLICE = "Merit slice through the best trial"
+NO_STUDY = "(no study yet)"
+
+_BLUE, _RED, _GREEN, _GREY = "#1f77b4", "#d62728", "#2ca02c", "#555555"
+_EMPTY = np.zeros(0)
+
+
+def _dots(color: str, label: str, size: float = 5.0) -> uplot.Series:
+    """Give a series drawn as dots only (an invisible line, always-shown points)."""
+    return uplot.Series(
+        label=label,
+        stroke="rgba(0,0,0,0)",
+        points=uplot.Series_Points(show=True, size=size, stroke=color, fill=color, space=0),
+    )
+
+
+def _line(color: str, label: str, dash: tuple[float, ...] = (), width: float = 2.0) -> uplot.Series:
+    """Give a series drawn as a line."""
+    series = uplot.Series(label=label, stroke=color, width=width, points={"show": False})
+    if dash:
+        series["dash"] = dash
+    return series
+
+
+@dataclass
+class Page:
+    """The panel's handles."""
+
+    status: viser.GuiMarkdownHandle
+    study: viser.GuiDropdownHandle[str]
+    summary: viser.GuiMarkdownHandle
+    returns: viser.GuiUplotHandle
+    shifts: viser.GuiUplotHandle
+    confidence: viser.GuiUplotHandle
+    slice_parameter: viser.GuiDropdownHandle[str]
+    merit_slice: viser.GuiUplotHandle
+    recent: viser.GuiMarkdownHandle
+
+
+def build_page(server: viser.ViserServer, server_url: str) -> Page:
+    """Give the panel, built once: status, study selector, summary, plots A-C, slice, table."""
+    gui = server.gui
+    gui.configure_theme(control_width="large", show_share_button=False)
+    gui.set_panel_label("Merit")
+    status = gui.add_markdown(f"REST server {server_url}: waiting for the first answer")
+    study = gui.add_dropdown("Study", [NO_STUDY], initial_value=NO_STUDY)
+    with gui.add_folder("Summary"):
+        summary = gui.add_markdown("No study selected.")
+    trial_axis = uplot.Axis(label="trial")
+    with gui.add_folder("Exploration (paper Fig. 4)"):
+        returns = gui.add_uplot(
+            data=(_EMPTY, _EMPTY, _EMPTY, _EMPTY),
+            series=(
+                uplot.Series(label="trial"),
+                _dots(_BLUE, "return"),
+                _line(_RED, "best so far"),
+                _line("#000000", "merit at ∞", dash=(6, 4), width=1.5),
+            ),
+            title=TITLE_RETURN,
+            axes=(trial_axis, uplot.Axis(label="return")),
+            aspect=2.0,
+        )
+        shifts = gui.add_uplot(
+            data=(_EMPTY, _EMPTY),
+            series=(uplot.Series(label="trial"), _line(_GREEN, "shift", width=1.5)),
+            title=TITLE_SHIFT,
+            axes=(trial_axis, uplot.Axis(label="shift / width")),
+            aspect=2.0,
+        )
+        confidence = gui.add_uplot(
+            data=(_EMPTY, _EMPTY, _EMPTY),
+            series=(
+                uplot.Series(label="trial"),
+                _line(_BLUE, "confidence share %", width=1.5),
+                _line("#000000", "50 %", dash=(6, 4), width=1.5),
+            ),
+            title=TITLE_CONFIDENCE,
+            scales={"y": uplot.Scale(range=(0.0, 100.0))},
+            axes=(trial_axis, uplot.Axis(label="% of merit")),
+            aspect=2.0,
+        )
+    with gui.add_folder("Merit slice"):
+        slice_parameter = gui.add_dropdown("Parameter", [NO_STUDY], initial_value=NO_STUDY)
+        merit_slice = gui.add_uplot(
+            data=(_EMPTY,) * 6,
+            series=(
+                uplot.Series(label="value"),
+                _line(_BLUE, "μ"),
+                _line(_BLUE, "μ + σ", dash=(4, 4), width=1.0),
+                _line(_BLUE, "μ − σ", dash=(4, 4), width=1.0),
+                _line(_GREEN, "merit"),
+                _dots(_GREY, "trials", size=4.0),
+            ),
+            bands=(uplot.Band(series=(2, 3), fill="rgba(31,119,180,0.12)"),),
+            title=TITLE_SLICE,
+            axes=(uplot.Axis(label="parameter"), uplot.Axis(label="return")),
+            aspect=1.6,
+        )
+    with gui.add_folder("Recent trials"):
+        recent = gui.add_markdown("No trials yet.")
+    return Page(
+        status, study, summary, returns, shifts, confidence, slice_parameter, merit_slice, recent
+    )

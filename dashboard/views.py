@@ -1,0 +1,268 @@
+"""Pure transforms from the REST API's JSON (docs/INTERFACES.md) to what the page shows.
+
+Nothing here touches the network or viser, so every plot series can be unit-tested from plain
+dicts. Notation: ``n`` trials of a study, ``g`` grid points of the merit slice.
+
+Trial numbers are 1-based ranks of a trial in its study's id order (ids are global across
+studies, so the rank is what a person counts as "the 12th trial").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+Trial = Mapping[str, Any]
+Study = Mapping[str, Any]
+
+# Fig. 4C's threshold: below half of the merit from the confidence term a choice counts as
+# exploitative rather than exploratory.
+EXPLORATION_LINE = 50.0
+
+
+def _number(value: Any) -> float:
+    """Give a JSON value as a float, NaN when it is missing or not a number."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return math.nan
+    return float(value)
+
+
+def ordered(trials: Sequence[Trial]) -> list[Trial]:
+    """Give the trials sorted by id, the order in which they were asked."""
+    return sorted(trials, key=lambda t: int(t.get("id", 0)))
+
+
+@dataclass(frozen=True)
+class ReturnSeries:
+    """Fig. 4A: return per complete trial, the best so far, the merit of a point at infinity."""
+
+    trial: np.ndarray  # (c,) trial numbers of the complete trials
+    reward: np.ndarray  # (c,)
+    best_so_far: np.ndarray  # (c,) running maximum of reward
+    merit_at_infinity: np.ndarray  # (c,) constant: the current model's κ σa
+
+    def as_data(self) -> tuple[np.ndarray, ...]:
+        """Give the arrays in uPlot's order: x first, then one array per series."""
+        return (self.trial, self.reward, self.best_so_far, self.merit_at_infinity)
+
+
+def merit_at_infinity(study: Study) -> float:
+    """Give the merit far from every trial: μ = 0 (the prior mean) plus κ σa.
+
+    Uses the server's ``model.merit_at_infinity`` when present, else κ·amplitude, else NaN.
+    """
+    model = study.get("model") or {}
+    value = _number(model.get("merit_at_infinity"))
+    if math.isnan(value):
+        kappa = _number(model.get("kappa"))
+        value = (1.0 if math.isnan(kappa) else kappa) * _number(model.get("amplitude"))
+    return value
+
+
+def return_series(study: Study, trials: Sequence[Trial]) -> ReturnSeries:
+    """Give plot A's series: every complete trial's reward at its trial number."""
+    numbers, rewards = [], []
+    for number, trial in enumerate(ordered(trials), start=1):
+        reward = _number(trial.get("reward"))
+        if trial.get("state") == "complete" and math.isfinite(reward):
+            numbers.append(float(number))
+            rewards.append(reward)
+    reward_array = np.asarray(rewards, dtype=float)
+    best = np.maximum.accumulate(reward_array) if rewards else reward_array
+    line = np.full(len(rewards), merit_at_infinity(study))
+    return ReturnSeries(np.asarray(numbers, dtype=float), reward_array, best, line)
+
+
+@dataclass(frozen=True)
+class TrialSeries:
+    """One quantity per trial, at the trials where it is defined, plus an optional flat line."""
+
+    trial: np.ndarray  # (k,) trial numbers
+    value: np.ndarray  # (k,)
+    line: np.ndarray | None = None  # (k,) a horizontal reference, or None
+
+    def as_data(self) -> tuple[np.ndarray, ...]:
+        """Give the arrays in uPlot's order: x first, then one array per series."""
+        if self.line is None:
+            return (self.trial, self.value)
+        return (self.trial, self.value, self.line)
+
+
+def _per_trial(trials: Sequence[Trial], key: str, *, chosen_only: bool) -> tuple[list, list]:
+    """Give (trial numbers, values) of the trials whose ``key`` is a finite number."""
+    numbers, values = [], []
+    for number, trial in enumerate(ordered(trials), start=1):
+        if chosen_only and trial.get("initial", False):
+            continue
+        value = _number(trial.get(key))
+        if math.isfinite(value):
+            numbers.append(float(number))
+            values.append(value)
+    return numbers, values
+
+
+def shift_series(trials: Sequence[Trial]) -> TrialSeries:
+    """Give plot B: the shift from the previous told trial, in width units (Fig. 4B)."""
+    numbers, values = _per_trial(trials, "shift", chosen_only=False)
+    return TrialSeries(np.asarray(numbers, dtype=float), np.asarray(values, dtype=float))
+
+
+def confidence_series(trials: Sequence[Trial]) -> TrialSeries:
+    """Give plot C: the percentage of each chosen trial's merit from κσ, with the 50 % line.
+
+    Initial points were not chosen by the mode search, so they are left out (Fig. 4C).
+    """
+    numbers, values = _per_trial(trials, "confidence_share", chosen_only=True)
+    percent = 100.0 * np.clip(np.asarray(values, dtype=float), 0.0, 1.0)
+    line = np.full(len(numbers), EXPLORATION_LINE)
+    return TrialSeries(np.asarray(numbers, dtype=float), percent, line)
+
+
+def parameter_names(study: Study) -> list[str]:
+    """Give the study's parameter names in their declared order."""
+    return [str(p["name"]) for p in study.get("parameters", [])]
+
+
+def incumbent(study: Study) -> dict[str, float]:
+    """Give the best trial's parameters, or the middle of the box when nothing is told yet."""
+    best = study.get("best") or {}
+    params = best.get("params") or {}
+    point = {}
+    for p in study.get("parameters", []):
+        value = _number(params.get(p["name"]))
+        point[p["name"]] = value if math.isfinite(value) else 0.5 * (p["low"] + p["high"])
+    return point
+
+
+def slice_points(study: Study, name: str, count: int = 61) -> list[dict[str, float]]:
+    """Give ``count`` points along parameter ``name`` from low to high through the incumbent."""
+    spec = next((p for p in study.get("parameters", []) if p["name"] == name), None)
+    if spec is None:
+        raise ValueError(f"study {study.get('name')!r} has no parameter {name!r}")
+    base = incumbent(study)
+    return [{**base, name: float(v)} for v in np.linspace(spec["low"], spec["high"], count)]
+
+
+@dataclass(frozen=True)
+class MeritSlice:
+    """μ, μ ± σ and the merit along one parameter, with the trials projected onto it.
+
+    The grid and the trials share one x array (uPlot draws every series over one x); each
+    series is NaN where it has no value, which uPlot skips.
+    """
+
+    x: np.ndarray  # (g + c,) sorted parameter values
+    mean: np.ndarray  # (g + c,)
+    upper: np.ndarray  # (g + c,) μ + σ
+    lower: np.ndarray  # (g + c,) μ − σ
+    merit: np.ndarray  # (g + c,)
+    trials: np.ndarray  # (g + c,) reward of the complete trials at their value
+
+    def as_data(self) -> tuple[np.ndarray, ...]:
+        """Give the arrays in uPlot's order: x first, then one array per series."""
+        return (self.x, self.mean, self.upper, self.lower, self.merit, self.trials)
+
+
+def merit_slice(
+    name: str,
+    points: Sequence[Mapping[str, float]],
+    predictions: Sequence[Mapping[str, Any]],
+    trials: Sequence[Trial],
+) -> MeritSlice:
+    """Give the slice view from the grid, the server's predictions there and the trials."""
+    if len(points) != len(predictions):
+        raise ValueError(f"{len(points)} slice points but {len(predictions)} predictions")
+    grid = np.asarray([p[name] for p in points], dtype=float)  # (g,)
+    mean = np.asarray([_number(p.get("mean")) for p in predictions])  # (g,)
+    std = np.asarray([_number(p.get("std")) for p in predictions])  # (g,)
+    merit = np.asarray([_number(p.get("merit")) for p in predictions])  # (g,)
+    tried_x, tried_r = [], []
+    for trial in trials:
+        value = _number((trial.get("params") or {}).get(name))
+        reward = _number(trial.get("reward"))
+        if trial.get("state") == "complete" and math.isfinite(value) and math.isfinite(reward):
+            tried_x.append(value)
+            tried_r.append(reward)
+    g, c = len(grid), len(tried_x)
+    nan_c = np.full(c, math.nan)
+    x = np.concatenate([grid, np.asarray(tried_x, dtype=float)])  # (g + c,)
+    columns = [
+        np.concatenate([mean, nan_c]),
+        np.concatenate([mean + std, nan_c]),
+        np.concatenate([mean - std, nan_c]),
+        np.concatenate([merit, nan_c]),
+        np.concatenate([np.full(g, math.nan), np.asarray(tried_r, dtype=float)]),
+    ]
+    # uPlot needs x ascending; a stable sort keeps a grid point before a trial at the same value.
+    order = np.argsort(x, kind="stable")
+    return MeritSlice(x[order], *(col[order] for col in columns))
+
+
+def _fmt(value: Any, digits: int = 3) -> str:
+    """Give a number for a table cell, an en dash when there is none."""
+    number = _number(value)
+    return "–" if math.isnan(number) else f"{number:.{digits}g}"
+
+
+def summary_markdown(study: Study, trials: Sequence[Trial]) -> str:
+    """Give the summary: trial counts, best return and its parameters, the hyperparameters."""
+    counts = {"complete": 0, "pending": 0, "failed": 0, "expired": 0}
+    for trial in trials:
+        state = str(trial.get("state"))
+        counts[state] = counts.get(state, 0) + 1
+    task = (study.get("metadata") or {}).get("task", "–")
+    lines = [
+        f"**Study** `{study.get('name')}` (task {task}), {len(trials)} trials",
+        "",
+        f"**Trials complete:** {counts['complete']} · **pending:** {counts['pending']}"
+        f" · **failed:** {counts['failed']} · **expired:** {counts['expired']}",
+        "",
+    ]
+    best = study.get("best")
+    if best:
+        params = ", ".join(f"{k} = {_fmt(v)}" for k, v in (best.get("params") or {}).items())
+        lines.append(f"**Best return:** {_fmt(best.get('reward'))} (trial {best.get('id')})")
+        lines += ["", f"at {params}", ""]
+    else:
+        lines += ["**Best return:** none told yet", ""]
+    model = study.get("model")
+    if model:
+        widths = model.get("widths") or {}
+        width_text = (
+            ", ".join(f"{k} {_fmt(v, 2)}" for k, v in widths.items())
+            if isinstance(widths, Mapping)
+            else _fmt(widths, 2)
+        )
+        lines.append(
+            f"**Model:** σa {_fmt(model.get('amplitude'))}, σs {_fmt(model.get('noise'))}, "
+            f"κ {_fmt(model.get('kappa'))}, max step {_fmt(model.get('max_step'))}, "
+            f"merit at ∞ {_fmt(merit_at_infinity(study))}"
+        )
+        lines += ["", f"**Widths (unit box):** {width_text}"]
+    else:
+        lines.append("**Model:** none yet (no trial told)")
+    return "\n".join(lines)
+
+
+def recent_table_markdown(trials: Sequence[Trial], count: int = 12) -> str:
+    """Give the ``count`` most recent trials as a Markdown table, newest first."""
+    rows = ordered(trials)
+    numbered = list(enumerate(rows, start=1))[-count:][::-1]
+    if not numbered:
+        return "No trials yet."
+    lines = [
+        "| # | id | state | return | merit | conf. % | shift | worker |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for number, t in numbered:
+        share = _number(t.get("confidence_share"))
+        lines.append(
+            f"| {number} | {t.get('id')} | {t.get('state')} | {_fmt(t.get('reward'))} "
+            f"| {_fmt(t.get('merit'))} | {_fmt(100 * share, 2)} | {_fmt(t.get('shift'), 2)} "
+            f"| {t.get('worker') or '–'} |"
+        )
+    return "\n".join(lines)
