@@ -1,0 +1,128 @@
+"""The FastAPI application, built by `create_app` from one settings object.
+
+`uvicorn --factory app.main:create_app` (what `merit serve --workers N` runs) builds it in each
+worker process from the `MERIT_*` environment variables.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator, Sequence
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import Depends, FastAPI, Request, status
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from sqlalchemy.exc import OperationalError
+
+from app import __version__
+from app.db import Database, require_head
+from app.deps import require_token
+from app.errors import MeritError
+from app.routes import studies, trials
+from app.schemas import Health
+from app.service import Service
+from app.settings import ServerSettings
+
+log = logging.getLogger("merit.server")
+
+
+def _where(loc: Sequence[Any]) -> str:
+    """Gives a validation error's location as a path a person reads: `parameters[0].low`."""
+    parts = [p for p in loc if p not in ("body", "query", "path")]
+    text = ""
+    for part in parts:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+    return text
+
+
+def validation_message(errors: Sequence[dict[str, Any]]) -> str:
+    """Gives pydantic's validation errors as one sentence per problem, joined by '; '."""
+    messages = []
+    for error in errors:
+        where, message = _where(error.get("loc", ())), str(error.get("msg", "invalid"))
+        message = message.removeprefix("Value error, ")
+        if error.get("type") == "json_invalid":
+            reason = (error.get("ctx") or {}).get("error", "")
+            messages.append(f"the body is not valid JSON ({reason}); send a JSON object")
+        elif error.get("type") == "missing" and not where:
+            messages.append("a JSON body is required")
+        elif error.get("type") == "extra_forbidden":
+            messages.append(f"{where} is not a known field; remove it or check its spelling")
+        elif error.get("type") == "finite_number":
+            messages.append(f"{where} must be a finite number, not {error.get('input')}")
+        else:
+            messages.append(f"{where}: {message}" if where else message)
+    return "; ".join(messages) or "the request is not valid"
+
+
+def _install_error_handlers(app: FastAPI) -> None:
+    """Makes every error a JSON `{"detail": sentence}`."""
+
+    @app.exception_handler(MeritError)
+    async def _domain(_request: Request, error: MeritError) -> JSONResponse:
+        return JSONResponse({"detail": error.message}, status_code=error.status_code)
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(_request: Request, error: RequestValidationError) -> JSONResponse:
+        raw = error.errors()
+        structured = [
+            {"loc": list(e.get("loc", ())), "msg": str(e.get("msg")), "type": e.get("type")}
+            for e in raw
+        ]
+        return JSONResponse(
+            {"detail": validation_message(raw), "errors": structured},
+            status_code=status.HTTP_422_UNPROCESSABLE_ENTITY,
+        )
+
+    @app.exception_handler(OperationalError)
+    async def _database(_request: Request, error: OperationalError) -> JSONResponse:
+        log.error("database error: %s", error)
+        return JSONResponse(
+            {"detail": f"the database could not serve the request ({error.orig}); retry later"},
+            status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
+        )
+
+    @app.exception_handler(Exception)
+    async def _bug(_request: Request, error: Exception) -> JSONResponse:
+        log.exception("unhandled error")
+        return JSONResponse(
+            {"detail": f"internal error, a bug in Merit: {type(error).__name__}: {error}"},
+            status_code=status.HTTP_500_INTERNAL_SERVER_ERROR,
+        )
+
+
+def create_app(settings: ServerSettings | None = None) -> FastAPI:
+    """Gives the Merit API on the settings' database (at the newest schema revision)."""
+    settings = settings or ServerSettings()
+    database = Database(settings.db)
+    require_head(database)
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        yield
+        database.dispose()
+
+    app = FastAPI(
+        title="Merit",
+        version=__version__,
+        summary="GP-UCB mode search (Kroemer & Peters 2011) for robot parameters, as a service.",
+        description=(
+            "Workers ask for a trial, run the episode and tell its reward. Every endpoint but "
+            "`/v1/health` needs `Authorization: Bearer TOKEN` when the server has a token."
+        ),
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.service = Service(database, settings.lease_seconds)
+    _install_error_handlers(app)
+
+    @app.get("/v1/health", response_model=Health, tags=["health"])
+    def health() -> Health:
+        """Answers `{"status": "ok"}` while the server runs; needs no token."""
+        return Health()
+
+    for router in (studies.router, trials.router):
+        app.include_router(router, dependencies=[Depends(require_token)])
+    return app

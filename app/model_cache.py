@@ -1,0 +1,103 @@
+"""The optimizer of each study, kept in memory between requests so asks do not refit from scratch.
+
+An entry is only ever brought up to date, never trusted blindly: each use passes the study's
+complete trials and pending points as read from the database, the entry tells the optimizer the
+complete trials it has not seen and replaces its pending set. An entry whose told trials are not
+all still complete (which cannot happen while trials are never deleted) is rebuilt.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from datetime import datetime
+from typing import Any
+
+import numpy as np
+
+# Studies whose optimizers stay in memory; the least recently used beyond this are dropped.
+MAX_CACHED_STUDIES = 64
+
+
+@dataclass(frozen=True)
+class StudyView:
+    """What the optimizer of one study is built from, read from its row."""
+
+    id: int
+    created_at: datetime
+    names: tuple[str, ...]
+    bounds: tuple[tuple[float, float], ...]
+    settings: dict[str, Any]
+    initial_points: tuple[tuple[float, ...], ...] | None
+    seed: int
+
+
+@dataclass(frozen=True)
+class TrialData:
+    """A study's trials as the optimizer sees them: told ones in id order, then pending points."""
+
+    told: tuple[tuple[int, tuple[float, ...], float], ...]
+    pending: tuple[tuple[float, ...], ...]
+    max_trial_id: int
+
+
+@dataclass
+class _Entry:
+    optimizer: Any
+    told_ids: set[int] = field(default_factory=set)
+
+
+def build_optimizer(view: StudyView) -> Any:
+    """Gives a fresh optimizer for the study; ValueError if its settings are not acceptable."""
+    from app.optimizer import Optimizer
+
+    initial = None if view.initial_points is None else np.asarray(view.initial_points, float)
+    return Optimizer(
+        bounds=list(view.bounds),
+        seed=view.seed,
+        settings=dict(view.settings),
+        initial_points=initial,
+    )
+
+
+class ModelCache:
+    """Gives each study's optimizer, brought up to date with the trials passed in.
+
+    Callers hold `lock(study_id)` while they use the optimizer: the optimizer is not
+    thread-safe, and holding the lock across a whole ask serialises the asks of one process.
+    """
+
+    def __init__(self, max_studies: int = MAX_CACHED_STUDIES) -> None:
+        self._max_studies = max_studies
+        self._entries: OrderedDict[tuple[int, datetime], _Entry] = OrderedDict()
+        self._locks: dict[int, threading.Lock] = {}
+        self._guard = threading.Lock()
+
+    def lock(self, study_id: int) -> threading.Lock:
+        """Gives the lock that guards the study's optimizer."""
+        with self._guard:
+            return self._locks.setdefault(study_id, threading.Lock())
+
+    def optimizer(self, view: StudyView, data: TrialData) -> Any:
+        """Gives the study's optimizer with exactly `data`'s told trials and pending points."""
+        key = (view.id, view.created_at)
+        with self._guard:
+            entry = self._entries.get(key)
+            if entry is not None:
+                self._entries.move_to_end(key)
+        told_ids = {trial_id for trial_id, _, _ in data.told}
+        if entry is None or not entry.told_ids <= told_ids:
+            entry = _Entry(build_optimizer(view))
+        for trial_id, x, reward in data.told:
+            if trial_id not in entry.told_ids:
+                entry.optimizer.tell(np.asarray(x, float), float(reward))
+                entry.told_ids.add(trial_id)
+        pending = np.asarray(data.pending, float).reshape(len(data.pending), len(view.bounds))
+        entry.optimizer.set_pending(pending)
+        with self._guard:
+            self._entries[key] = entry
+            self._entries.move_to_end(key)
+            while len(self._entries) > self._max_studies:
+                self._entries.popitem(last=False)
+        return entry.optimizer

@@ -1,0 +1,72 @@
+"""`/v1/studies/{name}/trials`: tell, fail, heartbeat, add and list trials."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Body, Path, Query, status
+from fastapi.responses import Response
+
+from app.deps import ServiceDep
+from app.schemas import ErrorAnswer, FailRequest, State, TellRequest, TrialCreate, TrialPublic
+
+Responses = dict[int | str, dict[str, Any]]
+router = APIRouter(prefix="/v1/studies/{name}/trials", tags=["trials"])
+StudyName = Annotated[str, Path(description="the study's unique name")]
+TrialId = Annotated[int, Path(description="the trial's id, from the ask")]
+_404: Responses = {404: {"model": ErrorAnswer, "description": "no such study or trial"}}
+_409: Responses = {409: {"model": ErrorAnswer, "description": "the trial's state forbids it"}}
+
+
+@router.post("/{trial_id}/tell", response_model=TrialPublic, responses={**_404, **_409})
+def tell(name: StudyName, trial_id: TrialId, body: TellRequest, service: ServiceDep) -> TrialPublic:
+    """Stores the trial's reward; answers only once it is committed.
+
+    Repeating the same tell is safe (200, the stored trial); another reward is a 409. A tell
+    after the lease ran out is still stored; a tell on a failed trial is a 409.
+    """
+    return service.tell(name, trial_id, body.reward, body.info)
+
+
+@router.post("/{trial_id}/fail", response_model=TrialPublic, responses={**_404, **_409})
+def fail(
+    name: StudyName,
+    trial_id: TrialId,
+    service: ServiceDep,
+    body: Annotated[FailRequest | None, Body()] = None,
+) -> TrialPublic:
+    """Marks the trial failed: it is no longer pending, so its point may be asked again."""
+    return service.fail(name, trial_id, None if body is None else body.reason)
+
+
+@router.post("/{trial_id}/heartbeat", response_model=TrialPublic, responses={**_404, **_409})
+def heartbeat(name: StudyName, trial_id: TrialId, service: ServiceDep) -> TrialPublic:
+    """Extends the pending trial's lease by the study's lease length."""
+    return service.heartbeat(name, trial_id)
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=TrialPublic, responses=_404)
+def add_trial(name: StudyName, body: TrialCreate, service: ServiceDep) -> TrialPublic:
+    """Stores a completed trial run elsewhere: a demonstration or imported history."""
+    return service.add_trial(name, body.params, body.reward, body.info, body.worker)
+
+
+@router.get(
+    "",
+    response_model=list[TrialPublic],
+    responses={**_404, 200: {"content": {"text/csv": {}}, "description": "JSON, or CSV"}},
+)
+def list_trials(
+    name: StudyName,
+    service: ServiceDep,
+    format: Annotated[Literal["json", "csv"], Query(description="answer format")] = "json",
+    state: Annotated[State | None, Query(description="only trials in this state")] = None,
+) -> list[TrialPublic] | Response:
+    """Lists the study's trials in id order, as JSON or (`?format=csv`) as CSV."""
+    if format == "csv":
+        return Response(
+            service.trials_csv(name, state),
+            media_type="text/csv",
+            headers={"Content-Disposition": f'attachment; filename="{name}-trials.csv"'},
+        )
+    return service.trials(name, state)

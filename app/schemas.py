@@ -1,0 +1,221 @@
+"""The API's JSON bodies (pydantic v2), kept apart from the SQLAlchemy tables.
+
+Shapes follow docs/INTERFACES.md. Every float a client sends must be finite: JSON's NaN and
+Infinity literals are rejected with a 422, never stored.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    FiniteFloat,
+    StringConstraints,
+    model_validator,
+)
+
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$"
+
+
+def _finite_json(value: Any, where: str = "") -> Any:
+    """Gives the JSON value back, or raises ValueError naming a NaN or infinite number in it."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(
+            f"{where or 'the value'} is {value}; JSON numbers must be finite (send null instead)"
+        )
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _finite_json(item, f"{where}.{key}" if where else str(key))
+    elif isinstance(value, list):
+        for index, item in enumerate(value):
+            _finite_json(item, f"{where}[{index}]")
+    return value
+
+
+JSONObject = Annotated[dict[str, Any], AfterValidator(_finite_json)]
+Name = Annotated[str, StringConstraints(min_length=1, max_length=100, pattern=NAME_PATTERN)]
+Point = dict[str, FiniteFloat]
+State = Literal["pending", "complete", "failed", "expired"]
+
+
+class _Body(BaseModel):
+    # A misspelt key is an error, not silently ignored.
+    model_config = ConfigDict(extra="forbid")
+
+
+class Parameter(_Body):
+    """One tuned parameter and its bounds."""
+
+    name: Name
+    low: FiniteFloat
+    high: FiniteFloat
+
+    @model_validator(mode="after")
+    def _low_below_high(self) -> Parameter:
+        if not self.low < self.high:
+            raise ValueError(
+                f"parameter {self.name!r} has low={self.low} >= high={self.high}; give low < high"
+            )
+        return self
+
+
+class StudyCreate(_Body):
+    """`POST /v1/studies`: a new study."""
+
+    name: Name = Field(description="unique; letters, digits, '_', '.', '-'")
+    parameters: list[Parameter] = Field(min_length=1, max_length=1000)
+    settings: JSONObject = Field(
+        default_factory=dict,
+        description="optimizer settings (see Settings.from_dict), plus `lease_seconds`",
+    )
+    initial_points: list[Point] | None = Field(
+        default=None, description="points served first, in order, before any mode search"
+    )
+    metadata: JSONObject = Field(default_factory=dict, description="free JSON kept with it")
+    seed: int = Field(default=0, ge=0, description="seed of the study's random choices")
+
+    @model_validator(mode="after")
+    def _unique_parameter_names(self) -> StudyCreate:
+        names = [p.name for p in self.parameters]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"parameter names must be unique; repeated: {', '.join(repeated)}")
+        return self
+
+
+class AskRequest(_Body):
+    """`POST …/ask`."""
+
+    worker: Annotated[str, StringConstraints(max_length=200)] | None = None
+
+
+class TellRequest(_Body):
+    """`POST …/trials/{id}/tell`: the episode's return."""
+
+    reward: FiniteFloat = Field(description="finite; higher is better")
+    info: JSONObject | None = None
+
+
+class FailRequest(_Body):
+    """`POST …/trials/{id}/fail`: the episode could not be run."""
+
+    reason: Annotated[str, StringConstraints(max_length=2000)] | None = None
+
+
+class TrialCreate(_Body):
+    """`POST …/trials`: a completed trial from elsewhere (a demonstration, imported history)."""
+
+    params: Point
+    reward: FiniteFloat
+    info: JSONObject | None = None
+    worker: Annotated[str, StringConstraints(max_length=200)] | None = None
+
+
+class PredictRequest(_Body):
+    """`POST …/predict`: points at which to evaluate the model."""
+
+    points: list[Point] = Field(min_length=1, max_length=10_000)
+
+
+class TrialPublic(BaseModel):
+    """A trial as clients see it."""
+
+    id: int
+    study: str
+    state: State
+    params: dict[str, float]
+    reward: float | None
+    info: dict[str, Any] | None
+    mean: float | None
+    std: float | None
+    merit: float | None
+    confidence_share: float | None
+    shift: float | None
+    initial: bool
+    worker: str | None
+    reason: str | None
+    asked_at: datetime
+    told_at: datetime | None
+    lease_expires_at: datetime | None
+
+
+class Counts(BaseModel):
+    """How many trials a study has in each state."""
+
+    pending: int = 0
+    complete: int = 0
+    failed: int = 0
+    expired: int = 0
+
+
+class Model(BaseModel):
+    """The optimizer's current hyperparameters, widths per parameter (unit-box length scales)."""
+
+    amplitude: float
+    noise: float
+    widths: dict[str, float]
+    max_step: float
+    kappa: float
+    merit_at_infinity: float
+
+
+class StudyPublic(BaseModel):
+    """A study as clients see it."""
+
+    name: str
+    parameters: list[Parameter]
+    settings: dict[str, Any]
+    initial_points: list[dict[str, float]] | None
+    metadata: dict[str, Any]
+    seed: int
+    created_at: datetime
+    counts: Counts
+    best: TrialPublic | None
+    model: Model | None
+
+
+class AskAnswer(BaseModel):
+    """`POST …/ask`'s answer: the trial to run and what the model expects of it."""
+
+    trial_id: int
+    params: dict[str, float]
+    mean: float | None
+    std: float | None
+    merit: float | None
+    confidence_share: float | None
+    shift: float | None
+    initial: bool
+    lease_expires_at: datetime | None
+
+
+class Prediction(BaseModel):
+    """μ, σ and merit at one point."""
+
+    mean: float
+    std: float
+    merit: float
+
+
+class Predictions(BaseModel):
+    """`POST …/predict`'s answer, in the order of the points asked for."""
+
+    predictions: list[Prediction]
+
+
+class Health(BaseModel):
+    """`GET /v1/health`."""
+
+    status: Literal["ok"] = "ok"
+
+
+class ErrorAnswer(BaseModel):
+    """Every error: a sentence a person can act on (and, for 422, the structured errors)."""
+
+    detail: str
+    errors: list[dict[str, Any]] | None = None

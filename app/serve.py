@@ -1,0 +1,55 @@
+"""`merit serve`: upgrade the database, then run the API under uvicorn."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from sqlalchemy.exc import SQLAlchemyError
+
+from app.db import normalize_url, upgrade_database
+
+
+def run(args: argparse.Namespace) -> int:
+    """Runs the server until interrupted; gives the process's exit code."""
+    import uvicorn
+
+    url = normalize_url(args.db)
+    if args.workers < 1:
+        print("merit serve: --workers must be at least 1", file=sys.stderr)
+        return 2
+    if not args.lease_seconds > 0:
+        print("merit serve: --lease-seconds must be a positive number", file=sys.stderr)
+        return 2
+    try:
+        upgrade_database(url)
+    except (SQLAlchemyError, ValueError) as error:
+        print(
+            f"merit serve: cannot open the database {args.db!r}: {error}\n"
+            "check the --db URL (or MERIT_DB) and that the database server is running",
+            file=sys.stderr,
+        )
+        return 2
+    # Each uvicorn worker process builds the app from these (app.main:create_app).
+    os.environ["MERIT_DB"] = url
+    os.environ["MERIT_LEASE_SECONDS"] = repr(float(args.lease_seconds))
+    if args.token:
+        os.environ["MERIT_TOKEN"] = args.token
+    else:
+        os.environ.pop("MERIT_TOKEN", None)
+    shown = "0.0.0.0" if args.host in ("", "0.0.0.0") else args.host
+    print(
+        f"Merit serving on http://{shown}:{args.port} (API docs at /docs), database {args.db}, "
+        f"{'token required' if args.token else 'no token'}, {args.workers} worker(s)",
+        flush=True,
+    )
+    uvicorn.run(
+        "app.main:create_app",
+        factory=True,
+        host=args.host,
+        port=args.port,
+        workers=args.workers,
+        log_level=args.log_level,
+    )
+    return 0

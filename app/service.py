@@ -1,0 +1,523 @@
+"""What the endpoints do: studies, the ask with its leases, tells, fails and predictions.
+
+Routes stay thin; every rule of the HTTP contract lives here, with errors that say what to do.
+
+Asks on one study are serialised. Within a process a per-study lock does it. Across processes
+(several `uvicorn` workers, several servers on one PostgreSQL) each ask computes its suggestion
+from a snapshot, then commits it in a write transaction (SQLite `BEGIN IMMEDIATE`, PostgreSQL
+`SELECT … FOR UPDATE` on the study row) only if no trial was added since the snapshot; otherwise
+it computes again, and after a few conflicts computes while holding the lock. So every trial
+handed out was chosen knowing every trial handed out before it, and no two are the same, while
+the write lock is held for milliseconds only and tells never wait for a Gaussian-process fit.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Sequence
+from datetime import UTC, datetime, timedelta
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from app.db import Database
+from app.errors import ConflictError, InvalidError, NotFoundError
+from app.model_cache import ModelCache, StudyView, TrialData, build_optimizer
+from app.models import COMPLETE, EXPIRED, FAILED, PENDING, Study, Trial
+from app.schemas import (
+    AskAnswer,
+    Counts,
+    Model,
+    Parameter,
+    Prediction,
+    Predictions,
+    StudyCreate,
+    StudyPublic,
+    TrialPublic,
+)
+
+# Study settings the server itself reads; every other key goes to the optimizer.
+LEASE_SETTING = "lease_seconds"
+# Asks that find another process's trial added meanwhile compute again this often, then
+# compute under the write lock, so an ask always finishes.
+OPTIMISTIC_ATTEMPTS = 3
+CSV_FIELDS = (
+    "id",
+    "state",
+    "reward",
+    "mean",
+    "std",
+    "merit",
+    "confidence_share",
+    "shift",
+    "initial",
+    "worker",
+    "reason",
+    "asked_at",
+    "told_at",
+    "lease_expires_at",
+)
+
+
+def utc_now() -> datetime:
+    """Gives the current time in UTC, naive, as stored in the database."""
+    return datetime.now(UTC).replace(tzinfo=None)
+
+
+def _aware(moment: datetime | None) -> datetime | None:
+    """Gives a stored (naive UTC) time marked as UTC, so it is written with a `Z`."""
+    return None if moment is None else moment.replace(tzinfo=UTC)
+
+
+def _finite_or_none(value: float | None) -> float | None:
+    """Gives the value, or None for NaN (JSON has no NaN; the contract uses null)."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _study_parameters(study: Study) -> list[Parameter]:
+    return [Parameter.model_validate(p) for p in study.parameters]
+
+
+def point_vector(study: Study, point: dict[str, float], what: str = "the point") -> list[float]:
+    """Gives the point as a vector in parameter order; InvalidError says what is wrong."""
+    parameters = _study_parameters(study)
+    names = [p.name for p in parameters]
+    unknown = sorted(set(point) - set(names))
+    if unknown:
+        raise InvalidError(
+            f"{what} names unknown parameters {', '.join(unknown)}; study {study.name!r} has "
+            f"{', '.join(names)}"
+        )
+    missing = [n for n in names if n not in point]
+    if missing:
+        raise InvalidError(f"{what} lacks parameters {', '.join(missing)}; give a value for each")
+    vector = []
+    for p in parameters:
+        value = float(point[p.name])
+        if not p.low <= value <= p.high:
+            raise InvalidError(
+                f"{what} has {p.name}={value}, outside its bounds [{p.low}, {p.high}]; "
+                "give a value inside them"
+            )
+        vector.append(value)
+    return vector
+
+
+def _lease_seconds(settings: dict[str, Any], default: float) -> float:
+    value = settings.get(LEASE_SETTING, default)
+    return float(value)
+
+
+def _optimizer_settings(settings: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in settings.items() if k != LEASE_SETTING}
+
+
+def _view(study: Study) -> StudyView:
+    parameters = _study_parameters(study)
+    initial = None
+    if study.initial_points is not None:
+        initial = tuple(tuple(p[q.name] for q in parameters) for p in study.initial_points)
+    return StudyView(
+        id=study.id,
+        created_at=study.created_at,
+        names=tuple(p.name for p in parameters),
+        bounds=tuple((p.low, p.high) for p in parameters),
+        settings=_optimizer_settings(study.settings),
+        initial_points=initial,
+        seed=study.seed,
+    )
+
+
+class Service:
+    """Gives the answers of the HTTP API, on one database."""
+
+    def __init__(self, db: Database, lease_seconds: float) -> None:
+        self.db = db
+        self.lease_seconds = lease_seconds
+        self.models = ModelCache()
+
+    # ---- studies -------------------------------------------------------------------------
+
+    def create_study(self, body: StudyCreate) -> StudyPublic:
+        """Stores a new study and gives it; ConflictError if the name is taken."""
+        self._check_settings(body)
+        with self.db.session(write=True) as session:
+            if session.scalar(select(Study.id).where(Study.name == body.name)) is not None:
+                raise ConflictError(
+                    f"a study named {body.name!r} exists already; pick another name or use it "
+                    f"with GET /v1/studies/{body.name}"
+                )
+            study = Study(
+                name=body.name,
+                parameters=[p.model_dump() for p in body.parameters],
+                settings=body.settings,
+                initial_points=body.initial_points,
+                meta=body.metadata,
+                seed=body.seed,
+                created_at=utc_now(),
+            )
+            session.add(study)
+            try:
+                session.flush()
+            except IntegrityError as error:
+                # Another request created the same name between the check and the insert.
+                raise ConflictError(f"a study named {body.name!r} exists already") from error
+            return self._study_public(session, study)
+
+    def _check_settings(self, body: StudyCreate) -> None:
+        """Raises InvalidError unless the optimizer accepts the settings and initial points."""
+        lease = body.settings.get(LEASE_SETTING)
+        if lease is not None and (
+            isinstance(lease, bool)
+            or not isinstance(lease, int | float)
+            or not math.isfinite(lease)
+            or lease <= 0
+        ):
+            raise InvalidError(f"settings.{LEASE_SETTING} must be a positive number of seconds")
+        probe = Study(
+            name=body.name,
+            parameters=[p.model_dump() for p in body.parameters],
+            settings=body.settings,
+            initial_points=body.initial_points,
+            seed=body.seed,
+            created_at=utc_now(),
+            id=0,
+        )
+        for index, point in enumerate(body.initial_points or []):
+            point_vector(probe, point, f"initial_points[{index}]")
+        try:
+            build_optimizer(_view(probe))
+        except ValueError as error:
+            raise InvalidError(f"the optimizer rejects these settings: {error}") from error
+
+    def list_studies(self) -> list[StudyPublic]:
+        """Gives every study, oldest first."""
+        with self.db.session() as session:
+            studies = session.scalars(select(Study).order_by(Study.id)).all()
+            return [self._study_public(session, s) for s in studies]
+
+    def get_study(self, name: str) -> StudyPublic:
+        """Gives one study with its counts, best trial and current model."""
+        with self.db.session() as session:
+            return self._study_public(session, self._study(session, name))
+
+    def _study(self, session: Session, name: str, lock: bool = False) -> Study:
+        query = select(Study).where(Study.name == name)
+        if lock:
+            # PostgreSQL: serialises the asks of every process on this study's row.
+            query = query.with_for_update()
+        study = session.scalars(query).one_or_none()
+        if study is None:
+            raise NotFoundError(
+                f"no study named {name!r}; list the studies with GET /v1/studies or create it "
+                "with POST /v1/studies"
+            )
+        return study
+
+    def _study_public(self, session: Session, study: Study) -> StudyPublic:
+        now = utc_now()
+        counts = Counts()
+        rows = session.execute(
+            select(Trial.state, Trial.lease_expires_at <= now, func.count())
+            .where(Trial.study_id == study.id)
+            .group_by(Trial.state, Trial.lease_expires_at <= now)
+        ).all()
+        for state, lapsed, count in rows:
+            public = EXPIRED if state == PENDING and lapsed else state
+            setattr(counts, public, getattr(counts, public) + count)
+        best = session.scalars(
+            select(Trial)
+            .where(Trial.study_id == study.id, Trial.state == COMPLETE)
+            .order_by(Trial.reward.desc(), Trial.id)
+            .limit(1)
+        ).one_or_none()
+        return StudyPublic(
+            name=study.name,
+            parameters=_study_parameters(study),
+            settings=study.settings,
+            initial_points=study.initial_points,
+            metadata=study.meta,
+            seed=study.seed,
+            created_at=_aware(study.created_at),  # type: ignore[arg-type]
+            counts=counts,
+            best=None if best is None else self._trial_public(best, study, now),
+            model=self._model(session, study) if counts.complete else None,
+        )
+
+    def _model(self, session: Session, study: Study) -> Model:
+        view, data = _view(study), self._trial_data(session, study)
+        with self.models.lock(study.id):
+            hyper = dict(self.models.optimizer(view, data).hyperparameters)
+        widths = np.broadcast_to(np.asarray(hyper["widths"], float), (len(view.names),))
+        return Model(
+            amplitude=float(hyper["amplitude"]),
+            noise=float(hyper["noise"]),
+            widths={n: float(w) for n, w in zip(view.names, widths, strict=True)},
+            max_step=float(hyper["max_step"]),
+            kappa=float(hyper["kappa"]),
+            merit_at_infinity=float(hyper["merit_at_infinity"]),
+        )
+
+    # ---- trials --------------------------------------------------------------------------
+
+    def _trial_data(self, session: Session, study: Study) -> TrialData:
+        """Gives the study's complete trials and its pending, unexpired points (the believers)."""
+        now = utc_now()
+        names = [p.name for p in _study_parameters(study)]
+        rows = session.execute(
+            select(Trial.id, Trial.state, Trial.params, Trial.reward, Trial.lease_expires_at)
+            .where(Trial.study_id == study.id, Trial.state.in_((COMPLETE, PENDING)))
+            .order_by(Trial.id)
+        ).all()
+        told, pending = [], []
+        for trial_id, state, params, reward, lease in rows:
+            x = tuple(float(params[n]) for n in names)
+            if state == COMPLETE and reward is not None:
+                told.append((trial_id, x, float(reward)))
+            elif lease is None or lease > now:
+                pending.append(x)
+        max_id = session.scalar(select(func.max(Trial.id)).where(Trial.study_id == study.id))
+        return TrialData(told=tuple(told), pending=tuple(pending), max_trial_id=max_id or 0)
+
+    def ask(self, name: str, worker: str | None) -> AskAnswer:
+        """Stores and gives the study's next trial: an initial point, else the best mode."""
+        with self.db.session() as session:
+            study_id = self._study(session, name).id
+        with self.models.lock(study_id):
+            for attempt in range(OPTIMISTIC_ATTEMPTS + 1):
+                answer = self._ask_once(name, worker, hold_lock=attempt == OPTIMISTIC_ATTEMPTS)
+                if answer is not None:
+                    return answer
+        raise AssertionError("an ask under the write lock always stores a trial")
+
+    def _ask_once(self, name: str, worker: str | None, hold_lock: bool) -> AskAnswer | None:
+        """Gives the stored trial, or None when another process added a trial meanwhile."""
+        if hold_lock:
+            with self.db.session(write=True) as session:
+                study = self._study(session, name, lock=True)
+                data = self._trial_data(session, study)
+                suggestion = self.models.optimizer(_view(study), data).suggest()
+                return self._store_asked(session, study, suggestion, worker)
+        with self.db.session() as session:
+            study = self._study(session, name)
+            view, data = _view(study), self._trial_data(session, study)
+        suggestion = self.models.optimizer(view, data).suggest()
+        with self.db.session(write=True) as session:
+            study = self._study(session, name, lock=True)
+            latest = session.scalar(select(func.max(Trial.id)).where(Trial.study_id == study.id))
+            if (latest or 0) != data.max_trial_id:
+                return None
+            return self._store_asked(session, study, suggestion, worker)
+
+    def _store_asked(
+        self, session: Session, study: Study, suggestion: Any, worker: str | None
+    ) -> AskAnswer:
+        now = utc_now()
+        names = [p.name for p in _study_parameters(study)]
+        x = np.asarray(suggestion.x, float)
+        trial = Trial(
+            study_id=study.id,
+            state=PENDING,
+            params={n: float(v) for n, v in zip(names, x, strict=True)},
+            mean=_finite_or_none(suggestion.mean),
+            std=_finite_or_none(suggestion.std),
+            merit=_finite_or_none(suggestion.merit),
+            confidence_share=_finite_or_none(suggestion.confidence_share),
+            shift=_finite_or_none(suggestion.shift),
+            initial=bool(suggestion.initial),
+            worker=worker,
+            asked_at=now,
+            lease_expires_at=now
+            + timedelta(seconds=_lease_seconds(study.settings, self.lease_seconds)),
+        )
+        session.add(trial)
+        session.flush()
+        return AskAnswer(
+            trial_id=trial.id,
+            params=trial.params,
+            mean=trial.mean,
+            std=trial.std,
+            merit=trial.merit,
+            confidence_share=trial.confidence_share,
+            shift=trial.shift,
+            initial=trial.initial,
+            lease_expires_at=_aware(trial.lease_expires_at),
+        )
+
+    def _trial(self, session: Session, study: Study, trial_id: int) -> Trial:
+        trial = session.scalars(
+            select(Trial).where(Trial.id == trial_id, Trial.study_id == study.id).with_for_update()
+        ).one_or_none()
+        if trial is None:
+            raise NotFoundError(
+                f"study {study.name!r} has no trial {trial_id}; list its trials with "
+                f"GET /v1/studies/{study.name}/trials"
+            )
+        return trial
+
+    def _trial_public(self, trial: Trial, study: Study, now: datetime) -> TrialPublic:
+        return TrialPublic(
+            id=trial.id,
+            study=study.name,
+            state=trial.public_state(now),  # type: ignore[arg-type]
+            params=trial.params,
+            reward=trial.reward,
+            info=trial.info,
+            mean=trial.mean,
+            std=trial.std,
+            merit=trial.merit,
+            confidence_share=trial.confidence_share,
+            shift=trial.shift,
+            initial=trial.initial,
+            worker=trial.worker,
+            reason=trial.reason,
+            asked_at=_aware(trial.asked_at),  # type: ignore[arg-type]
+            told_at=_aware(trial.told_at),
+            lease_expires_at=_aware(trial.lease_expires_at),
+        )
+
+    def tell(
+        self, name: str, trial_id: int, reward: float, info: dict[str, Any] | None
+    ) -> TrialPublic:
+        """Stores the trial's reward (also after its lease ran out) and gives the trial.
+
+        Telling the same reward and info again gives the stored trial (a retried tell is
+        safe); another reward, or a tell on a failed trial, is a ConflictError.
+        """
+        with self.db.session(write=True) as session:
+            study = self._study(session, name)
+            trial = self._trial(session, study, trial_id)
+            if trial.state == COMPLETE:
+                if trial.reward == reward and (trial.info or {}) == (info or {}):
+                    return self._trial_public(trial, study, utc_now())
+                raise ConflictError(
+                    f"trial {trial_id} of study {name!r} was already told reward {trial.reward}"
+                    f"{'' if trial.reward != reward else ' with other info'}; a trial is told "
+                    "once: ask for a new trial to run it again"
+                )
+            if trial.state == FAILED:
+                raise ConflictError(
+                    f"trial {trial_id} of study {name!r} was marked failed"
+                    f"{f' ({trial.reason})' if trial.reason else ''}; store the result as a new "
+                    f"trial with POST /v1/studies/{name}/trials"
+                )
+            now = utc_now()
+            trial.state, trial.reward, trial.info, trial.told_at = COMPLETE, reward, info, now
+            session.flush()
+            return self._trial_public(trial, study, now)
+
+    def fail(self, name: str, trial_id: int, reason: str | None) -> TrialPublic:
+        """Marks the trial failed, so it is no longer pending, and gives it; repeating is safe."""
+        with self.db.session(write=True) as session:
+            study = self._study(session, name)
+            trial = self._trial(session, study, trial_id)
+            if trial.state == COMPLETE:
+                raise ConflictError(
+                    f"trial {trial_id} of study {name!r} is complete with reward "
+                    f"{trial.reward}; a told trial cannot fail"
+                )
+            now = utc_now()
+            if trial.state == PENDING:
+                trial.state, trial.reason, trial.told_at = FAILED, reason, now
+                session.flush()
+            return self._trial_public(trial, study, now)
+
+    def heartbeat(self, name: str, trial_id: int) -> TrialPublic:
+        """Extends the pending trial's lease and gives it; ConflictError once it is not pending."""
+        with self.db.session(write=True) as session:
+            study = self._study(session, name)
+            trial = self._trial(session, study, trial_id)
+            now = utc_now()
+            state = trial.public_state(now)
+            if state != PENDING:
+                hint = (
+                    "its lease ran out and its point may be asked again; tell the result "
+                    "anyway (a late tell is stored)"
+                    if state == EXPIRED
+                    else "only a pending trial has a lease"
+                )
+                raise ConflictError(f"trial {trial_id} of study {name!r} is {state}: {hint}")
+            lease = _lease_seconds(study.settings, self.lease_seconds)
+            trial.lease_expires_at = now + timedelta(seconds=lease)
+            session.flush()
+            return self._trial_public(trial, study, now)
+
+    def add_trial(
+        self,
+        name: str,
+        params: dict[str, float],
+        reward: float,
+        info: dict[str, Any] | None,
+        worker: str | None,
+    ) -> TrialPublic:
+        """Stores a completed trial run elsewhere (a demonstration, imported history)."""
+        with self.db.session(write=True) as session:
+            study = self._study(session, name)
+            point_vector(study, params, "params")
+            now = utc_now()
+            trial = Trial(
+                study_id=study.id,
+                state=COMPLETE,
+                params={p.name: float(params[p.name]) for p in _study_parameters(study)},
+                reward=reward,
+                info=info,
+                initial=False,
+                worker=worker,
+                asked_at=now,
+                told_at=now,
+            )
+            session.add(trial)
+            session.flush()
+            return self._trial_public(trial, study, now)
+
+    def trials(self, name: str, state: str | None = None) -> list[TrialPublic]:
+        """Gives the study's trials in id order, optionally only those in one state."""
+        with self.db.session() as session:
+            study = self._study(session, name)
+            now = utc_now()
+            found = session.scalars(
+                select(Trial).where(Trial.study_id == study.id).order_by(Trial.id)
+            ).all()
+            public = [self._trial_public(t, study, now) for t in found]
+        return [t for t in public if state is None or t.state == state]
+
+    def trials_csv(self, name: str, state: str | None = None) -> str:
+        """Gives the study's trials as CSV: one column per parameter, then the trial's fields."""
+        trials = self.trials(name, state)
+        with self.db.session() as session:
+            names = [p.name for p in _study_parameters(self._study(session, name))]
+        out = io.StringIO()
+        writer = csv.writer(out, lineterminator="\n")
+        writer.writerow(["id", "state", *names, *CSV_FIELDS[2:]])
+        for t in trials:
+            row = t.model_dump(mode="json")
+            writer.writerow(
+                [t.id, t.state, *(t.params[n] for n in names)]
+                + ["" if row[f] is None else row[f] for f in CSV_FIELDS[2:]]
+            )
+        return out.getvalue()
+
+    def predict(self, name: str, points: Sequence[dict[str, float]]) -> Predictions:
+        """Gives μ, σ and merit at each point, from the model the next ask would use."""
+        with self.db.session() as session:
+            study = self._study(session, name)
+            X = np.asarray(
+                [point_vector(study, p, f"points[{i}]") for i, p in enumerate(points)], float
+            )
+            view, data = _view(study), self._trial_data(session, study)
+        with self.models.lock(view.id):
+            posterior = self.models.optimizer(view, data).predict(X)
+        return Predictions(
+            predictions=[
+                Prediction(mean=float(m), std=float(s), merit=float(u))
+                for m, s, u in zip(posterior.mean, posterior.std, posterior.merit, strict=True)
+            ]
+        )

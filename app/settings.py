@@ -1,0 +1,36 @@
+"""The server's settings: one object built from flags or `MERIT_*` environment variables."""
+
+from __future__ import annotations
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEFAULT_DB = "sqlite:///merit.db"
+DEFAULT_LEASE_SECONDS = 900.0
+
+
+class ServerSettings(BaseSettings):
+    """Gives what one server process needs: where the data lives, who may call, lease length.
+
+    Read from `MERIT_DB`, `MERIT_TOKEN` and `MERIT_LEASE_SECONDS` when not passed in, so that
+    `uvicorn --workers N` can build the same app in every worker process from the environment.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="MERIT_", extra="ignore")
+
+    db: str = Field(default=DEFAULT_DB, description="SQLAlchemy database URL")
+    token: str | None = Field(
+        default=None, description="bearer token required on every endpoint but /v1/health"
+    )
+    lease_seconds: float = Field(
+        default=DEFAULT_LEASE_SECONDS,
+        gt=0,
+        allow_inf_nan=False,
+        description="how long an asked trial stays pending without a heartbeat",
+    )
+
+    @field_validator("token")
+    @classmethod
+    def _empty_token_means_none(cls, value: str | None) -> str | None:
+        # docker-compose passes MERIT_TOKEN="" when the user set none: that means "no auth".
+        return value or None
