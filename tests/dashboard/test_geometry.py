@@ -1,0 +1,166 @@
+"""The 3D transforms: hand frames from grasp trials, the PD arm's kinematics, the cloud."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from dashboard import geometry
+
+GRASP: dict[str, Any] = {
+    "name": "grasp",
+    "parameters": [{"name": n, "low": -1.0, "high": 1.0}
+                   for n in ("x", "y", "z", "roll", "pitch", "yaw")],
+    "metadata": {"task": "grasp", "object": {"blade_radius": 0.08, "handle_length": -1}},
+}  # fmt: skip
+
+
+def _pose(id_, state, reward, xyz, rpy):
+    params = dict(zip(("x", "y", "z", "roll", "pitch", "yaw"), [*xyz, *rpy], strict=True))
+    return {"id": id_, "state": state, "reward": reward, "params": params}
+
+
+def test_hand_frames_place_rotate_colour_and_mark_every_pose():
+    trials = [
+        _pose(1, "complete", 0.2, (0.1, 0.0, 0.0), (0.0, 0.0, 0.0)),
+        _pose(2, "complete", 0.8, (0.0, 0.2, 0.0), (0.0, 0.0, math.pi / 2)),
+        _pose(3, "pending", None, (0.0, 0.0, 0.3), (math.pi / 2, 0.0, 0.0)),
+        _pose(4, "failed", None, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+        {"id": 5, "state": "complete", "reward": 0.9, "params": {"x": 0.0}},  # no full pose
+    ]
+    frames = geometry.hand_frames(GRASP, trials)
+    assert frames.positions.shape == (4, 3) and frames.wxyzs.shape == (4, 4)
+    np.testing.assert_allclose(frames.positions[2], [0.0, 0.0, 0.3])
+    # A yaw of 90° is the quaternion (cos 45°, 0, 0, sin 45°).
+    np.testing.assert_allclose(frames.wxyzs[1], [math.sqrt(0.5), 0, 0, math.sqrt(0.5)], atol=1e-12)
+    np.testing.assert_allclose(frames.wxyzs[2], [math.sqrt(0.5), math.sqrt(0.5), 0, 0], atol=1e-12)
+    assert frames.best == 1
+    np.testing.assert_array_equal(frames.pending, [False, False, True, False])
+    assert tuple(frames.colors[2]) == geometry.PENDING_COLOR
+    assert tuple(frames.colors[3]) == geometry.FAILED_COLOR
+    # Viridis: a higher return is brighter.
+    assert frames.colors[1].astype(int).sum() > frames.colors[0].astype(int).sum()
+
+
+def test_hand_frames_without_complete_trials_have_no_best():
+    frames = geometry.hand_frames(GRASP, [_pose(1, "pending", None, (0, 0, 0), (0, 0, 0))])
+    assert frames.best is None and frames.pending.tolist() == [True]
+    assert geometry.hand_frames(GRASP, []).positions.shape == (0, 3)
+
+
+def test_pose_layout_reads_explicit_metadata_then_names_then_order():
+    names = ["a", "b", "c", "d", "e", "f"]
+    explicit = {"pose": {"position": ["d", "e", "f"], "rotation": ["a", "b", "c"],
+                         "rotation_kind": "rotvec"}}  # fmt: skip
+    layout = geometry.pose_layout(names, explicit)
+    assert layout == geometry.PoseLayout(("d", "e", "f"), ("a", "b", "c"), "rotvec")
+    named = geometry.pose_layout(["hand_yaw", "hand_x", "hand_y", "hand_z", "roll", "pitch"], {})
+    assert named == geometry.PoseLayout(("hand_x", "hand_y", "hand_z"),
+                                        ("roll", "pitch", "hand_yaw"), "rpy")  # fmt: skip
+    assert geometry.pose_layout(names, {}) == geometry.PoseLayout(
+        ("a", "b", "c"), ("d", "e", "f"), "rotvec"
+    )
+    assert geometry.pose_layout(names[:5], {}) is None
+
+
+def test_rotation_vector_layout_turns_by_the_vector_norm():
+    study = {**GRASP, "parameters": [{"name": n, "low": -4, "high": 4} for n in "abcdef"],
+             "metadata": {"task": "grasp"}}  # fmt: skip
+    trial = {"id": 1, "state": "complete", "reward": 0.5,
+             "params": {"a": 0, "b": 0, "c": 0, "d": 0.0, "e": math.pi, "f": 0.0}}  # fmt: skip
+    frames = geometry.hand_frames(study, [trial])
+    np.testing.assert_allclose(np.abs(frames.wxyzs[0]), [0, 0, 1, 0], atol=1e-12)
+
+
+def test_paddle_geometry_takes_valid_stored_values_and_defaults_the_rest():
+    g = geometry.paddle_geometry(GRASP["metadata"])
+    assert g["blade_radius"] == 0.08
+    assert g["handle_length"] == geometry.DEFAULT_PADDLE["handle_length"]
+    assert geometry.paddle_geometry({}) == geometry.DEFAULT_PADDLE
+
+
+PD_METADATA = {
+    "task": "pd",
+    "arm": {
+        "pedestal_height": 0.3,
+        "link_lengths": {"upper_arm": 0.45, "forearm": 0.48},
+        "wrist_offset": 0.5,
+        "home": {"shoulder_quaternion": [1.0, 0.0, 0.0, 0.0], "elbow": 0.0},
+    },
+    "reference": {"frequency": 2.0, "shoulder_amplitude": [0.1, 0.1, 0.08],
+                  "shoulder_phase": [0.0, math.pi / 2, math.pi], "elbow_amplitude": 0.15},
+}  # fmt: skip
+
+
+def test_arm_at_zero_angles_stands_straight_up_from_the_pedestal():
+    arm = geometry.arm_model(PD_METADATA)
+    np.testing.assert_allclose(
+        geometry.home_points(arm), [[0, 0, 0.3], [0, 0, 0.75], [0, 0, 1.25]], atol=1e-12
+    )
+
+
+def test_elbow_bend_keeps_link_lengths_and_turns_the_forearm_about_y():
+    arm = geometry.arm_model(PD_METADATA)
+    pts = geometry.arm_points(arm, Rotation.from_euler("y", 0.3), math.pi / 2)
+    assert np.linalg.norm(pts[1] - pts[0]) == pytest.approx(0.45)
+    assert np.linalg.norm(pts[2] - pts[1]) == pytest.approx(0.5)
+    # The elbow hinge is about y: the whole arm stays in the x-z plane.
+    np.testing.assert_allclose(pts[:, 1], 0.0, atol=1e-12)
+    # Shoulder pitch 0.3 then elbow 90°: the forearm points along pitch 0.3 + 90°.
+    direction = (pts[2] - pts[1]) / 0.5
+    np.testing.assert_allclose(direction, [math.sin(0.3 + math.pi / 2), 0,
+                                           math.cos(0.3 + math.pi / 2)], atol=1e-12)  # fmt: skip
+
+
+def test_reference_path_is_one_closed_period_within_reach():
+    arm = geometry.arm_model(PD_METADATA)
+    path = geometry.reference_path(arm, samples=50)
+    assert path.shape == (50, 3)
+    np.testing.assert_allclose(path[0], path[-1], atol=1e-9)
+    reach = np.linalg.norm(path - arm.base, axis=1)
+    assert np.all(reach <= 0.45 + 0.5 + 1e-9)
+    # The motion is 3-D (phases differ), not a line: the path spans all three axes.
+    assert np.all(np.ptp(path, axis=0) > 1e-3)
+
+
+def test_arm_defaults_are_used_for_missing_or_broken_metadata():
+    arm = geometry.arm_model({"arm": {"link_lengths": "long", "home": {"elbow": "bent"}}})
+    assert arm.upper_arm == 0.45 and arm.forearm == 0.5 and arm.home_elbow == 1.2
+    assert arm.base[2] == pytest.approx(0.317)
+
+
+def test_tracked_path_reads_a_wrist_path_or_joint_positions():
+    arm = geometry.arm_model(PD_METADATA)
+    assert geometry.tracked_path(arm, {"tracking_error": 0.01}) is None
+    wrist = [[0, 0, 1.0], [0, 0.1, 1.0], [0, 0.2, 0.9]]
+    np.testing.assert_array_equal(geometry.tracked_path(arm, {"ee_trajectory": wrist}), wrist)
+    joints = [[1, 0, 0, 0, 0.0], [1, 0, 0, 0, 0.0]]
+    path = geometry.tracked_path(arm, {"joint_trajectory": joints})
+    assert path is not None
+    np.testing.assert_allclose(path, [[0, 0, 1.25], [0, 0, 1.25]], atol=1e-12)
+    segments = geometry.path_segments(np.asarray(wrist, dtype=float))
+    assert segments.shape == (2, 2, 3)
+    np.testing.assert_array_equal(segments[1], [wrist[1], wrist[2]])
+
+
+def test_trial_cloud_scales_the_first_three_parameters_into_the_unit_cube():
+    study = {
+        "parameters": [{"name": "u", "low": 0, "high": 10}, {"name": "v", "low": -1, "high": 1}]
+    }
+    trials = [{"id": 1, "state": "complete", "reward": 1.0, "params": {"u": 2.5, "v": 1.0}},
+              {"id": 2, "state": "pending", "params": {"u": 10.0, "v": -1.0}}]  # fmt: skip
+    cloud = geometry.trial_cloud(study, trials)
+    np.testing.assert_allclose(cloud.points, [[0.25, 1.0, 0.5], [1.0, 0.0, 0.5]])
+    assert tuple(cloud.colors[1]) == geometry.PENDING_COLOR
+    assert geometry.trial_cloud(study, []).points.shape == (0, 3)
+
+
+def test_task_of_falls_back_to_generic():
+    assert geometry.task_of({"metadata": {"task": "grasp"}}) == "grasp"
+    assert geometry.task_of({"metadata": {"task": "pd"}}) == "pd"
+    assert geometry.task_of({"metadata": None}) == "generic"
+    assert geometry.task_of({}) == "generic"

@@ -1,0 +1,143 @@
+"""The data → view transforms of the dashboard, from plain JSON-shaped dicts."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dashboard import views
+
+
+def _trial(id_, state="complete", reward=None, **extra):
+    return {"id": id_, "state": state, "reward": reward, "params": extra.pop("params", {}), **extra}
+
+
+STUDY = {
+    "name": "s",
+    "parameters": [{"name": "a", "low": 0.0, "high": 2.0}, {"name": "b", "low": -1.0, "high": 1.0}],
+    "metadata": {"task": "pd"},
+    "best": {"id": 13, "reward": 0.9, "params": {"a": 1.5, "b": -0.25}},
+    "model": {"amplitude": 0.7, "noise": 0.1, "kappa": 1.0, "max_step": 0.5,
+              "widths": {"a": 0.2, "b": 0.3}, "merit_at_infinity": 0.7},
+}  # fmt: skip
+
+
+def test_return_series_is_complete_trials_in_id_order_with_running_best():
+    trials = [
+        _trial(12, reward=0.2),
+        _trial(10, reward=0.5),
+        _trial(11, state="pending"),
+        _trial(13, reward=0.9),
+        _trial(14, state="failed"),
+        _trial(15, reward=0.1),
+    ]
+    series = views.return_series(STUDY, trials)
+    # Trial numbers are ranks in id order: 10 → 1, 11 → 2 (pending, absent), 12 → 3, ...
+    np.testing.assert_array_equal(series.trial, [1, 3, 4, 6])
+    np.testing.assert_array_equal(series.reward, [0.5, 0.2, 0.9, 0.1])
+    np.testing.assert_array_equal(series.best_so_far, [0.5, 0.5, 0.9, 0.9])
+    np.testing.assert_array_equal(series.merit_at_infinity, [0.7] * 4)
+    assert [len(a) for a in series.as_data()] == [4, 4, 4, 4]
+
+
+def test_merit_at_infinity_falls_back_to_kappa_times_amplitude():
+    assert views.merit_at_infinity({"model": {"amplitude": 0.5, "kappa": 2.0}}) == 1.0
+    assert views.merit_at_infinity({"model": {"amplitude": 0.5}}) == 0.5
+    assert math.isnan(views.merit_at_infinity({"model": None}))
+
+
+def test_empty_study_gives_empty_series():
+    study = {**STUDY, "best": None, "model": None}
+    for data in (
+        views.return_series(study, []).as_data(),
+        views.shift_series([]).as_data(),
+        views.confidence_series([]).as_data(),
+    ):
+        assert all(len(a) == 0 for a in data)
+    assert "none told yet" in views.summary_markdown(study, [])
+    assert views.recent_table_markdown([]) == "No trials yet."
+
+
+def test_shift_series_skips_trials_without_a_shift():
+    trials = [_trial(1, shift=None), _trial(2, shift=1.5), _trial(3, shift=float("nan")),
+              _trial(4, state="pending", shift=0.25)]  # fmt: skip
+    series = views.shift_series(trials)
+    np.testing.assert_array_equal(series.trial, [2, 4])
+    np.testing.assert_array_equal(series.value, [1.5, 0.25])
+    assert len(series.as_data()) == 2
+
+
+def test_confidence_series_is_percent_of_chosen_trials_with_the_50_line():
+    trials = [
+        _trial(1, initial=True, confidence_share=0.9),
+        _trial(2, initial=False, confidence_share=0.75),
+        _trial(3, initial=False, confidence_share=0.2),
+        _trial(4, initial=False, confidence_share=None),
+    ]
+    series = views.confidence_series(trials)
+    np.testing.assert_array_equal(series.trial, [2, 3])
+    np.testing.assert_allclose(series.value, [75.0, 20.0])
+    assert series.line is not None
+    np.testing.assert_array_equal(series.line, [50.0, 50.0])
+
+
+def test_slice_points_vary_one_parameter_through_the_incumbent():
+    points = views.slice_points(STUDY, "b", count=5)
+    assert [p["b"] for p in points] == [-1.0, -0.5, 0.0, 0.5, 1.0]
+    assert all(p["a"] == 1.5 for p in points)
+    with pytest.raises(ValueError, match="no parameter 'c'"):
+        views.slice_points(STUDY, "c")
+
+
+def test_incumbent_is_the_middle_of_the_box_before_any_trial():
+    assert views.incumbent({**STUDY, "best": None}) == {"a": 1.0, "b": 0.0}
+
+
+def test_merit_slice_merges_grid_and_trials_on_one_sorted_axis():
+    points = [{"a": 1.5, "b": v} for v in (-1.0, 0.0, 1.0)]
+    predictions = [
+        {"mean": 0.1, "std": 0.3, "merit": 0.4},
+        {"mean": 0.5, "std": 0.1, "merit": 0.6},
+        {"mean": 0.2, "std": 0.2, "merit": 0.4},
+    ]
+    trials = [
+        _trial(1, reward=0.45, params={"a": 1.0, "b": 0.5}),
+        _trial(2, state="pending", params={"a": 1.0, "b": -0.5}),
+        _trial(3, reward=0.3, params={"a": 1.0, "b": -0.75}),
+    ]
+    view = views.merit_slice("b", points, predictions, trials)
+    np.testing.assert_array_equal(view.x, [-1.0, -0.75, 0.0, 0.5, 1.0])
+    nan = math.nan
+    np.testing.assert_array_equal(view.mean, [0.1, nan, 0.5, nan, 0.2])
+    np.testing.assert_allclose(view.upper, [0.4, nan, 0.6, nan, 0.4])
+    np.testing.assert_allclose(view.lower, [-0.2, nan, 0.4, nan, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(view.merit, [0.4, nan, 0.6, nan, 0.4])
+    np.testing.assert_array_equal(view.trials, [nan, 0.3, nan, 0.45, nan])
+    assert len({len(a) for a in view.as_data()}) == 1
+
+
+def test_merit_slice_refuses_a_prediction_count_mismatch():
+    with pytest.raises(ValueError, match="3 slice points but 2 predictions"):
+        views.merit_slice("b", [{"b": 0.0}] * 3, [{}] * 2, [])
+
+
+def test_summary_shows_counts_best_and_hyperparameters():
+    trials = [_trial(1, reward=0.2), _trial(2, state="pending"), _trial(3, state="failed"),
+              _trial(13, reward=0.9)]  # fmt: skip
+    text = views.summary_markdown(STUDY, trials)
+    assert "**Trials complete:** 2 · **pending:** 1 · **failed:** 1" in text
+    assert "**Best return:** 0.9 (trial 13)" in text
+    assert "a = 1.5, b = -0.25" in text
+    assert "σa 0.7" in text and "merit at ∞ 0.7" in text
+    assert "a 0.2, b 0.3" in text
+
+
+def test_recent_table_lists_newest_first_and_only_the_last_ones():
+    trials = [_trial(i, reward=i / 100, merit=0.5, confidence_share=0.25, shift=1.0)
+              for i in range(1, 31)]  # fmt: skip
+    table = views.recent_table_markdown(trials, count=3).splitlines()
+    assert len(table) == 2 + 3
+    assert table[2].startswith("| 30 | 30 | complete | 0.3 | 0.5 | 25 | 1 |")
+    assert table[4].startswith("| 28 | 28 |")
