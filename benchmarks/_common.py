@@ -1,0 +1,54 @@
+"""Small helpers shared by the benchmarks: seeded streams, results files, messages."""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def stream(seed: int, *keys: int) -> np.random.Generator:
+    """Give an independent generator for (seed, keys...): same keys, same numbers, any order."""
+    return np.random.default_rng([seed, *keys])
+
+
+def say(message: str) -> None:
+    """Print a message for the person running the benchmark on stderr (stdout stays for data)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def _jsonable(value: Any) -> Any:
+    """Give value with numpy scalars and arrays turned into JSON types and NaN/inf into null."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return _jsonable(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: Path, data: dict[str, Any]) -> Path:
+    """Give the path written: data as indented JSON, its folder created if missing."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n")
+    return path
+
+
+def environment() -> dict[str, str]:
+    """Give the versions and machine a result was measured with."""
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "machine": platform.machine(),
+        "system": platform.system(),
+    }
