@@ -130,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--host", default="127.0.0.1", help="address to bind (default: %(default)s, this machine)"
     )
     dash.add_argument(
-        "--port", type=int, default=8080, help="page port, 0 for any free one (default: %(default)s)"
+        "--port", type=int, default=8080, help="page port, 0: any free (default: %(default)s)"
     )
     dash.add_argument("--study", default=None, help="study to show first (default: the first)")
     dash.add_argument(
@@ -141,13 +141,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     dash.set_defaults(handler=_dashboard)
 
-    demo = sub.add_parser("demo", help="server + dashboard + a worker on the embedded default")
-    demo.add_argument("--task", choices=["pd", "grasp"], default="pd")
-    demo.add_argument("--db", default="sqlite:///merit-demo.db")
-    demo.add_argument("--port", type=int, default=8000, help="server port")
-    demo.add_argument("--dashboard-port", type=int, default=8080)
-    demo.add_argument("--episodes", type=int, default=130)
-    demo.add_argument("--seed", type=int, default=0)
+    demo = sub.add_parser(
+        "demo",
+        help="server + dashboard + a worker on the embedded default",
+        description=(
+            "Start `merit serve` on a SQLite file, `merit dashboard` and a MuJoCo worker as "
+            "child processes, print the URLs, keep server and dashboard up after the worker "
+            "is done, and stop everything on Ctrl-C."
+        ),
+    )
+    demo.add_argument(
+        "--task",
+        choices=["pd", "grasp", "both"],
+        default="pd",
+        help="which worker(s) to run (default: %(default)s)",
+    )
+    demo.add_argument(
+        "--db", default="sqlite:///merit-demo.db", help="database URL (default: %(default)s)"
+    )
+    demo.add_argument("--port", type=int, default=8000, help="server port (default: %(default)s)")
+    demo.add_argument(
+        "--dashboard-port", type=int, default=8080, help="dashboard port (default: %(default)s)"
+    )
+    demo.add_argument(
+        "--episodes", type=int, default=130, help="episodes per worker (default: %(default)s)"
+    )
+    demo.add_argument("--seed", type=int, default=0, help="worker seed (default: %(default)s)")
     demo.set_defaults(handler=_demo)
 
     bench = sub.add_parser(
