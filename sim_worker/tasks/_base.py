@@ -96,7 +96,7 @@ class Task(ABC):
                 )
         return x
 
-    def as_params(self, x: Sequence[float]) -> dict[str, float]:
+    def as_params(self, x: Sequence[float] | np.ndarray) -> dict[str, float]:
         """Give a policy vector as the `{name: value}` dict the API uses."""
         return {p.name: float(v) for p, v in zip(self.policy_parameters, x, strict=True)}
 
