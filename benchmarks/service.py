@@ -1,0 +1,256 @@
+"""`merit bench service`: the server's throughput and latency under concurrent workers.
+
+N client threads, each with its own HTTP connection, run ask → tell with a cheap objective
+against a real `merit serve` (started here on a fresh SQLite file unless --server or --db says
+otherwise), on a study that already holds --prefill completed trials in --dim dimensions.
+Writes results/service.json and results/service.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from benchmarks._common import environment, say, stream, write_json
+from sim_worker.client import MeritClient
+
+GOALS = {"tell_p99_ms": 50.0, "ask_p50_ms": 100.0}
+SERVER_START_TIMEOUT_S = 60.0
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    """Gives the benchmark's options."""
+    parser = argparse.ArgumentParser(
+        prog="merit bench service",
+        description=(
+            "Concurrent clients doing ask -> tell against a real Merit server: asks/s, tells/s, "
+            "p50/p99 latency of each, errors. Goal: 16 clients, zero errors, tell p99 < 50 ms, "
+            "ask p50 < 100 ms with 200 trials in 8-D."
+        ),
+    )
+    parser.add_argument("--clients", type=int, default=16, help="concurrent client threads")
+    parser.add_argument("--rounds", type=int, default=5, help="ask -> tell rounds per client")
+    parser.add_argument("--prefill", type=int, default=200, help="completed trials stored first")
+    parser.add_argument("--dim", type=int, default=8, help="number of parameters")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the points and objective")
+    parser.add_argument("--server", default=None, help="use this running server instead")
+    parser.add_argument("--token", default=os.environ.get("MERIT_TOKEN"), help="its token")
+    parser.add_argument(
+        "--db", default=None, help="database of the server started here (default: temp SQLite)"
+    )
+    parser.add_argument("--out", type=Path, default=Path("results"), help="results folder")
+    args = parser.parse_args(argv)
+    if args.clients < 1 or args.rounds < 1 or args.dim < 1 or args.prefill < 0:
+        parser.error("--clients, --rounds and --dim must be >= 1, --prefill >= 0")
+    return args
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+@contextmanager
+def running_server(db_url: str, token: str | None) -> Iterator[str]:
+    """Gives the URL of a `merit serve` started on the database, stopped afterwards."""
+    port = _free_port()
+    command = [sys.executable, "-m", "app.cli", "serve", "--db", db_url, "--port", str(port)]
+    command += ["--log-level", "warning"] + (["--token", token] if token else [])
+    process = subprocess.Popen(command, start_new_session=True)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + SERVER_START_TIMEOUT_S
+        with MeritClient(url, token=token, retries=0) as probe:
+            while True:
+                if process.poll() is not None:
+                    raise RuntimeError(f"merit serve exited with {process.returncode}")
+                try:
+                    probe.health()
+                    break
+                except Exception:
+                    if time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.1)
+        yield url
+    finally:
+        os.killpg(process.pid, signal.SIGTERM)
+        process.wait(timeout=30)
+
+
+def objective(x: np.ndarray, centre: np.ndarray) -> float:
+    """Gives a cheap reward in (0, 1]: a Gaussian bump around `centre` in the unit box."""
+    return float(np.exp(-np.sum((x - centre) ** 2) / 0.5))
+
+
+def _percentiles(seconds: list[float]) -> dict[str, float | None]:
+    if not seconds:
+        return {"p50_ms": None, "p99_ms": None, "mean_ms": None, "max_ms": None}
+    ms = 1000.0 * np.asarray(seconds)
+    return {
+        "p50_ms": float(np.percentile(ms, 50)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "mean_ms": float(ms.mean()),
+        "max_ms": float(ms.max()),
+    }
+
+
+def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
+    """Gives the measurements of one run against the server at `url`."""
+    names = [f"p{i}" for i in range(args.dim)]
+    rng = stream(args.seed, 0)
+    centre = rng.uniform(0.2, 0.8, args.dim)
+    study = f"bench-service-{args.seed}-{time.strftime('%Y%m%d%H%M%S')}-{os.getpid()}"
+    with MeritClient(url, token=args.token) as client:
+        client.create_study(
+            study,
+            [{"name": n, "low": 0.0, "high": 1.0} for n in names],
+            metadata={"benchmark": "service"},
+            seed=args.seed,
+        )
+        for x in tqdm(rng.uniform(0, 1, (args.prefill, args.dim)), desc="prefill", unit="trial"):
+            client.add_trial(study, dict(zip(names, x.tolist(), strict=True)), objective(x, centre))
+    ask_s: list[float] = []
+    tell_s: list[float] = []
+    errors: list[str] = []
+    lock = threading.Lock()
+    start = threading.Barrier(args.clients + 1)
+    bar = tqdm(total=args.clients * args.rounds, desc="ask -> tell", unit="trial")
+
+    def client_loop(index: int) -> None:
+        with MeritClient(url, token=args.token, retries=0) as client:
+            start.wait()
+            for _ in range(args.rounds):
+                try:
+                    t0 = time.perf_counter()
+                    answer = client.ask(study, worker=f"bench-{index}")
+                    t1 = time.perf_counter()
+                    x = np.array([answer["params"][n] for n in names])
+                    client.tell(study, answer["trial_id"], objective(x, centre))
+                    t2 = time.perf_counter()
+                except Exception as error:
+                    with lock:
+                        errors.append(f"{type(error).__name__}: {error}")
+                    continue
+                with lock:
+                    ask_s.append(t1 - t0)
+                    tell_s.append(t2 - t1)
+                    bar.update()
+
+    threads = [threading.Thread(target=client_loop, args=(i,)) for i in range(args.clients)]
+    for t in threads:
+        t.start()
+    start.wait()
+    began = time.perf_counter()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - began
+    bar.close()
+    with MeritClient(url, token=args.token) as client:
+        counts = client.get_study(study)["counts"]
+    ask, tell = _percentiles(ask_s), _percentiles(tell_s)
+    return {
+        "benchmark": "service",
+        "settings": {
+            "clients": args.clients,
+            "rounds": args.rounds,
+            "prefill": args.prefill,
+            "dim": args.dim,
+            "seed": args.seed,
+            "server": args.server or "started here",
+            "db": args.db or ("temporary SQLite file" if args.server is None else "unknown"),
+        },
+        "study": study,
+        "wall_s": wall,
+        "asks": len(ask_s),
+        "tells": len(tell_s),
+        "asks_per_s": len(ask_s) / wall,
+        "tells_per_s": len(tell_s) / wall,
+        "ask": ask,
+        "tell": tell,
+        "errors": len(errors),
+        "error_examples": errors[:5],
+        "final_counts": counts,
+        "goals": {
+            "zero_errors": not errors,
+            "tell_p99_under_50_ms": (tell["p99_ms"] or np.inf) < GOALS["tell_p99_ms"],
+            "ask_p50_under_100_ms": (ask["p50_ms"] or np.inf) < GOALS["ask_p50_ms"],
+        },
+        "ask_latencies_ms": [1000 * s for s in ask_s],
+        "tell_latencies_ms": [1000 * s for s in tell_s],
+        "environment": environment(),
+    }
+
+
+def _table(result: dict[str, Any]) -> str:
+    s = result["settings"]
+    lines = [
+        f"merit bench service: {s['clients']} clients x {s['rounds']} rounds, "
+        f"{s['prefill']} prefilled trials in {s['dim']}-D, seed {s['seed']}, server {s['server']}",
+        f"{'':6} {'count':>6} {'per s':>8} {'p50 ms':>9} {'p99 ms':>9} {'max ms':>9}",
+    ]
+    for op in ("ask", "tell"):
+        stats = result[op]
+        lines.append(
+            f"{op:6} {result[op + 's']:>6} {result[op + 's_per_s']:>8.1f} "
+            f"{stats['p50_ms'] or float('nan'):>9.1f} {stats['p99_ms'] or float('nan'):>9.1f} "
+            f"{stats['max_ms'] or float('nan'):>9.1f}"
+        )
+    lines.append(f"errors {result['errors']}; goals: {result['goals']}")
+    return "\n".join(lines)
+
+
+def _plot(result: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(7, 4))
+    for op, colour in (("ask", "tab:blue"), ("tell", "tab:orange")):
+        ms = np.sort(result[f"{op}_latencies_ms"])
+        if ms.size:
+            axis.plot(ms, np.arange(1, ms.size + 1) / ms.size, label=op, color=colour)
+    for goal, colour in ((GOALS["ask_p50_ms"], "tab:blue"), (GOALS["tell_p99_ms"], "tab:orange")):
+        axis.axvline(goal, color=colour, linestyle=":", linewidth=1)
+    s = result["settings"]
+    axis.set_xscale("log")
+    axis.set_xlabel("latency (ms)")
+    axis.set_ylabel("fraction of requests")
+    axis.set_title(f"{s['clients']} clients, {s['prefill']} trials in {s['dim']}-D (dotted: goals)")
+    axis.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def main(argv: Sequence[str]) -> int:
+    """Runs the benchmark; gives 0 when it ran (goals missed are reported, not an error)."""
+    args = parse_args(argv)
+    if args.server:
+        result = measure(args.server, args)
+    else:
+        with tempfile.TemporaryDirectory(prefix="merit-bench-service-") as folder:
+            db_url = args.db or f"sqlite:///{Path(folder) / 'bench.db'}"
+            with running_server(db_url, args.token) as url:
+                result = measure(url, args)
+    out = write_json(args.out / "service.json", result)
+    _plot(result, args.out / "service.png")
+    print(_table(result))
+    say(f"wrote {out} and {args.out / 'service.png'}")
+    return 0

@@ -1,0 +1,210 @@
+"""The Python client of Merit's REST API, for workers, scripts and the dashboard.
+
+Connection errors are retried with exponential backoff (every call is safe to repeat: a tell of
+the same reward is idempotent on the server; a repeated ask at worst leaves one extra pending
+trial, which expires with its lease). Error answers become `MeritAPIError` with the server's
+message.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from types import TracebackType
+from typing import Any
+
+import httpx
+
+# Answers a proxy or a restarting server gives for a moment; retried like connection errors.
+RETRY_STATUS = frozenset({502, 503, 504})
+BACKOFF_START_S = 0.2
+BACKOFF_MAX_S = 5.0
+
+
+class MeritAPIError(Exception):
+    """An error answer of the server: its HTTP status and the sentence it explained it with."""
+
+    def __init__(self, status_code: int, message: str) -> None:
+        super().__init__(f"{status_code}: {message}")
+        self.status_code = status_code
+        self.message = message
+
+
+def _message(response: httpx.Response) -> str:
+    """Gives the server's explanation in an error answer (`detail`), or the raw text."""
+    try:
+        body = response.json()
+    except ValueError:
+        return response.text.strip() or response.reason_phrase
+    if isinstance(body, dict) and isinstance(body.get("detail"), str):
+        return str(body["detail"])
+    return str(body)
+
+
+class MeritClient:
+    """Gives access to one Merit server: studies, ask/tell, trials and predictions."""
+
+    def __init__(
+        self,
+        server: str = "http://127.0.0.1:8000",
+        token: str | None = None,
+        timeout: float = 30.0,
+        retries: int = 5,
+    ) -> None:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self.server = server.rstrip("/")
+        self.retries = retries
+        self._http = httpx.Client(base_url=self.server, headers=headers, timeout=timeout)
+
+    def close(self) -> None:
+        """Closes the connection pool."""
+        self._http.close()
+
+    def __enter__(self) -> MeritClient:
+        return self
+
+    def __exit__(
+        self,
+        _type: type[BaseException] | None,
+        _value: BaseException | None,
+        _traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _request(self, method: str, path: str, json: Any = None, **params: Any) -> Any:
+        """Gives the decoded answer; retries connection errors, raises MeritAPIError on 4xx/5xx."""
+        query = {k: v for k, v in params.items() if v is not None}
+        delay = BACKOFF_START_S
+        for attempt in range(self.retries + 1):
+            last = attempt == self.retries
+            try:
+                response = self._http.request(method, path, json=json, params=query or None)
+            except httpx.TransportError as error:
+                if last:
+                    error.add_note(
+                        f"Merit server {self.server} unreachable after {self.retries} retries; "
+                        "is `merit serve` running there?"
+                    )
+                    raise
+            else:
+                if response.status_code not in RETRY_STATUS or last:
+                    break
+            time.sleep(delay)
+            delay = min(2 * delay, BACKOFF_MAX_S)
+        if response.status_code >= 400:
+            raise MeritAPIError(response.status_code, _message(response))
+        if response.headers.get("content-type", "").startswith("application/json"):
+            return response.json()
+        return response.text
+
+    # ---- studies -------------------------------------------------------------------------
+
+    def health(self) -> dict[str, Any]:
+        """Gives `{"status": "ok"}` when the server is up."""
+        answer: dict[str, Any] = self._request("GET", "/v1/health")
+        return answer
+
+    def studies(self) -> list[dict[str, Any]]:
+        """Gives every study."""
+        answer: list[dict[str, Any]] = self._request("GET", "/v1/studies")
+        return answer
+
+    def get_study(self, name: str) -> dict[str, Any]:
+        """Gives one study with its counts, best trial and model."""
+        answer: dict[str, Any] = self._request("GET", f"/v1/studies/{name}")
+        return answer
+
+    def create_study(
+        self,
+        name: str,
+        parameters: Sequence[Mapping[str, Any]],
+        settings: Mapping[str, Any] | None = None,
+        initial_points: Sequence[Mapping[str, float]] | None = None,
+        metadata: Mapping[str, Any] | None = None,
+        seed: int | None = None,
+    ) -> dict[str, Any]:
+        """Creates a study (parameters: [{"name", "low", "high"}]) and gives it."""
+        body: dict[str, Any] = {"name": name, "parameters": [dict(p) for p in parameters]}
+        if settings is not None:
+            body["settings"] = dict(settings)
+        if initial_points is not None:
+            body["initial_points"] = [dict(p) for p in initial_points]
+        if metadata is not None:
+            body["metadata"] = dict(metadata)
+        if seed is not None:
+            body["seed"] = seed
+        answer: dict[str, Any] = self._request("POST", "/v1/studies", json=body)
+        return answer
+
+    # ---- trials --------------------------------------------------------------------------
+
+    def ask(self, study: str, worker: str | None = None) -> dict[str, Any]:
+        """Gives the next trial to run: trial_id, params, mean, std, merit, ..."""
+        answer: dict[str, Any] = self._request(
+            "POST", f"/v1/studies/{study}/ask", json={"worker": worker}
+        )
+        return answer
+
+    def tell(
+        self,
+        study: str,
+        trial_id: int,
+        reward: float,
+        info: Mapping[str, Any] | None = None,
+    ) -> dict[str, Any]:
+        """Stores the trial's reward and gives the completed trial (safe to repeat)."""
+        body: dict[str, Any] = {"reward": float(reward)}
+        if info is not None:
+            body["info"] = dict(info)
+        answer: dict[str, Any] = self._request(
+            "POST", f"/v1/studies/{study}/trials/{trial_id}/tell", json=body
+        )
+        return answer
+
+    def fail(self, study: str, trial_id: int, reason: str | None = None) -> dict[str, Any]:
+        """Marks the trial failed and gives it."""
+        answer: dict[str, Any] = self._request(
+            "POST", f"/v1/studies/{study}/trials/{trial_id}/fail", json={"reason": reason}
+        )
+        return answer
+
+    def heartbeat(self, study: str, trial_id: int) -> dict[str, Any]:
+        """Extends the trial's lease and gives it."""
+        answer: dict[str, Any] = self._request(
+            "POST", f"/v1/studies/{study}/trials/{trial_id}/heartbeat"
+        )
+        return answer
+
+    def add_trial(
+        self,
+        study: str,
+        params: Mapping[str, float],
+        reward: float,
+        info: Mapping[str, Any] | None = None,
+    ) -> dict[str, Any]:
+        """Stores a completed trial run elsewhere (a demonstration) and gives it."""
+        body: dict[str, Any] = {"params": dict(params), "reward": float(reward)}
+        if info is not None:
+            body["info"] = dict(info)
+        answer: dict[str, Any] = self._request("POST", f"/v1/studies/{study}/trials", json=body)
+        return answer
+
+    def trials(self, study: str, state: str | None = None) -> list[dict[str, Any]]:
+        """Gives the study's trials in id order (only those in `state` when given)."""
+        answer: list[dict[str, Any]] = self._request(
+            "GET", f"/v1/studies/{study}/trials", state=state
+        )
+        return answer
+
+    def trials_csv(self, study: str) -> str:
+        """Gives the study's trials as CSV text."""
+        answer: str = self._request("GET", f"/v1/studies/{study}/trials", format="csv")
+        return answer
+
+    def predict(self, study: str, points: Sequence[Mapping[str, float]]) -> list[dict[str, float]]:
+        """Gives the model's {"mean", "std", "merit"} at each point, in order."""
+        answer = self._request(
+            "POST", f"/v1/studies/{study}/predict", json={"points": [dict(p) for p in points]}
+        )
+        predictions: list[dict[str, float]] = answer["predictions"]
+        return predictions

@@ -1,0 +1,80 @@
+"""The Python client against a real server: answers, error messages and retries."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import httpx
+import pytest
+
+from sim_worker.client import MeritAPIError, MeritClient
+from tests.app.helpers import PARAMETERS
+from tests.conftest import ServerProcess, free_port
+
+
+def test_the_client_covers_the_whole_api(merit_server: ServerProcess) -> None:
+    with MeritClient(merit_server.url, retries=0) as client:
+        assert client.health() == {"status": "ok"}
+        study = client.create_study(
+            "c", PARAMETERS, settings={"n_initial": 2}, metadata={"task": "test"}, seed=3
+        )
+        assert study["name"] == "c" and study["seed"] == 3
+        assert client.studies()[0]["metadata"] == {"task": "test"}
+        asked = client.ask("c", worker="me")
+        assert client.heartbeat("c", asked["trial_id"])["state"] == "pending"
+        told = client.tell("c", asked["trial_id"], 0.5, info={"k": 1})
+        assert told["state"] == "complete" and told["info"] == {"k": 1}
+        assert client.tell("c", asked["trial_id"], 0.5, info={"k": 1}) == told
+        failed = client.fail("c", client.ask("c")["trial_id"], reason="broke")
+        assert failed["state"] == "failed"
+        added = client.add_trial("c", {"x": 0.5, "y": 0.0}, 0.7)
+        assert added["state"] == "complete"
+        assert [t["id"] for t in client.trials("c", state="complete")] == [told["id"], added["id"]]
+        assert client.trials_csv("c").startswith("id,state,x,y,reward")
+        predictions = client.predict("c", [{"x": 0.5, "y": 0.0}, {"x": 0.1, "y": 1.0}])
+        assert len(predictions) == 2 and set(predictions[0]) == {"mean", "std", "merit"}
+        assert client.get_study("c")["counts"]["complete"] == 2
+
+
+def test_error_answers_become_exceptions_with_the_servers_message(
+    merit_server: ServerProcess,
+) -> None:
+    with MeritClient(merit_server.url, retries=0) as client:
+        with pytest.raises(MeritAPIError) as missing:
+            client.get_study("nope")
+        assert missing.value.status_code == 404
+        assert "no study named 'nope'" in missing.value.message
+        client.create_study("c", PARAMETERS)
+        trial_id = client.ask("c")["trial_id"]
+        client.tell("c", trial_id, 0.1)
+        with pytest.raises(MeritAPIError) as conflict:
+            client.tell("c", trial_id, 0.2)
+        assert conflict.value.status_code == 409 and "already told" in str(conflict.value)
+        with pytest.raises(MeritAPIError) as invalid:
+            client.tell("c", trial_id, float("nan"))
+        assert invalid.value.status_code == 422
+
+
+def test_connection_errors_are_retried_until_the_server_is_up(
+    start_server: Callable[..., ServerProcess], sqlite_url: str
+) -> None:
+    server = ServerProcess(sqlite_url)
+    starter = threading.Timer(1.0, server.start)
+    started = time.monotonic()
+    starter.start()
+    try:
+        with MeritClient(server.url, retries=8) as client:
+            assert client.health() == {"status": "ok"}
+        assert time.monotonic() - started >= 1.0
+    finally:
+        starter.join()
+        server.stop()
+
+
+def test_an_unreachable_server_raises_after_the_retries() -> None:
+    client = MeritClient(f"http://127.0.0.1:{free_port()}", retries=1)
+    with client, pytest.raises(httpx.TransportError) as error:
+        client.health()
+    assert any("unreachable after 1 retries" in note for note in error.value.__notes__)

@@ -1,0 +1,86 @@
+"""Alembic is the only source of the schema: upgrades keep data, and the models match it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from fastapi.testclient import TestClient
+from sqlalchemy import text
+
+from app.db import Database, current_revision, head_revision, upgrade_database
+from app.main import create_app
+from app.models import Base
+from app.settings import ServerSettings
+
+
+def test_a_database_made_by_the_first_revision_upgrades_with_its_data(db_url: str) -> None:
+    upgrade_database(db_url, "0001")
+    db = Database(db_url)
+    params = json.dumps([{"name": "x", "low": 0.0, "high": 1.0}])
+    with db.engine.begin() as connection:
+        connection.execute(
+            text(
+                "INSERT INTO studies (id, name, parameters, settings, seed, created_at) "
+                "VALUES (1, 'old', :params, '{}', 0, '2026-01-01 00:00:00')"
+            ),
+            {"params": params},
+        )
+        connection.execute(
+            text(
+                "INSERT INTO trials (study_id, state, params, reward, initial, asked_at, told_at)"
+                " VALUES (1, 'complete', '{\"x\": 0.5}', 0.25, false,"
+                " '2026-01-01 00:00:01', '2026-01-01 00:00:02')"
+            )
+        )
+    assert current_revision(db.engine) == "0001"
+    upgrade_database(db_url)
+    assert current_revision(db.engine) == head_revision()
+    db.dispose()
+    with TestClient(create_app(ServerSettings(db=db_url))) as api:
+        study = api.get("/v1/studies/old").json()
+        assert study["metadata"] == {} and study["counts"]["complete"] == 1
+        trials = api.get("/v1/studies/old/trials").json()
+        assert [(t["params"], t["reward"]) for t in trials] == [({"x": 0.5}, 0.25)]
+
+
+def test_the_models_match_the_migrated_schema(db_url: str) -> None:
+    upgrade_database(db_url)
+    db = Database(db_url)
+    with db.engine.connect() as connection:
+        differences = compare_metadata(MigrationContext.configure(connection), Base.metadata)
+    db.dispose()
+    assert differences == []
+
+
+def test_the_app_refuses_a_database_that_is_not_upgraded(sqlite_url: str) -> None:
+    upgrade_database(sqlite_url, "0001")
+    try:
+        create_app(ServerSettings(db=sqlite_url))
+    except RuntimeError as error:
+        assert "merit db upgrade" in str(error) and "0001" in str(error)
+    else:
+        raise AssertionError("create_app accepted a database at an old revision")
+
+
+def test_merit_db_upgrade_works_from_another_directory(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'elsewhere.db'}"
+    done = subprocess.run(
+        [sys.executable, "-m", "app.cli", "db", "upgrade", "--db", url],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=False,
+        env={"PYTHONPATH": str(Path(__file__).resolve().parents[2]), "PATH": "/usr/bin:/bin"},
+    )
+    assert done.returncode == 0, done.stderr
+    db = Database(url)
+    assert current_revision(db.engine) == head_revision()
+    with db.engine.connect() as connection:
+        mode = connection.exec_driver_sql("PRAGMA journal_mode").scalar()
+    db.dispose()
+    assert mode == "wal"
