@@ -1,0 +1,476 @@
+"""`merit bench peers`: gives Merit's sample efficiency against Optuna, scikit-optimize,
+bayesian-optimization and random search, on the same problems, seeds and budgets.
+
+Every (problem, peer, seed) is one run: the peer is told the problem's shared initial points,
+then asks and is told until `--trials` trials (the initial ones included) are spent. A run's
+trials are scored by their noise-free expected reward where the problem has one (the PD task's
+observed return otherwise), and written to a checkpoint under `OUT/peers-runs/`, so an
+interrupted benchmark resumes where it stopped. The summary `OUT/peers.json` and one figure
+per problem `OUT/peers-PROBLEM.png` are rebuilt from all checkpoints at the end.
+
+Measures, mean and standard error over seeds, at 25, 50 and 100 trials:
+- mean reward over all trials so far (the paper's measure: every episode costs);
+- best reward found so far, and simple regret where the optimum is known;
+- both also normalised to [0, 1] (see benchmarks.problems), so they average across problems;
+- time per suggestion: the wall time of one ask plus one tell, the episode excluded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+import traceback
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import environment, say, stream, write_json
+from benchmarks.peer_adapters import PEERS, make_peer
+from benchmarks.problems import PROBLEMS, Instance
+
+BUDGETS = (25, 50, 100)
+# Colours fixed per peer so that every figure reads the same; Merit in black, as the paper
+# draws its proposed method.
+COLOURS = {
+    "merit": "black",
+    "optuna-tpe": "tab:orange",
+    "optuna-gp": "tab:red",
+    "skopt-gp": "tab:green",
+    "bayes-opt": "tab:blue",
+    "random": "tab:gray",
+}
+_NOISE_KEY = 1000  # the stream of observation noise, apart from the problem's own streams
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of the benchmark: which problem, peer, seed and trial budget, and where to."""
+
+    problem: str
+    peer: str
+    seed: int
+    trials: int
+    checkpoint: Path
+
+
+def checkpoint_path(out: Path, problem: str, peer: str, seed: int) -> Path:
+    """Gives where the run (problem, peer, seed) keeps its trials."""
+    return out / "peers-runs" / problem / f"{peer}-seed{seed}.json"
+
+
+def _load_checkpoint(spec: RunSpec) -> dict[str, Any] | None:
+    """Gives a finished run's record if its checkpoint holds at least the trials asked for."""
+    if not spec.checkpoint.exists():
+        return None
+    record: dict[str, Any] = json.loads(spec.checkpoint.read_text())
+    if record.get("error") is None and len(record["scored"]) >= spec.trials:
+        return record
+    return None
+
+
+def run_one(spec: RunSpec) -> dict[str, Any]:
+    """Gives the record of one run, from its checkpoint if it is there, else by running it."""
+    done = _load_checkpoint(spec)
+    if done is not None:
+        return done
+    problem = PROBLEMS[spec.problem]
+    instance = problem.make(spec.seed)
+    record: dict[str, Any] = {
+        "problem": spec.problem,
+        "peer": spec.peer,
+        "seed": spec.seed,
+        "trials": spec.trials,
+        "n_initial": len(instance.initial_points),
+        "error": None,
+    }
+    try:
+        record.update(_trials(spec, instance))
+    except Exception as error:  # a peer that crashes loses this run, not the benchmark
+        record["error"] = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=5)}"
+    write_json(spec.checkpoint, record)
+    return record
+
+
+def _trials(spec: RunSpec, instance: Instance) -> dict[str, Any]:
+    """Gives the points, observed and scored rewards and suggestion times of one run."""
+    noise = stream(spec.seed, PROBLEMS[spec.problem].key, _NOISE_KEY)
+    peer = make_peer(spec.peer, instance.bounds, spec.seed, instance.initial_points)
+    low, high = instance.bounds[:, 0], instance.bounds[:, 1]
+    points: list[np.ndarray] = []
+    observed: list[float] = []
+    seconds: list[float] = []
+    for x in instance.initial_points[: spec.trials]:
+        reward = instance.observe(x, noise)
+        peer.tell(x, reward)
+        points.append(x)
+        observed.append(reward)
+    while len(points) < spec.trials:
+        start = time.perf_counter()
+        x = np.asarray(peer.ask(), dtype=float)
+        asked = time.perf_counter() - start
+        if x.shape != low.shape or not np.all((x >= low) & (x <= high)):
+            raise ValueError(f"{spec.peer} asked for {x.tolist()}, outside the bounds")
+        reward = instance.observe(x, noise)
+        start = time.perf_counter()
+        peer.tell(x, reward)
+        seconds.append(asked + time.perf_counter() - start)
+        points.append(x)
+        observed.append(reward)
+    X = np.array(points)  # (trials, d)
+    scored = instance.expected(X) if instance.expected is not None else np.array(observed)
+    return {
+        "x": X,
+        "observed": observed,
+        "scored": scored,
+        "normalised": instance.normalise(scored),
+        "best": instance.best,
+        "suggestion_seconds": seconds,
+    }
+
+
+def _mean_se(values: np.ndarray) -> dict[str, float]:
+    """Gives the mean over seeds (axis 0) and its standard error (nan for one seed)."""
+    n = values.shape[0]
+    se = float(np.std(values, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    return {"mean": float(np.mean(values)), "se": se}
+
+
+def _curve(values: np.ndarray) -> dict[str, list[float]]:
+    """Gives the per-trial mean over seeds and its standard error, for the figures."""
+    n = values.shape[0]
+    se = np.std(values, axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(values.shape[1], 0.0)
+    return {"mean": np.mean(values, axis=0).tolist(), "se": se.tolist()}
+
+
+def summarise(records: list[dict[str, Any]], trials: int) -> dict[str, Any]:
+    """Gives one peer's measures on one problem from its runs (all with >= `trials` trials)."""
+    scored = np.array([r["scored"][:trials] for r in records])  # (seeds, trials)
+    normalised = np.array([r["normalised"][:trials] for r in records])
+    running_mean = np.cumsum(scored, axis=1) / np.arange(1, trials + 1)
+    running_best = np.maximum.accumulate(scored, axis=1)
+    norm_mean = np.cumsum(normalised, axis=1) / np.arange(1, trials + 1)
+    norm_best = np.maximum.accumulate(normalised, axis=1)
+    best = records[0]["best"]
+    at: dict[str, Any] = {}
+    for budget in sorted({b for b in BUDGETS if b <= trials} | {trials}):
+        i = budget - 1
+        entry = {
+            "mean_reward": _mean_se(running_mean[:, i]),
+            "best_reward": _mean_se(running_best[:, i]),
+            "mean_normalised": _mean_se(norm_mean[:, i]),
+            "best_normalised": _mean_se(norm_best[:, i]),
+        }
+        if best is not None:
+            entry["simple_regret"] = _mean_se(best - running_best[:, i])
+        at[str(budget)] = entry
+    per_run = [float(np.mean(r["suggestion_seconds"])) for r in records if r["suggestion_seconds"]]
+    every = np.concatenate([r["suggestion_seconds"] for r in records]) if per_run else np.zeros(1)
+    curves = {
+        "reward": _curve(scored),
+        "mean_reward": _curve(running_mean),
+        "best_reward": _curve(running_best),
+    }
+    if best is not None:
+        curves["simple_regret"] = _curve(best - running_best)
+    return {
+        "seeds": sorted(r["seed"] for r in records),
+        "at": at,
+        "suggestion_seconds": {
+            "mean": float(np.mean(per_run)) if per_run else math.nan,
+            "median": float(np.median(every)),
+            "max": float(np.max(every)),
+        },
+        "curves": curves,
+    }
+
+
+def merit_standing(peers: dict[str, Any]) -> dict[str, Any]:
+    """Gives, per budget and measure, whether Merit is at least as good as the best other peer."""
+    if "merit" not in peers:
+        return {}
+    standing: dict[str, Any] = {}
+    for budget, merit in peers["merit"]["at"].items():
+        for measure in ("mean_reward", "best_reward"):
+            others = {
+                name: s["at"][budget][measure]["mean"]
+                for name, s in peers.items()
+                if name != "merit" and budget in s["at"]
+            }
+            if not others:
+                continue
+            rival = max(others, key=lambda n: others[n])
+            ours = merit[measure]["mean"]
+            standing[f"{measure}@{budget}"] = {
+                "merit": ours,
+                "best_peer": rival,
+                "best_peer_value": others[rival],
+                "merit_at_least_as_good": bool(ours >= others[rival]),
+            }
+    return standing
+
+
+def _table(summary: dict[str, Any], trials: int) -> str:
+    """Gives the README's markdown table: per problem and peer, the measures at each budget."""
+    budgets = [str(b) for b in sorted({b for b in BUDGETS if b <= trials} | {trials})]
+    head = (
+        ["problem", "peer", "seeds"]
+        + [f"mean@{b}" for b in budgets]
+        + [f"best@{b}" for b in budgets]
+        + ["s/suggestion"]
+    )
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for problem, result in summary["problems"].items():
+        peers = result["peers"]
+        for name, s in peers.items():
+            cells = [problem, name, str(len(s["seeds"]))]
+            for measure in ("mean_reward", "best_reward"):
+                for b in budgets:
+                    if b not in s["at"]:
+                        cells.append("")
+                        continue
+                    v = s["at"][b][measure]
+                    top = max(p["at"][b][measure]["mean"] for p in peers.values() if b in p["at"])
+                    text = f"{v['mean']:.3g} ± {v['se']:.2g}"
+                    cells.append(f"**{text}**" if v["mean"] >= top else text)
+            cells.append(f"{s['suggestion_seconds']['mean']:.3g}")
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_problem(problem: str, result: dict[str, Any], path: Path) -> Path:
+    """Gives the path of the figure: reward, mean reward so far and best so far against trial."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    known = result["best"] is not None
+    titles = {
+        "reward": "reward of trial t",
+        "mean_reward": "mean reward over trials 1..t (paper's measure)",
+        # Near the optimum the best reward's differences vanish on a linear scale; the regret
+        # on a log scale shows them.
+        "simple_regret" if known else "best_reward": (
+            "simple regret: optimum - best found in 1..t (log)"
+            if known
+            else "best reward found in trials 1..t"
+        ),
+    }
+    for ax, (key, title) in zip(axes, titles.items(), strict=True):
+        for name, s in result["peers"].items():
+            mean = np.array(s["curves"][key]["mean"])
+            se = np.array(s["curves"][key]["se"])
+            t = np.arange(1, mean.size + 1)
+            colour = COLOURS.get(name)
+            width = 2.2 if name == "merit" else 1.2
+            ax.plot(t, mean, color=colour, lw=width, label=f"{name} ({len(s['seeds'])} seeds)")
+            ax.fill_between(t, mean - se, mean + se, color=colour, alpha=0.15, lw=0)
+        ax.axvline(result["n_initial"] + 0.5, color="0.6", ls=":", lw=1)
+        if key == "simple_regret":
+            ax.set_yscale("log")
+        elif known:
+            ax.axhline(result["best"], color="magenta", ls="--", lw=1)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("trial")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("reward (higher is better)")
+    axes[2].legend(fontsize=8, loc="lower right")
+    fig.suptitle(
+        f"{problem}: {result['description']} — mean ± s.e. over seeds; dotted: end of the "
+        f"{result['n_initial']} shared initial points; dashed: optimum",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _available(problems: Sequence[str], peers: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Gives the problems and peers that can run here, saying why each missing one cannot."""
+    ok_problems = []
+    for name in problems:
+        try:
+            PROBLEMS[name].make(0)
+        except ImportError as error:
+            say(f"problem {name} left out: {error} (its module is not written yet)")
+            continue
+        ok_problems.append(name)
+    ok_peers = []
+    for name in peers:
+        try:
+            make_peer(name, np.array([[0.0, 1.0]]), 0, np.array([[0.5]]))
+        except ImportError as error:
+            say(f"peer {name} left out: {error} (install the `peers` extra, or wait for it)")
+            continue
+        ok_peers.append(name)
+    return ok_problems, ok_peers
+
+
+def run_all(specs: list[RunSpec], jobs: int) -> None:
+    """Runs every spec whose checkpoint is missing, in a pool of `jobs` processes, with progress."""
+    from tqdm import tqdm
+
+    todo = [s for s in specs if _load_checkpoint(s) is None]
+    say(f"{len(specs) - len(todo)} of {len(specs)} runs found in checkpoints; running {len(todo)}")
+    if not todo:
+        return
+    # One BLAS/torch thread per process: the pool is the parallelism, and the machine is shared.
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    with (
+        ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool,
+        tqdm(total=len(todo), desc="peers runs", unit="run") as bar,
+    ):
+        futures = {pool.submit(run_one, spec): spec for spec in todo}
+        for future in as_completed(futures):
+            spec = futures[future]
+            record = future.result()
+            if record["error"] is not None:
+                bar.write(f"{spec.problem}/{spec.peer}/seed {spec.seed} failed: {record['error']}")
+            bar.set_postfix_str(f"{spec.problem}/{spec.peer}/seed {spec.seed}")
+            bar.update()
+
+
+def collect(out: Path, problems: list[str], peers: list[str], seeds: int, trials: int) -> dict:
+    """Gives the summary of every finished checkpoint of the requested grid."""
+    summary: dict[str, Any] = {"problems": {}}
+    for problem in problems:
+        instance = PROBLEMS[problem].make(0)
+        result: dict[str, Any] = {
+            "description": PROBLEMS[problem].description,
+            "dim": PROBLEMS[problem].dim,
+            "noise": PROBLEMS[problem].noise,
+            "n_initial": len(instance.initial_points),
+            "best": instance.best,
+            "normaliser": {"worst": instance.worst, "top": instance.top},
+            "peers": {},
+            "failed": [],
+        }
+        for peer in peers:
+            records = []
+            for seed in range(seeds):
+                spec = RunSpec(
+                    problem, peer, seed, trials, checkpoint_path(out, problem, peer, seed)
+                )
+                record = _load_checkpoint(spec)
+                if record is not None:
+                    records.append(record)
+                elif spec.checkpoint.exists():
+                    result["failed"].append({"peer": peer, "seed": seed})
+            if records:
+                result["peers"][peer] = summarise(records, trials)
+        result["merit_standing"] = merit_standing(result["peers"])
+        summary["problems"][problem] = result
+    return summary
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Gives the parser of `merit bench peers`."""
+    parser = argparse.ArgumentParser(
+        prog="merit bench peers",
+        description=(
+            "Sample efficiency of Merit against Optuna TPE, Optuna GPSampler, scikit-optimize's "
+            "GP, bayesian-optimization and random search: every peer gets the same problems, "
+            "seeds, initial points and trial budget. Writes OUT/peers.json, one figure "
+            "OUT/peers-PROBLEM.png per problem, and a checkpoint per (problem, peer, seed) under "
+            "OUT/peers-runs/ so that a stopped run resumes. Prints the README table."
+        ),
+    )
+    parser.add_argument(
+        "--problems",
+        nargs="+",
+        choices=list(PROBLEMS),
+        default=list(PROBLEMS),
+        metavar="NAME",
+        help=f"problems to run (default: all of {', '.join(PROBLEMS)})",
+    )
+    parser.add_argument(
+        "--peers",
+        nargs="+",
+        choices=list(PEERS),
+        default=list(PEERS),
+        metavar="NAME",
+        help=f"peers to run (default: all of {', '.join(PEERS)})",
+    )
+    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default: %(default)s)")
+    parser.add_argument(
+        "--trials",
+        type=int,
+        default=100,
+        help="trials per run, the initial points included (default: %(default)s)",
+    )
+    parser.add_argument("--out", type=Path, default=Path("results"), help="results folder")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        choices=[1, 2],
+        help="processes running seeds and peers side by side (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--summarise-only",
+        action="store_true",
+        help="run nothing: rebuild peers.json and the figures from the checkpoints there are",
+    )
+    return parser
+
+
+def main(argv: list[str]) -> int:
+    """Runs the benchmark and gives the process exit code."""
+    args = build_parser().parse_args(argv)
+    if args.seeds < 1 or args.trials < 1:
+        say("--seeds and --trials must be at least 1")
+        return 2
+    problems, peers = _available(args.problems, args.peers)
+    if not problems or not peers:
+        say("nothing to run: no problem or no peer is available")
+        return 1
+    for problem in problems:
+        n_initial = len(PROBLEMS[problem].make(0).initial_points)
+        if n_initial >= args.trials:
+            say(f"{problem}: its {n_initial} initial points use the whole budget of {args.trials}")
+    specs = [
+        RunSpec(problem, peer, seed, args.trials, checkpoint_path(args.out, problem, peer, seed))
+        for seed in range(args.seeds)
+        for problem in problems
+        for peer in peers
+    ]
+    say(
+        f"peers: problems {problems}, peers {peers}, seeds 0..{args.seeds - 1}, "
+        f"{args.trials} trials, {args.jobs} process(es), out {args.out}"
+    )
+    if not args.summarise_only:
+        run_all(specs, args.jobs)
+    summary = collect(args.out, problems, peers, args.seeds, args.trials)
+    summary["settings"] = {
+        "command": "merit bench peers " + " ".join(argv),
+        "problems": problems,
+        "peers": peers,
+        "seeds": args.seeds,
+        "trials": args.trials,
+        "jobs": args.jobs,
+        "budgets": [b for b in BUDGETS if b <= args.trials],
+        "scored_by": "noise-free expected reward of each trial's point (PD: observed return)",
+        "time_per_suggestion": "wall time of ask + tell, episode excluded, with "
+        f"{args.jobs} run(s) side by side on a shared machine",
+    }
+    summary["environment"] = environment()
+    write_json(args.out / "peers.json", summary)
+    for problem, result in summary["problems"].items():
+        if result["peers"]:
+            plot_problem(problem, result, args.out / f"peers-{problem}.png")
+    table = _table(summary, args.trials)
+    print(table)
+    say(f"wrote {args.out / 'peers.json'} and {len(problems)} figure(s) peers-*.png")
+    return 0
