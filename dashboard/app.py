@@ -22,7 +22,7 @@ import numpy as np
 import viser
 
 from dashboard import views
-from dashboard.page import NO_STUDY, Page, build_page
+from dashboard.page import NO_STUDY, Page, build_page, slice_scales
 from dashboard.scene import Scene
 from dashboard.source import ServerError, ServerUnreachableError, Source
 
@@ -193,8 +193,7 @@ class Dashboard:
         stamp = time.strftime("%H:%M:%S")
         page.status.content = f"REST server {self.source.url}: reachable, updated {stamp}"
         signature = None if study is None else _signature(study, trials)
-        slice_data = merit_slice.as_data() if merit_slice is not None else None
-        key = f"{signature}|{page.slice_parameter.value}|{slice_data is None}"
+        key = f"{signature}|{page.slice_parameter.value}|{merit_slice is None}"
         with self._lock:
             if key == self._shared.signature:
                 return False
@@ -210,9 +209,11 @@ class Dashboard:
             page.returns.data = views.return_series(study, trials).as_data()
             page.shifts.data = views.shift_series(trials).as_data()
             page.confidence.data = views.confidence_series(trials).as_data()
-            page.merit_slice.data = (
-                slice_data if slice_data is not None else tuple(_EMPTY for _ in range(6))
-            )
+            if merit_slice is not None:
+                page.merit_slice.scales = slice_scales(merit_slice.y_range)
+                page.merit_slice.data = merit_slice.as_data()
+            else:
+                page.merit_slice.data = tuple(_EMPTY for _ in range(6))
             page.recent.content = views.recent_table_markdown(trials)
             self.scene.update(study, trials)
         return True

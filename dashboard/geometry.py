@@ -336,6 +336,21 @@ def tracked_path(arm: ArmModel, info: Mapping[str, Any]) -> np.ndarray | None:
     return None
 
 
+def tracking_note(best: Mapping[str, Any] | None, has_path: bool) -> str:
+    """Give the label beside the PD arm: what the paths are and how well the best gains track."""
+    lines = ["arm at home; blue: reference wrist path (one period)"]
+    if not best:
+        return "\n".join([*lines, "no trial told yet"])
+    if has_path:
+        lines.append("red: the best trial's tracked wrist path")
+    reward = _scalar(best.get("reward"), math.nan)
+    error = _scalar((best.get("info") or {}).get("tracking_error"), math.nan)
+    text = f"best trial {best.get('id')}: return {reward:.3g}"
+    if math.isfinite(error):
+        text += f", mean tracking error {error:.3g} rad"
+    return "\n".join([*lines, text])
+
+
 def path_segments(path: np.ndarray) -> np.ndarray:
     """Give a (T, 3) polyline as (T − 1, 2, 3) segments, the form viser draws."""
     return np.stack([path[:-1], path[1:]], axis=1)

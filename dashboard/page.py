@@ -19,6 +19,9 @@ NO_STUDY = "(no study yet)"
 
 _BLUE, _RED, _GREEN, _GREY = "#1f77b4", "#d62728", "#2ca02c", "#555555"
 _EMPTY = np.zeros(0)
+# Labels only: values under the cursor would make the legend jump on every mouse move.
+_LEGEND = uplot.Legend(live=False)
+_ASPECT = 2.6  # width / height: three plots fit the panel of a laptop screen
 
 
 def _dots(color: str, label: str, size: float = 5.0) -> uplot.Series:
@@ -36,6 +39,11 @@ def _line(color: str, label: str, dash: tuple[float, ...] = (), width: float = 2
     if dash:
         series["dash"] = dash
     return series
+
+
+def slice_scales(y_range: tuple[float, float]) -> dict[str, uplot.Scale]:
+    """Give the slice plot's scales: plain x, and y fixed to ``y_range`` (see MeritSlice)."""
+    return {"x": uplot.Scale(time=False), "y": uplot.Scale(range=y_range)}
 
 
 @dataclass
@@ -63,7 +71,10 @@ def build_page(server: viser.ViserServer, server_url: str) -> Page:
     with gui.add_folder("Summary"):
         summary = gui.add_markdown("No study selected.")
     trial_axis = uplot.Axis(label="trial")
-    with gui.add_folder("Exploration (paper Fig. 4)"):
+    # uPlot reads x as UNIX time unless told otherwise.
+    x_plain = uplot.Scale(time=False)
+    tabs = gui.add_tab_group()
+    with tabs.add_tab("Fig. 4: exploration"):
         returns = gui.add_uplot(
             data=(_EMPTY, _EMPTY, _EMPTY, _EMPTY),
             series=(
@@ -73,15 +84,19 @@ def build_page(server: viser.ViserServer, server_url: str) -> Page:
                 _line("#000000", "merit at ∞", dash=(6, 4), width=1.5),
             ),
             title=TITLE_RETURN,
+            scales={"x": x_plain},
             axes=(trial_axis, uplot.Axis(label="return")),
-            aspect=2.0,
+            legend=_LEGEND,
+            aspect=_ASPECT,
         )
         shifts = gui.add_uplot(
             data=(_EMPTY, _EMPTY),
             series=(uplot.Series(label="trial"), _line(_GREEN, "shift", width=1.5)),
             title=TITLE_SHIFT,
-            axes=(trial_axis, uplot.Axis(label="shift / width")),
-            aspect=2.0,
+            scales={"x": x_plain},
+            axes=(trial_axis, uplot.Axis(label="shift")),
+            legend=_LEGEND,
+            aspect=_ASPECT,
         )
         confidence = gui.add_uplot(
             data=(_EMPTY, _EMPTY, _EMPTY),
@@ -91,11 +106,12 @@ def build_page(server: viser.ViserServer, server_url: str) -> Page:
                 _line("#000000", "50 %", dash=(6, 4), width=1.5),
             ),
             title=TITLE_CONFIDENCE,
-            scales={"y": uplot.Scale(range=(0.0, 100.0))},
-            axes=(trial_axis, uplot.Axis(label="% of merit")),
-            aspect=2.0,
+            scales={"x": x_plain, "y": uplot.Scale(range=(0.0, 100.0))},
+            axes=(trial_axis, uplot.Axis(label="%")),
+            legend=_LEGEND,
+            aspect=_ASPECT,
         )
-    with gui.add_folder("Merit slice"):
+    with tabs.add_tab("Merit slice"):
         slice_parameter = gui.add_dropdown("Parameter", [NO_STUDY], initial_value=NO_STUDY)
         merit_slice = gui.add_uplot(
             data=(_EMPTY,) * 6,
@@ -109,10 +125,12 @@ def build_page(server: viser.ViserServer, server_url: str) -> Page:
             ),
             bands=(uplot.Band(series=(2, 3), fill="rgba(31,119,180,0.12)"),),
             title=TITLE_SLICE,
+            scales=slice_scales((0.0, 1.0)),
+            legend=_LEGEND,
             axes=(uplot.Axis(label="parameter"), uplot.Axis(label="return")),
             aspect=1.6,
         )
-    with gui.add_folder("Recent trials"):
+    with tabs.add_tab("Recent trials"):
         recent = gui.add_markdown("No trials yet.")
     return Page(
         status, study, summary, returns, shifts, confidence, slice_parameter, merit_slice, recent

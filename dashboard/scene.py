@@ -15,6 +15,14 @@ import viser
 
 from dashboard import geometry
 
+# Where to look from, per layer (position, look-at): the paddle is 0.25 m long, the arm 1.3 m
+# tall, the cloud a unit cube.
+_CAMERAS = {
+    "grasp": ((0.28, -0.32, 0.18), (0.0, 0.0, -0.03)),
+    "pd": ((1.5, -1.6, 1.2), (0.2, 0.0, 0.6)),
+    "generic": ((2.0, -1.6, 1.6), (0.5, 0.5, 0.5)),
+}
+
 # viser refuses empty arrays for some nodes: a hidden single point stands in for "nothing".
 _NOTHING = np.zeros((1, 3))
 _NOTHING_SEGMENTS = np.zeros((1, 2, 3))
@@ -31,7 +39,10 @@ class Scene:
     def __init__(self, server: viser.ViserServer) -> None:
         scene = server.scene
         scene.set_up_direction("+z")
-        scene.add_grid("/ground", width=2.0, height=2.0, cell_size=0.1, section_size=0.5)
+        self._server = server
+        self.ground = scene.add_grid(
+            "/ground", width=2.0, height=2.0, cell_size=0.1, section_size=0.5
+        )
         # Grasp: the paddle is rebuilt only when its geometry changes (see _paddle).
         self._scene = scene
         self._paddle_key: tuple[float, ...] | None = None
@@ -40,15 +51,15 @@ class Scene:
             "/grasp/hands",
             batched_wxyzs=np.array([[1.0, 0.0, 0.0, 0.0]]),
             batched_positions=_NOTHING,
-            axes_length=0.03,
-            axes_radius=0.0015,
+            axes_length=0.02,
+            axes_radius=0.001,
             visible=False,
         )
         self.hand_points = scene.add_point_cloud(
             "/grasp/returns",
             _NOTHING,
             _rgb(1, geometry.FAILED_COLOR),
-            point_size=0.012,
+            point_size=0.007,
             point_shape="circle",
             visible=False,
         )
@@ -90,6 +101,9 @@ class Scene:
             thickness=0.008,
             visible=False,
         )
+        self.note = scene.add_label(
+            "/pd/note", "", position=(0.0, 0.0, 0.0), anchor="bottom-left", visible=False
+        )
         # Anything else: trials over the first three parameters.
         self.cube = scene.add_box(
             "/cloud/box",
@@ -110,10 +124,18 @@ class Scene:
         self._task = ""
 
     def _show(self, task: str) -> None:
-        """Make only the layer of ``task`` visible."""
+        """Make only the layer of ``task`` visible and point the cameras at it."""
+        if task != self._task:
+            position, look_at = _CAMERAS[task]
+            camera = self._server.initial_camera
+            camera.position, camera.look_at = position, look_at
+            for client in self._server.get_clients().values():
+                client.camera.position, client.camera.look_at = position, look_at
         self._task = task
+        # The paddle floats in its own frame: a floor under it would only hide the handle.
+        self.ground.visible = task != "grasp"
         self.cube.visible = task == "generic"
-        for handle in (self.arm, self.joints, self.reference):
+        for handle in (self.arm, self.joints, self.reference, self.note):
             handle.visible = task == "pd"
 
     def update(self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]) -> None:
@@ -195,15 +217,19 @@ class Scene:
             return
         arm = geometry.arm_model(study.get("metadata") or {})
         points = geometry.home_points(arm)
-        self.arm.points = geometry.path_segments(points)
+        # The pedestal from the floor to the shoulder, then the upper arm and the forearm.
+        self.arm.points = geometry.path_segments(np.vstack([np.zeros(3), points]))
         self.joints.points = points
         self.joints.colors = _rgb(len(points), (40, 40, 40))
         self.reference.points = geometry.path_segments(geometry.reference_path(arm))
         best = study.get("best") or {}
-        path = geometry.tracked_path(arm, best.get("info") or {})
+        info = best.get("info") or {}
+        path = geometry.tracked_path(arm, info)
         if path is not None:
             self.tracking.points = geometry.path_segments(path)
         self.tracking.visible = path is not None
+        self.note.position = points[-1] + np.array([0.05, 0.0, 0.05])
+        self.note.text = geometry.tracking_note(best, path is not None)
 
     def _update_cloud(
         self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]], shown: bool

@@ -151,8 +151,10 @@ def slice_points(study: Study, name: str, count: int = 61) -> list[dict[str, flo
 class MeritSlice:
     """μ, μ ± σ and the merit along one parameter, with the trials projected onto it.
 
-    The grid and the trials share one x array (uPlot draws every series over one x); each
-    series is NaN where it has no value, which uPlot skips.
+    The grid and the trials share one x array (uPlot draws every series over one x). The
+    model's curves are interpolated at the trials' values so they have no holes; the trials
+    series is NaN at grid points. uPlot's auto-range would turn that NaN into an empty plot,
+    so the y range is fixed from the data (``y_range``).
     """
 
     x: np.ndarray  # (g + c,) sorted parameter values
@@ -160,11 +162,22 @@ class MeritSlice:
     upper: np.ndarray  # (g + c,) μ + σ
     lower: np.ndarray  # (g + c,) μ − σ
     merit: np.ndarray  # (g + c,)
-    trials: np.ndarray  # (g + c,) reward of the complete trials at their value
+    trials: np.ndarray  # (g + c,) reward of the complete trials at their value, NaN elsewhere
 
     def as_data(self) -> tuple[np.ndarray, ...]:
         """Give the arrays in uPlot's order: x first, then one array per series."""
         return (self.x, self.mean, self.upper, self.lower, self.merit, self.trials)
+
+    @property
+    def y_range(self) -> tuple[float, float]:
+        """Give (low, high) covering every finite value with 5 % margins; (0, 1) if none."""
+        values = np.concatenate([self.lower, self.upper, self.merit, self.trials])
+        values = values[np.isfinite(values)]
+        if values.size == 0:
+            return (0.0, 1.0)
+        low, high = float(values.min()), float(values.max())
+        margin = 0.05 * (high - low) if high > low else 0.05
+        return (low - margin, high + margin)
 
 
 def merit_slice(
@@ -176,7 +189,7 @@ def merit_slice(
     """Give the slice view from the grid, the server's predictions there and the trials."""
     if len(points) != len(predictions):
         raise ValueError(f"{len(points)} slice points but {len(predictions)} predictions")
-    grid = np.asarray([p[name] for p in points], dtype=float)  # (g,)
+    grid = np.asarray([p[name] for p in points], dtype=float)  # (g,) ascending
     mean = np.asarray([_number(p.get("mean")) for p in predictions])  # (g,)
     std = np.asarray([_number(p.get("std")) for p in predictions])  # (g,)
     merit = np.asarray([_number(p.get("merit")) for p in predictions])  # (g,)
@@ -187,19 +200,17 @@ def merit_slice(
         if trial.get("state") == "complete" and math.isfinite(value) and math.isfinite(reward):
             tried_x.append(value)
             tried_r.append(reward)
-    g, c = len(grid), len(tried_x)
-    nan_c = np.full(c, math.nan)
-    x = np.concatenate([grid, np.asarray(tried_x, dtype=float)])  # (g + c,)
-    columns = [
-        np.concatenate([mean, nan_c]),
-        np.concatenate([mean + std, nan_c]),
-        np.concatenate([mean - std, nan_c]),
-        np.concatenate([merit, nan_c]),
-        np.concatenate([np.full(g, math.nan), np.asarray(tried_r, dtype=float)]),
+    tried = np.asarray(tried_x, dtype=float)  # (c,)
+    x = np.concatenate([grid, tried])  # (g + c,)
+    curves = [
+        np.concatenate([curve, np.interp(tried, grid, curve)])
+        for curve in (mean, mean + std, mean - std, merit)
     ]
+    dots = np.concatenate([np.full(len(grid), math.nan), np.asarray(tried_r, dtype=float)])
     # uPlot needs x ascending; a stable sort keeps a grid point before a trial at the same value.
     order = np.argsort(x, kind="stable")
-    return MeritSlice(x[order], *(col[order] for col in columns))
+    mean_s, upper_s, lower_s, merit_s = (c[order] for c in curves)
+    return MeritSlice(x[order], mean_s, upper_s, lower_s, merit_s, dots[order])
 
 
 def _fmt(value: Any, digits: int = 3) -> str:

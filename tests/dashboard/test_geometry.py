@@ -164,3 +164,12 @@ def test_task_of_falls_back_to_generic():
     assert geometry.task_of({"metadata": {"task": "pd"}}) == "pd"
     assert geometry.task_of({"metadata": None}) == "generic"
     assert geometry.task_of({}) == "generic"
+
+
+def test_tracking_note_says_what_is_drawn_and_how_well_the_best_tracks():
+    best = {"id": 7, "reward": 0.61, "info": {"tracking_error": 0.0123}}
+    note = geometry.tracking_note(best, has_path=False)
+    assert "reference wrist path" in note and "red:" not in note
+    assert note.endswith("best trial 7: return 0.61, mean tracking error 0.0123 rad")
+    assert "red: the best trial's tracked wrist path" in geometry.tracking_note(best, True)
+    assert geometry.tracking_note(None, False).endswith("no trial told yet")

@@ -109,13 +109,16 @@ def test_merit_slice_merges_grid_and_trials_on_one_sorted_axis():
     ]
     view = views.merit_slice("b", points, predictions, trials)
     np.testing.assert_array_equal(view.x, [-1.0, -0.75, 0.0, 0.5, 1.0])
+    # The curves are interpolated linearly at the trials' values: no holes for uPlot.
+    np.testing.assert_allclose(view.mean, [0.1, 0.2, 0.5, 0.35, 0.2])
+    np.testing.assert_allclose(view.upper, [0.4, 0.45, 0.6, 0.5, 0.4])
+    np.testing.assert_allclose(view.lower, [-0.2, -0.05, 0.4, 0.2, 0.0], atol=1e-12)
+    np.testing.assert_allclose(view.merit, [0.4, 0.45, 0.6, 0.5, 0.4])
     nan = math.nan
-    np.testing.assert_array_equal(view.mean, [0.1, nan, 0.5, nan, 0.2])
-    np.testing.assert_allclose(view.upper, [0.4, nan, 0.6, nan, 0.4])
-    np.testing.assert_allclose(view.lower, [-0.2, nan, 0.4, nan, 0.0], atol=1e-12)
-    np.testing.assert_array_equal(view.merit, [0.4, nan, 0.6, nan, 0.4])
     np.testing.assert_array_equal(view.trials, [nan, 0.3, nan, 0.45, nan])
     assert len({len(a) for a in view.as_data()}) == 1
+    low, high = view.y_range
+    assert low == pytest.approx(-0.2 - 0.04) and high == pytest.approx(0.6 + 0.04)
 
 
 def test_merit_slice_refuses_a_prediction_count_mismatch():
