@@ -101,15 +101,48 @@ def build_parser() -> argparse.ArgumentParser:
     upgrade.add_argument("--db", default=default_db, help="database URL (default: %(default)s)")
     upgrade.set_defaults(handler=_db)
 
-    worker = sub.add_parser("worker", help="run MuJoCo episodes for a study: ask, run, tell")
+    worker = sub.add_parser(
+        "worker",
+        help="run MuJoCo episodes for a study: ask, run, tell",
+        description=(
+            "Run the paper's robot tasks in MuJoCo against a Merit server: pd tunes the 8 PD "
+            "gains of a 4-DoF arm (Sec. III-B), grasp the 6-D hand pose on a table-tennis "
+            "paddle (Sec. III-C). Creates the study with the task's parameters, settings and "
+            "initial points when it does not exist, then loops ask -> episode -> tell. Several "
+            "workers may share a study. Ctrl-C fails the trial in hand and exits (code 130)."
+        ),
+    )
     worker.add_argument("task", choices=["pd", "grasp"], help="which robot task to run")
-    worker.add_argument("--server", default=os.environ.get("MERIT_SERVER", DEFAULT_SERVER))
+    worker.add_argument(
+        "--server",
+        default=os.environ.get("MERIT_SERVER", DEFAULT_SERVER),
+        help="base URL of `merit serve` (default: %(default)s, or $MERIT_SERVER)",
+    )
     worker.add_argument("--study", default=None, help="study name (default: the task's name)")
-    worker.add_argument("--episodes", type=int, default=50, help="episodes to run, initial ones included")
-    worker.add_argument("--seed", type=int, default=0)
-    worker.add_argument("--token", default=os.environ.get("MERIT_TOKEN"))
-    worker.add_argument("--name", default=None, help="worker name stored with each trial")
-    worker.add_argument("--render", default=None, metavar="DIR", help="save a picture of the best episode")
+    worker.add_argument(
+        "--episodes",
+        type=int,
+        default=50,
+        help="episodes this worker runs, initial ones included (default: %(default)s)",
+    )
+    worker.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seeds the initial points (when this worker creates the study) and every episode",
+    )
+    worker.add_argument(
+        "--token", default=os.environ.get("MERIT_TOKEN"), help="the server's bearer token"
+    )
+    worker.add_argument(
+        "--name", default=None, help="worker name stored with each trial (default: host-pid)"
+    )
+    worker.add_argument(
+        "--render",
+        default=None,
+        metavar="DIR",
+        help="save a PNG of the best episode in DIR (offscreen: MUJOCO_GL=egl, or osmesa)",
+    )
     worker.set_defaults(handler=_worker)
 
     dash = sub.add_parser(

@@ -107,5 +107,5 @@ class Task(ABC):
         return np.clip(x, low, high)
 
     @abstractmethod
-    def render(self, params: Mapping[str, float], path: str, seed: int = 0) -> str:
+    def render(self, params: Mapping[str, float], path: str, rng: np.random.Generator) -> str:
         """Save a PNG of an episode run with `params` (offscreen) and give the file's path."""

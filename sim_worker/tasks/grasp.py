@@ -592,8 +592,8 @@ class GraspTask(Task):
             )
         return Episode(reward, result)
 
-    def render(self, params: Mapping[str, float], path: str, seed: int = 0) -> str:
+    def render(self, params: Mapping[str, float], path: str, rng: np.random.Generator) -> str:
         """Save the hand holding (or missing) the paddle at the end of an episode as a PNG."""
         data = mujoco.MjData(self.model)
-        self.simulate(self.vector(params), np.random.default_rng(seed), data=data)
+        self.simulate(self.vector(params), rng, data=data)
         return save_frame(self.model, data, path, lookat=(0.0, 0.0, 0.9), distance=0.9)

@@ -344,9 +344,9 @@ class PDTask(Task):
         }
         return Episode(reward, info)
 
-    def render(self, params: Mapping[str, float], path: str, seed: int = 0) -> str:
+    def render(self, params: Mapping[str, float], path: str, rng: np.random.Generator) -> str:
         """Save the arm at the end of an episode with `params` as a PNG and give its path."""
         gains = self.vector(params)
         data = mujoco.MjData(self.model)
-        self.simulate(gains, np.random.default_rng(seed), data=data)
+        self.simulate(gains, rng, data=data)
         return save_frame(self.model, data, path, lookat=(0.3, 0.0, 0.6), distance=2.2)
