@@ -29,7 +29,7 @@ BEST_COLOR = (230, 30, 30)
 # A table-tennis paddle (ITTF blade, a common handle), drawn when the study stores none.
 DEFAULT_PADDLE = {
     "blade_radius": 0.075,
-    "blade_thickness": 0.008,
+    "blade_thickness": 0.010,
     "handle_length": 0.10,
     "handle_radius": 0.014,
 }
@@ -76,7 +76,9 @@ class PoseLayout:
 
     position: tuple[str, str, str]
     rotation: tuple[str, str, str]
-    kind: str  # "rpy" (extrinsic x-y-z Euler angles, radians) or "rotvec" (axis × angle)
+    # "rpy": extrinsic x-y-z Euler angles; "rotvec": axis × angle; "aer": the grasp worker's
+    # R = Rz(azimuth) Ry(−elevation) R0 Rz(roll) (sim_worker/tasks/grasp.py). Radians.
+    kind: str
 
 
 _RPY_NAMES = (("roll", "pitch", "yaw"), ("rx", "ry", "rz"), ("ax", "ay", "az"))
@@ -131,10 +133,33 @@ def pose_layout(names: Sequence[str], metadata: Mapping[str, Any]) -> PoseLayout
     if len(names) < 6:
         return None
     pos = _find_triple(names, _POSITION_NAMES)
+    aer = _find_triple(names, [("azimuth", "elevation", "roll")])
+    if pos and aer:
+        return PoseLayout(pos, aer, "aer")
     rot = _find_triple(names, _RPY_NAMES)
     if pos and rot:
         return PoseLayout(pos, rot, "rpy")
     return PoseLayout(tuple(names[:3]), tuple(names[3:6]), "rotvec")  # type: ignore[arg-type]
+
+
+# The grasp worker's R0: the hand comes from the object's +x side (approach axis z → −x).
+_R0 = Rotation.from_matrix(np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]))
+
+
+def pose_rotation(kind: str, angles: np.ndarray) -> Rotation:
+    """Give the hand orientations for (n, 3) rotation parameters of the given ``kind``."""
+    if kind == "rotvec":
+        return Rotation.from_rotvec(angles)
+    if kind == "aer":
+        # (n, 1) columns: a flat (3,) array would read as one rotation's three angles.
+        azimuth, elevation, roll = angles[:, [0]], angles[:, [1]], angles[:, [2]]
+        return (
+            Rotation.from_euler("z", azimuth)
+            * Rotation.from_euler("y", -elevation)
+            * _R0
+            * Rotation.from_euler("z", roll)
+        )
+    return Rotation.from_euler("xyz", angles)
 
 
 @dataclass(frozen=True)
@@ -176,13 +201,8 @@ def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
         return HandFrames(
             np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 3), np.uint8), np.zeros(0, bool), None
         )
-    rot_array = np.asarray(rotations)  # (n, 3)
     assert layout is not None
-    rotation = (
-        Rotation.from_rotvec(rot_array)
-        if layout.kind == "rotvec"
-        else Rotation.from_euler("xyz", rot_array)
-    )
+    rotation = pose_rotation(layout.kind, np.asarray(rotations))
     reward_array = np.asarray(rewards)
     best = int(np.argmax(reward_array)) if np.isfinite(reward_array).any() else None
     return HandFrames(
@@ -197,17 +217,21 @@ def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
 def paddle_geometry(metadata: Mapping[str, Any]) -> dict[str, float]:
     """Give the paddle's blade radius and thickness and its handle length and radius (metres).
 
-    Read from ``metadata["object"]`` (or ``metadata["paddle"]``) when the worker stored them,
-    key by key, else the defaults of a standard table-tennis paddle.
+    Read from the grasp worker's ``metadata["object"]`` — ``blade.radius``,
+    ``blade.thickness``, ``handle.radius``, ``handle.length`` — or from flat keys
+    (``blade_radius``, ...) there, key by key; else a standard table-tennis paddle.
     """
-    stored = metadata.get("object") or metadata.get("paddle") or {}
-    geometry = dict(DEFAULT_PADDLE)
-    if isinstance(stored, Mapping):
-        for key in geometry:
-            value = stored.get(key)
-            if isinstance(value, int | float) and math.isfinite(value) and value > 0:
-                geometry[key] = float(value)
-    return geometry
+    stored = _section(metadata, "object") or _section(metadata, "paddle")
+    nested = {
+        "blade_radius": _section(stored, "blade").get("radius"),
+        "blade_thickness": _section(stored, "blade").get("thickness"),
+        "handle_length": _section(stored, "handle").get("length"),
+        "handle_radius": _section(stored, "handle").get("radius"),
+    }
+    return {
+        key: _scalar(stored.get(key, nested[key]), default)
+        for key, default in DEFAULT_PADDLE.items()
+    }
 
 
 @dataclass(frozen=True)

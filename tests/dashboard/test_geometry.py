@@ -173,3 +173,42 @@ def test_tracking_note_says_what_is_drawn_and_how_well_the_best_tracks():
     assert note.endswith("best trial 7: return 0.61, mean tracking error 0.0123 rad")
     assert "red: the best trial's tracked wrist path" in geometry.tracking_note(best, True)
     assert geometry.tracking_note(None, False).endswith("no trial told yet")
+
+
+def test_azimuth_elevation_roll_follow_the_grasp_workers_convention():
+    # R = Rz(azimuth) Ry(−elevation) R0 Rz(roll); the hand's approach axis is its z.
+    angles = np.array([[0.0, 0.0, 0.0], [0.0, math.pi / 2, 0.0], [math.pi / 2, 0.0, 0.0]])
+    approach = geometry.pose_rotation("aer", angles).apply([0.0, 0.0, 1.0])
+    # From the +x side moving along −x; from above moving down; from the +y side along −y.
+    np.testing.assert_allclose(approach, [[-1, 0, 0], [0, 0, -1], [0, -1, 0]], atol=1e-12)
+    # Roll turns the hand about its approach axis only.
+    rolled = geometry.pose_rotation("aer", np.array([[0.3, 0.4, 1.0]]))
+    plain = geometry.pose_rotation("aer", np.array([[0.3, 0.4, 0.0]]))
+    np.testing.assert_allclose(rolled.apply([0, 0, 1]), plain.apply([0, 0, 1]), atol=1e-12)
+    assert not np.allclose(rolled.apply([1, 0, 0]), plain.apply([1, 0, 0]))
+
+
+def test_the_grasp_workers_metadata_is_read_as_it_is_written():
+    tasks = pytest.importorskip("sim_worker.tasks")
+    task = tasks.get_task("grasp")
+    names = [p["name"] for p in task.parameters]
+    layout = geometry.pose_layout(names, task.metadata)
+    assert layout == geometry.PoseLayout(("x", "y", "z"), ("azimuth", "elevation", "roll"), "aer")
+    paddle = geometry.paddle_geometry(task.metadata)
+    blade, handle = task.metadata["object"]["blade"], task.metadata["object"]["handle"]
+    assert paddle == {
+        "blade_radius": blade["radius"],
+        "blade_thickness": blade["thickness"],
+        "handle_length": handle["length"],
+        "handle_radius": handle["radius"],
+    }
+
+
+def test_the_pd_workers_metadata_draws_its_arm_at_home():
+    tasks = pytest.importorskip("sim_worker.tasks")
+    metadata = tasks.get_task("pd").metadata
+    arm = geometry.arm_model(metadata)
+    assert arm.base[2] == metadata["arm"]["pedestal_height"]
+    assert arm.forearm == metadata["arm"]["wrist_offset"]
+    assert arm.home_elbow == metadata["arm"]["home"]["elbow"]
+    np.testing.assert_allclose(arm.shoulder_amplitude, metadata["reference"]["shoulder_amplitude"])
