@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import httpx
 import numpy as np
 
 from sim_worker.client import MeritAPIError, MeritClient
@@ -125,18 +126,24 @@ def run_loop(
                     params, rng, heartbeat=_Heartbeat(client, study, trial_id)
                 )
             except KeyboardInterrupt:
-                client.fail(study, trial_id, reason=INTERRUPTED)
+                _fail(client, study, trial_id, INTERRUPTED)
                 result.failed.append(trial_id)
                 result.interrupted = True
                 break
             except Exception as error:
                 reason = f"the episode raised {type(error).__name__}: {error}"
-                client.fail(study, trial_id, reason=reason[:1000])
+                _fail(client, study, trial_id, reason[:1000])
                 result.failed.append(trial_id)
                 traceback.print_exc(file=sys.stderr)
                 bar.update(1)
                 continue
-            client.tell(study, trial_id, episode.reward, info=episode.info)
+            try:
+                client.tell(study, trial_id, episode.reward, info=episode.info)
+            except KeyboardInterrupt:
+                # The tell may or may not have reached the server: fail unless it is stored.
+                _fail(client, study, trial_id, INTERRUPTED)
+                result.interrupted = True
+                break
             result.told.append(trial_id)
             if episode.reward > result.best_reward:
                 result.best_reward, result.best_trial = episode.reward, trial_id
@@ -146,11 +153,20 @@ def run_loop(
                 trial=trial_id, ret=f"{episode.reward:.3f}", best=f"{result.best_reward:.3f}"
             )
     except KeyboardInterrupt:
-        # Interrupted between episodes (asking or telling): nothing in hand to fail.
+        # Interrupted while asking: no trial in hand; one asked may expire with its lease.
         result.interrupted = True
     finally:
         bar.close()
     return result
+
+
+def _fail(client: MeritClient, study: str, trial_id: int, reason: str) -> None:
+    """Mark a trial failed; a trial the server already holds as complete stays complete."""
+    try:
+        client.fail(study, trial_id, reason=reason)
+    except MeritAPIError as error:
+        if error.status_code != 409:
+            raise
 
 
 def _raise_interrupt(signum: int, frame: object) -> None:
@@ -181,7 +197,14 @@ def run(args: argparse.Namespace) -> int:
             return 1
         except KeyboardInterrupt:
             return 130
-        result = run_loop(client, task, study, args.episodes, args.seed, worker=worker)
+        try:
+            result = run_loop(client, task, study, args.episodes, args.seed, worker=worker)
+        except (MeritAPIError, httpx.HTTPError) as error:
+            print(
+                f"worker {worker} stopped: the server at {args.server} failed: {error}",
+                file=sys.stderr,
+            )
+            return 1
     print(
         f"worker {worker}: study {study!r}, {len(result.told)} told, {len(result.failed)} failed, "
         f"best return {result.best_reward:.3f} (trial {result.best_trial})"

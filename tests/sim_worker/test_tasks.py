@@ -1,4 +1,4 @@
-"""The pd and grasp tasks: reproducible, bounded returns, good beats bad, demonstrations in their regions."""
+"""The pd and grasp tasks: seeded, bounded returns, good beats bad, demonstrations by region."""
 
 from __future__ import annotations
 
