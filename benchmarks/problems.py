@@ -110,6 +110,7 @@ class Instance:
     best: float | None  # the largest expected reward, when known
     worst: float  # the normaliser's zero (see the module docstring)
     top: float  # the normaliser's one: `best`, or 1.0 for rewards already in [0, 1]
+    argmax: np.ndarray | None = None  # (d,): a point where the reward is `best`, when known
 
     def normalise(self, reward: np.ndarray) -> np.ndarray:
         """Gives rewards mapped to [0, 1]: 0 the worst of the domain, 1 the optimum."""
@@ -159,7 +160,7 @@ def _noise_free(
 
 
 def _analytic(
-    key: int, cost: Reward, bounds: np.ndarray, best: float, worst: float
+    key: int, cost: Reward, bounds: np.ndarray, argmin: np.ndarray, best: float, worst: float
 ) -> Callable[[int], Instance]:
     """Gives a factory of noise-free instances of a negated cost with a Sobol initial design."""
 
@@ -169,7 +170,7 @@ def _analytic(
         def expected(X: np.ndarray) -> np.ndarray:
             return -cost(np.atleast_2d(X))
 
-        return Instance(bounds, initial, _noise_free(expected), expected, best, worst, best)
+        return Instance(bounds, initial, _noise_free(expected), expected, best, worst, best, argmin)
 
     return make
 
@@ -187,7 +188,7 @@ def _ackley4(seed: int) -> Instance:
     def expected(X: np.ndarray) -> np.ndarray:
         return -ackley(np.atleast_2d(X) - shift)
 
-    return Instance(bounds, initial, _noise_free(expected), expected, 0.0, -ACKLEY_SUP, 0.0)
+    return Instance(bounds, initial, _noise_free(expected), expected, 0.0, -ACKLEY_SUP, 0.0, shift)
 
 
 def _splines1d(seed: int) -> Instance:
@@ -208,7 +209,8 @@ def _splines1d(seed: int) -> Instance:
         return spline.expected(np.atleast_2d(X)[:, 0])
 
     bounds = np.array([[0.0, 1.0]])
-    return Instance(bounds, initial, observe, expected, spline.max_expected, 0.0, 1.0)
+    argmax = np.array([spline.argmax])
+    return Instance(bounds, initial, observe, expected, spline.max_expected, 0.0, 1.0, argmax)
 
 
 def _pd(seed: int) -> Instance:
@@ -248,7 +250,14 @@ PROBLEMS: dict[str, Problem] = {
             2,
             "Branin on [-5, 10] x [0, 15], negated (best -0.397887)",
             "none",
-            _analytic(2, branin, np.array([[-5.0, 10.0], [0.0, 15.0]]), -BRANIN_MIN, -BRANIN_MAX),
+            _analytic(
+                2,
+                branin,
+                np.array([[-5.0, 10.0], [0.0, 15.0]]),
+                np.array([math.pi, 2.275]),
+                -BRANIN_MIN,
+                -BRANIN_MAX,
+            ),
         ),
         Problem(
             "hartmann6",
@@ -256,7 +265,14 @@ PROBLEMS: dict[str, Problem] = {
             6,
             "Hartmann-6 on [0, 1]^6, negated (best 3.32237)",
             "none",
-            _analytic(3, hartmann6, np.array([[0.0, 1.0]] * 6), -HARTMANN6_MIN, -HARTMANN6_SUP),
+            _analytic(
+                3,
+                hartmann6,
+                np.array([[0.0, 1.0]] * 6),
+                HARTMANN6_ARGMIN,
+                -HARTMANN6_MIN,
+                -HARTMANN6_SUP,
+            ),
         ),
         Problem(
             "ackley4",
@@ -272,7 +288,7 @@ PROBLEMS: dict[str, Problem] = {
             10,
             "Levy on [-10, 10]^10, negated (best 0 at x = 1)",
             "none",
-            _analytic(5, levy, np.array([[-10.0, 10.0]] * 10), 0.0, -LEVY10_MAX),
+            _analytic(5, levy, np.array([[-10.0, 10.0]] * 10), np.ones(10), 0.0, -LEVY10_MAX),
         ),
         Problem(
             "pd",

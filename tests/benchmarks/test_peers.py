@@ -67,11 +67,12 @@ def test_shifted_ackley_peaks_at_zero_below_its_supremum_and_differs_by_seed() -
     assert not np.allclose(rewards, second.expected(X))
     # The shifted optimum is found by a local search started near the best sample; its
     # reward is the instance's `best`.
-    expected = first.expected
-    x0 = X[np.argmax(rewards)]
-    result = minimize(lambda x: -expected(x[None])[0], x0, method="Nelder-Mead")
-    assert first.best == 0.0
-    assert -result.fun <= first.best + 1e-9
+    # The optimum moved to the seed's shift, inside the box, with reward 0.
+    assert first.argmax is not None and second.argmax is not None
+    assert first.expected(first.argmax[None])[0] == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.abs(first.argmax) < 32.768 / 2) and not np.allclose(
+        first.argmax, second.argmax
+    )
 
 
 @pytest.mark.parametrize("name", ["branin", "hartmann6", "ackley4", "levy10", "splines1d"])
@@ -87,8 +88,12 @@ def test_an_instance_is_the_same_for_a_seed_and_normalises_into_the_unit_interva
     assert np.all(a.initial_points >= a.bounds[:, 0]) and np.all(a.initial_points <= a.bounds[:, 1])
     normalised = a.normalise(a.expected(X))
     assert normalised.min() >= 0.0 and normalised.max() <= 1.0
-    assert a.best is not None
+    assert a.best is not None and a.argmax is not None
     assert a.expected(X).max() <= a.best + 1e-12
+    assert a.expected(a.argmax[None])[0] == pytest.approx(a.best, abs=1e-5)
+    # 1 at the optimum, but for the splines, whose rewards are in [0, 1] already (best 0.9875).
+    top = 1.0 if name != "splines1d" else a.best
+    assert a.normalise(a.expected(a.argmax[None]))[0] == pytest.approx(top, abs=1e-5)
     # A noise-free observation is the expected reward; the spline's is within its noise.
     x = X[0]
     assert abs(a.observe(x, np.random.default_rng(0)) - a.expected(x[None])[0]) <= 0.05 + 1e-12
