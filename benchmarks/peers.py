@@ -67,13 +67,19 @@ def checkpoint_path(out: Path, problem: str, peer: str, seed: int) -> Path:
 
 
 def _load_checkpoint(spec: RunSpec) -> dict[str, Any] | None:
-    """Gives a finished run's record if its checkpoint holds at least the trials asked for."""
+    """Gives a finished run's record if its checkpoint holds the trials asked for, of the
+    problem as it is defined now (same initial points), else None."""
     if not spec.checkpoint.exists():
         return None
     record: dict[str, Any] = json.loads(spec.checkpoint.read_text())
-    if record.get("error") is None and len(record["scored"]) >= spec.trials:
-        return record
-    return None
+    if record.get("error") is not None or len(record["scored"]) < spec.trials:
+        return None
+    design = PROBLEMS[spec.problem].make(spec.seed).initial_points
+    k = min(len(design), spec.trials)
+    # A checkpoint made before a problem's definition changed is stale: run it again.
+    if record["n_initial"] != len(design) or not np.allclose(record["x"][:k], design[:k]):
+        return None
+    return record
 
 
 def run_one(spec: RunSpec) -> dict[str, Any]:

@@ -134,7 +134,7 @@ def sobol_design(bounds: np.ndarray, n: int, rng: np.random.Generator) -> np.nda
     """Gives n scrambled-Sobol points inside the bounds, (n, d), drawn from rng."""
     sampler = qmc.Sobol(d=len(bounds), scramble=True, seed=rng)
     with warnings.catch_warnings():
-        # 2 (d + 1) is rarely a power of 2; the first n points of the sequence are still a
+        # The design size is rarely a power of 2; the first n points of the sequence are still a
         # good design, only not perfectly balanced, which scipy warns about.
         warnings.simplefilter("ignore", UserWarning)
         unit = sampler.random(n)  # (n, d) in [0, 1)
@@ -142,10 +142,11 @@ def sobol_design(bounds: np.ndarray, n: int, rng: np.random.Generator) -> np.nda
 
 
 def n_initial_for(dim: int) -> int:
-    """Gives the size of the shared initial design of an analytic problem: 2 (d + 1)."""
-    # A common rule in the BO literature (BoTorch's tutorials): enough points to see every
-    # axis move, few enough to leave most of a 100-trial budget to the method.
-    return 2 * (dim + 1)
+    """Gives the size of the shared initial design of an analytic problem: max(4, min(10, 2d))."""
+    # Merit's own default design size (app.optimizer's Settings.n_initial), close to Optuna's
+    # and scikit-optimize's default of 10 random start-up trials: so Merit runs at its
+    # defaults and no peer gets fewer start-up points than it would by itself in 6-D and up.
+    return max(4, min(10, 2 * dim))
 
 
 def _noise_free(

@@ -211,10 +211,11 @@ def test_a_small_run_writes_json_and_figure_and_resumes_from_its_checkpoints(
     assert (tmp_path / "peers-branin.png").stat().st_size > 10_000
     checkpoint = peers.checkpoint_path(tmp_path, "branin", "random", 1)
     run = json.loads(checkpoint.read_text())
-    # The first 6 trials are the shared design, the same for every peer of a seed.
+    # The first 4 trials are the shared design, the same for every peer of a seed.
     other = json.loads(peers.checkpoint_path(tmp_path, "branin", "optuna-tpe", 1).read_text())
-    assert run["x"][:6] == other["x"][:6] and run["x"][6:] != other["x"][6:]
-    assert len(run["scored"]) == 12 and len(run["suggestion_seconds"]) == 6
+    assert run["n_initial"] == 4
+    assert run["x"][:4] == other["x"][:4] and run["x"][4:] != other["x"][4:]
+    assert len(run["scored"]) == 12 and len(run["suggestion_seconds"]) == 8
     branin = problems.branin(np.array(run["x"]))
     np.testing.assert_allclose(run["scored"], -branin)
     random_at = summary["problems"]["branin"]["peers"]["random"]["at"]["12"]
@@ -226,3 +227,8 @@ def test_a_small_run_writes_json_and_figure_and_resumes_from_its_checkpoints(
     stamp = checkpoint.stat().st_mtime_ns
     assert peers.main(argv) == 0
     assert checkpoint.stat().st_mtime_ns == stamp
+    # A checkpoint whose initial points are not the problem's any more is run again.
+    run["x"][0] = [0.0, 0.0]
+    checkpoint.write_text(json.dumps(run))
+    assert peers.main(argv) == 0
+    assert json.loads(checkpoint.read_text())["x"][0] != [0.0, 0.0]
