@@ -33,9 +33,16 @@ def _dots(color: str, label: str, size: float = 5.0) -> uplot.Series:
     )
 
 
-def _line(color: str, label: str, dash: tuple[float, ...] = (), width: float = 2.0) -> uplot.Series:
-    """Give a series drawn as a line."""
-    series = uplot.Series(label=label, stroke=color, width=width, points={"show": False})
+def _line(
+    color: str, label: str, dash: tuple[float, ...] = (), width: float = 2.0, dots: bool = False
+) -> uplot.Series:
+    """Give a series drawn as a line, with a dot at each value if ``dots``."""
+    points = (
+        uplot.Series_Points(show=True, size=4.0, stroke=color, fill=color, space=0)
+        if dots
+        else uplot.Series_Points(show=False)
+    )
+    series = uplot.Series(label=label, stroke=color, width=width, points=points)
     if dash:
         series["dash"] = dash
     return series
@@ -91,7 +98,7 @@ def build_page(server: viser.ViserServer, server_url: str) -> Page:
         )
         shifts = gui.add_uplot(
             data=(_EMPTY, _EMPTY),
-            series=(uplot.Series(label="trial"), _line(_GREEN, "shift", width=1.5)),
+            series=(uplot.Series(label="trial"), _line(_GREEN, "shift", width=1.5, dots=True)),
             title=TITLE_SHIFT,
             scales={"x": x_plain},
             axes=(trial_axis, uplot.Axis(label="shift")),
@@ -102,7 +109,7 @@ def build_page(server: viser.ViserServer, server_url: str) -> Page:
             data=(_EMPTY, _EMPTY, _EMPTY),
             series=(
                 uplot.Series(label="trial"),
-                _line(_BLUE, "confidence share %", width=1.5),
+                _line(_BLUE, "confidence share %", width=1.5, dots=True),
                 _line("#000000", "50 %", dash=(6, 4), width=1.5),
             ),
             title=TITLE_CONFIDENCE,

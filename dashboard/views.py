@@ -229,8 +229,8 @@ def summary_markdown(study: Study, trials: Sequence[Trial]) -> str:
     lines = [
         f"**Study** `{study.get('name')}` (task {task}), {len(trials)} trials",
         "",
-        f"**Trials complete:** {counts['complete']} · **pending:** {counts['pending']}"
-        f" · **failed:** {counts['failed']} · **expired:** {counts['expired']}",
+        f"**Trials:** {counts['complete']} complete · {counts['pending']} pending"
+        f" · {counts['failed']} failed · {counts['expired']} expired",
         "",
     ]
     best = study.get("best")

@@ -130,7 +130,7 @@ def test_summary_shows_counts_best_and_hyperparameters():
     trials = [_trial(1, reward=0.2), _trial(2, state="pending"), _trial(3, state="failed"),
               _trial(13, reward=0.9)]  # fmt: skip
     text = views.summary_markdown(STUDY, trials)
-    assert "**Trials complete:** 2 · **pending:** 1 · **failed:** 1" in text
+    assert "**Trials:** 2 complete · 1 pending · 1 failed · 0 expired" in text
     assert "**Best return:** 0.9 (trial 13)" in text
     assert "a = 1.5, b = -0.25" in text
     assert "σa 0.7" in text and "merit at ∞ 0.7" in text

@@ -1,0 +1,74 @@
+"""The dashboard against a real `merit serve`: empty, seeded, through a server restart."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+import viser
+
+from dashboard.app import Dashboard
+from dashboard.page import NO_STUDY
+from dashboard.source import Source
+from sim_worker.client import MeritClient
+from tests.dashboard._seed import STUDY, seed_grasp_study
+
+
+@pytest.fixture
+def viser_server() -> Iterator[viser.ViserServer]:
+    """Give a viser server on a free port of 127.0.0.1, stopped afterwards."""
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield server
+    server.stop()
+
+
+def test_dashboard_shows_an_empty_server_then_a_study_and_survives_a_restart(
+    merit_server, viser_server
+):
+    source = Source(merit_server.url)
+    dashboard = Dashboard(viser_server, source)
+    page = dashboard.page
+
+    dashboard.refresh()
+    assert "reachable" in page.status.content
+    assert page.study.value == NO_STUDY
+    assert "No study on the server yet" in page.summary.content
+
+    client = MeritClient(merit_server.url, retries=0)
+    count = seed_grasp_study(client, asks=1, rng=np.random.default_rng(0))
+    timing = dashboard.refresh()
+    assert timing.changed and timing.trials == count
+    assert page.study.value == STUDY
+    assert f"{count} complete · 0 pending" in page.summary.content
+    # Plot A has one point per complete trial; B and C only the mode-search choices.
+    x, reward, best, infinity = page.returns.data
+    assert len(x) == count and np.all(np.diff(best) >= 0) and best[-1] == reward.max()
+    assert np.all(np.isfinite(infinity))
+    assert len(page.confidence.data[0]) == 1
+    # The slice is predicted along the first parameter through the best trial.
+    assert page.slice_parameter.value == "x"
+    assert np.isfinite(page.merit_slice.data[1]).sum() >= 61
+    # Every tried hand pose is a frame.
+    assert len(dashboard.scene.hand_points.points) == count
+    assert dashboard.scene.best_hand.visible
+
+    # Nothing changed: nothing is sent again.
+    assert dashboard.refresh().changed is False
+
+    merit_server.stop()
+    dashboard.refresh()
+    assert "server unreachable" in page.status.content
+    merit_server.start()
+    dashboard.refresh()
+    assert "reachable" in page.status.content and "unreachable" not in page.status.content
+    assert f"{count} complete" in page.summary.content
+    source.close()
+
+
+def test_dashboard_reports_a_wrong_token_as_a_server_error(start_server, sqlite_url, viser_server):
+    server = start_server(sqlite_url, token="right")
+    dashboard = Dashboard(viser_server, Source(server.url, token="wrong"))
+    dashboard.refresh()
+    assert "server error" in dashboard.page.status.content
+    assert "401" in dashboard.page.status.content

@@ -1,0 +1,119 @@
+"""The dashboard in a real headless Chromium: real server, real `merit dashboard`, real page.
+
+Needs Debian's chromium at /usr/bin/chromium (Playwright's own browser download does not work
+here); `.ci/run` installs it. Set MERIT_UPDATE_SCREENSHOT=1 to copy the screenshot this test
+takes to docs/dashboard.png (the one the README shows).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dashboard.page import TITLE_CONFIDENCE, TITLE_RETURN, TITLE_SHIFT, TITLE_SLICE
+from sim_worker.client import MeritClient
+from tests.conftest import REPO, free_port
+from tests.dashboard._seed import seed_grasp_study, tell_one
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+PAGE_TIMEOUT_MS = 30_000
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(
+        not CHROMIUM.exists(),
+        reason="no Chromium at /usr/bin/chromium: `apt-get install chromium` (.ci/run does)",
+    ),
+]
+
+
+@pytest.fixture
+def dashboard_url(merit_server) -> Iterator[str]:
+    """Start `merit dashboard` on the test's server; give its URL; stop it with SIGINT."""
+    port = free_port()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "dashboard", "--server", merit_server.url,
+         "--port", str(port), "--interval", "0.5"],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    assert process.stdout is not None
+    url, seen = None, []
+    deadline = time.monotonic() + 60
+    while url is None and time.monotonic() < deadline:
+        line = process.stdout.readline()
+        if not line and process.poll() is not None:
+            break
+        seen.append(line)
+        match = re.search(r"dashboard at (http://\S+)", line)
+        url = match.group(1) if match else None
+    if url is None:
+        process.kill()
+        pytest.fail("merit dashboard printed no URL:\n" + "".join(seen))
+    yield url
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=20) == 0, "merit dashboard did not stop cleanly on SIGINT"
+
+
+def test_page_shows_the_study_and_follows_a_new_trial(merit_server, dashboard_url, tmp_path):
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    client = MeritClient(merit_server.url, retries=0)
+    rng = np.random.default_rng(0)
+    # Each mode-search ask takes seconds: a few for the test, a dozen for the README's picture.
+    update = os.environ.get("MERIT_UPDATE_SCREENSHOT") == "1"
+    count = seed_grasp_study(client, asks=12 if update else 2, rng=rng)
+
+    with playwright_api.sync_playwright() as playwright:
+        browser = playwright.chromium.launch(
+            executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS
+        )
+        try:
+            page = browser.new_page(viewport={"width": 1500, "height": 940})
+            page.set_default_timeout(PAGE_TIMEOUT_MS)
+            page.goto(dashboard_url)
+            page.get_by_text("Connected", exact=True).first.wait_for()
+            page.get_by_text(f"{count} complete").wait_for()
+            for title in (TITLE_RETURN, TITLE_SHIFT, TITLE_CONFIDENCE):
+                page.get_by_text(title, exact=True).wait_for()
+            page.get_by_role("tab", name="Merit slice").click()
+            page.get_by_text(TITLE_SLICE, exact=True).wait_for()
+            page.get_by_role("tab", name="Fig. 4: exploration").click()
+            page.get_by_text(TITLE_RETURN, exact=True).wait_for()
+
+            # viser warns that WebGL runs in software here; the warning is not the page.
+            warning = page.get_by_text("Software WebGL rendering detected")
+            if warning.count():
+                page.locator(".mantine-Notification-closeButton").first.click()
+            page.wait_for_timeout(1500)  # let the 3D scene draw the frames
+            shot = tmp_path / "dashboard.png"
+            page.screenshot(path=str(shot))
+            assert shot.stat().st_size > 50_000, "the screenshot looks empty"
+            if update:
+                shutil.copy(shot, REPO / "docs" / "dashboard.png")
+
+            tell_one(client, rng)
+            page.get_by_text(f"{count + 1} complete").wait_for()
+        finally:
+            browser.close()
