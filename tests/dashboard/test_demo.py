@@ -44,8 +44,14 @@ def test_demo_prints_the_urls_runs_the_worker_and_stops_every_child(tmp_path):
         start_new_session=True,
     )  # fmt: skip
     lines: queue.Queue[str] = queue.Queue()
-    assert demo.stdout is not None
-    threading.Thread(target=lambda: [lines.put(x) for x in demo.stdout], daemon=True).start()
+    stdout = demo.stdout
+    assert stdout is not None
+
+    def read() -> None:
+        for line in stdout:
+            lines.put(line)
+
+    threading.Thread(target=read, daemon=True).start()
     seen: list[str] = []
 
     def wait_for(text: str) -> None:
