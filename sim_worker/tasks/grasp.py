@@ -299,8 +299,8 @@ class GraspTask(Task):
 
     @property
     def settings(self) -> dict[str, Any]:
-        """Give the paper's settings: the "grasp" preset, kernel widths fitted on the data."""
-        return {"preset": "grasp", "widths": None}
+        """Give the paper's settings: the "grasp" preset (widths fitted on the 25 demonstrations)."""
+        return {"preset": "grasp"}
 
     @property
     def metadata(self) -> dict[str, Any]:

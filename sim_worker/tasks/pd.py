@@ -199,8 +199,13 @@ class PDTask(Task):
 
     @property
     def settings(self) -> dict[str, Any]:
-        """Give the paper's settings: the "pd" preset with σa² = 0.5."""
-        return {"preset": "pd", "amplitude": math.sqrt(0.5)}
+        """Give the paper's settings (σa² = 0.5) with hand-set widths and noise, as in III-B."""
+        # The paper fixes the PD hyperparameters by hand. A marginal-likelihood fit on 30
+        # tightly clustered points runs to its longest widths (the clusters say nothing about
+        # the space between them), so widths are set to a fifth of each gain's range, about
+        # the change that moves the return by half (see the module's scan in the README), and
+        # σs = 0.02 regularises returns whose episode-to-episode spread is about 0.001.
+        return {"preset": "pd", "amplitude": math.sqrt(0.5), "widths": 0.2, "noise": 0.02}
 
     @property
     def metadata(self) -> dict[str, Any]:
