@@ -73,7 +73,7 @@ def _install_error_handlers(app: FastAPI) -> None:
         ]
         return JSONResponse(
             {"detail": validation_message(raw), "errors": structured},
-            status_code=status.HTTP_422_UNPROCESSABLE_ENTITY,
+            status_code=422,
         )
 
     @app.exception_handler(OperationalError)

@@ -224,15 +224,26 @@ class Service:
 
     def _study_public(self, session: Session, study: Study) -> StudyPublic:
         now = utc_now()
-        counts = Counts()
-        rows = session.execute(
-            select(Trial.state, Trial.lease_expires_at <= now, func.count())
-            .where(Trial.study_id == study.id)
-            .group_by(Trial.state, Trial.lease_expires_at <= now)
-        ).all()
-        for state, lapsed, count in rows:
-            public = EXPIRED if state == PENDING and lapsed else state
-            setattr(counts, public, getattr(counts, public) + count)
+        by_state = dict(
+            session.execute(
+                select(Trial.state, func.count())
+                .where(Trial.study_id == study.id)
+                .group_by(Trial.state)
+            ).all()
+        )
+        expired = session.scalar(
+            select(func.count()).where(
+                Trial.study_id == study.id,
+                Trial.state == PENDING,
+                Trial.lease_expires_at <= now,
+            )
+        )
+        counts = Counts(
+            pending=by_state.get(PENDING, 0) - (expired or 0),
+            complete=by_state.get(COMPLETE, 0),
+            failed=by_state.get(FAILED, 0),
+            expired=expired or 0,
+        )
         best = session.scalars(
             select(Trial)
             .where(Trial.study_id == study.id, Trial.state == COMPLETE)
@@ -272,9 +283,11 @@ class Service:
         """Gives the study's complete trials and its pending, unexpired points (the believers)."""
         now = utc_now()
         names = [p.name for p in _study_parameters(study)]
+        # One statement, so the trials and the newest id come from the same snapshot even under
+        # PostgreSQL's READ COMMITTED (two statements could see different commits).
         rows = session.execute(
             select(Trial.id, Trial.state, Trial.params, Trial.reward, Trial.lease_expires_at)
-            .where(Trial.study_id == study.id, Trial.state.in_((COMPLETE, PENDING)))
+            .where(Trial.study_id == study.id)
             .order_by(Trial.id)
         ).all()
         told, pending = [], []
@@ -282,10 +295,10 @@ class Service:
             x = tuple(float(params[n]) for n in names)
             if state == COMPLETE and reward is not None:
                 told.append((trial_id, x, float(reward)))
-            elif lease is None or lease > now:
+            elif state == PENDING and (lease is None or lease > now):
                 pending.append(x)
-        max_id = session.scalar(select(func.max(Trial.id)).where(Trial.study_id == study.id))
-        return TrialData(told=tuple(told), pending=tuple(pending), max_trial_id=max_id or 0)
+        max_id = rows[-1][0] if rows else 0
+        return TrialData(told=tuple(told), pending=tuple(pending), max_trial_id=max_id)
 
     def ask(self, name: str, worker: str | None) -> AskAnswer:
         """Stores and gives the study's next trial: an initial point, else the best mode."""

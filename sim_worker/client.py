@@ -8,6 +8,7 @@ message.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping, Sequence
 from types import TracebackType
@@ -39,6 +40,14 @@ def _message(response: httpx.Response) -> str:
     if isinstance(body, dict) and isinstance(body.get("detail"), str):
         return str(body["detail"])
     return str(body)
+
+
+def _finite(value: float, what: str) -> float:
+    """Gives the value as a float, or raises ValueError when it is NaN or infinite."""
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"{what} must be a finite number, got {number}; fail the trial instead")
+    return number
 
 
 class MeritClient:
@@ -152,8 +161,11 @@ class MeritClient:
         reward: float,
         info: Mapping[str, Any] | None = None,
     ) -> dict[str, Any]:
-        """Stores the trial's reward and gives the completed trial (safe to repeat)."""
-        body: dict[str, Any] = {"reward": float(reward)}
+        """Stores the trial's reward and gives the completed trial (safe to repeat).
+
+        ValueError, before anything is sent, when the reward is NaN or infinite.
+        """
+        body: dict[str, Any] = {"reward": _finite(reward, "reward")}
         if info is not None:
             body["info"] = dict(info)
         answer: dict[str, Any] = self._request(
@@ -183,7 +195,7 @@ class MeritClient:
         info: Mapping[str, Any] | None = None,
     ) -> dict[str, Any]:
         """Stores a completed trial run elsewhere (a demonstration) and gives it."""
-        body: dict[str, Any] = {"params": dict(params), "reward": float(reward)}
+        body: dict[str, Any] = {"params": dict(params), "reward": _finite(reward, "reward")}
         if info is not None:
             body["info"] = dict(info)
         answer: dict[str, Any] = self._request("POST", f"/v1/studies/{study}/trials", json=body)

@@ -128,7 +128,7 @@ class ServerProcess:
         if self.lease_seconds is not None:
             command += ["--lease-seconds", str(self.lease_seconds)]
         env = {k: v for k, v in os.environ.items() if not k.startswith("MERIT_")}
-        env["PYTHONPATH"] = str(REPO)
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
         with open(self.log_path, "ab") as log:
             self.process = subprocess.Popen(
                 command,

@@ -53,8 +53,10 @@ def test_error_answers_become_exceptions_with_the_servers_message(
             client.tell("c", trial_id, 0.2)
         assert conflict.value.status_code == 409 and "already told" in str(conflict.value)
         with pytest.raises(MeritAPIError) as invalid:
-            client.tell("c", trial_id, float("nan"))
-        assert invalid.value.status_code == 422
+            client.add_trial("c", {"x": 5.0, "y": 0.0}, 0.5)
+        assert invalid.value.status_code == 422 and "outside its bounds" in invalid.value.message
+        with pytest.raises(ValueError, match="finite"):
+            client.tell("c", client.ask("c")["trial_id"], float("nan"))
 
 
 def test_connection_errors_are_retried_until_the_server_is_up(

@@ -48,7 +48,6 @@ def test_sixteen_threads_get_distinct_trials_and_lose_none(
     assert errors == []
     total = THREADS * ROUNDS
     assert len({a["trial_id"] for a in asked}) == total
-    assert len({tuple(sorted(a["params"].items())) for a in asked}) == total
     with MeritClient(server.url) as client:
         stored = client.trials("busy")
         study = client.get_study("busy")
@@ -56,3 +55,8 @@ def test_sixteen_threads_get_distinct_trials_and_lose_none(
     assert all(t["state"] == "complete" for t in stored)
     assert {t["id"]: t["reward"] for t in stored} == {t["id"]: t["reward"] for t in told}
     assert study["counts"] == {"pending": 0, "complete": total, "failed": 0, "expired": 0}
+    # No two workers ran the same point at once: trials pending together have other points.
+    for a in stored:
+        for b in stored:
+            overlap = a["id"] < b["id"] and b["asked_at"] < a["told_at"]
+            assert not (overlap and a["params"] == b["params"]), (a, b)
