@@ -1,0 +1,146 @@
+"""`merit bench pd`: the paper's Sec. III-B and its Fig. 3 on the MuJoCo PD-gain task.
+
+Three runs (by default) of the `pd` task: 30 clustered initial configurations, then 100 episodes
+of Merit's mode search with the task's settings (σa² = 0.5), in-process, no server. Writes
+results/pd.json (every return, suggestion and setting) and results/pd.png (mean return per
+episode ± 1 std over runs, the best initial return marked). The paper's goal: the final returns
+about twice the best initial one (0.393 → about 0.8); here, the mean return over the last 20
+episodes against twice the best initial return.
+
+Seeds: run r draws its initial points from rng([seed, r, 1]), the optimizer from
+rng([seed, r, 2]) and the episodes' noise from rng([seed, r, 3]).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import environment, say, write_json
+from benchmarks._robot import Run, mean_std, run_task
+from sim_worker.tasks.pd import PDTask
+
+PAPER = {"best_initial": [0.393, 0.367, 0.379], "final": 0.8}
+LAST = 20
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="merit bench pd",
+        description="The paper's PD-gain tuning (Sec. III-B, Fig. 3) on the MuJoCo 4-DoF arm.",
+    )
+    parser.add_argument("--runs", type=int, default=3, help="independent runs (%(default)s)")
+    parser.add_argument(
+        "--episodes", type=int, default=100, help="episodes after the 30 initial ones (%(default)s)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="base seed (%(default)s)")
+    parser.add_argument("--out", default="results", help="folder for pd.json and pd.png")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    return parser
+
+
+def summarise(runs: list[Run]) -> dict[str, Any]:
+    """Give, per run and averaged, the best initial return and the last episodes' mean."""
+    per_run = []
+    for r in runs:
+        rewards = np.array(r.rewards)
+        best_initial = float(rewards[: r.n_initial].max())
+        last = float(rewards[-LAST:].mean())
+        per_run.append(
+            {
+                "run": r.run,
+                "best_initial": best_initial,
+                f"mean_last_{LAST}": last,
+                "best": float(rewards.max()),
+                "ratio": last / best_initial if best_initial > 0 else float("inf"),
+                "goal_met": last >= 2.0 * best_initial,
+                "seconds_optimizer": r.seconds_optimizer,
+                "seconds_episodes": r.seconds_episodes,
+            }
+        )
+    return {
+        "runs": per_run,
+        "best_initial_mean": float(np.mean([p["best_initial"] for p in per_run])),
+        f"mean_last_{LAST}": float(np.mean([p[f"mean_last_{LAST}"] for p in per_run])),
+        "goal": f"mean return over the last {LAST} episodes >= 2 x best initial return",
+        "goal_met_all_runs": all(bool(p["goal_met"]) for p in per_run),
+    }
+
+
+def plot(runs: list[Run], path: Path) -> Path:
+    """Give the path of Fig. 3: mean return per episode ± 1 std over runs, best initial marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n0 = runs[0].n_initial
+    mean, std = mean_std([r.rewards[n0:] for r in runs])
+    episodes = np.arange(1, len(mean) + 1)
+    best_initial = float(np.mean([max(r.rewards[:n0]) for r in runs]))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.errorbar(episodes, mean, yerr=std, fmt="-", color="black", ecolor="0.7", lw=1.2)
+    ax.axhline(best_initial, color="tab:red", ls="--", label=f"best initial ({best_initial:.3f})")
+    ax.axhline(2 * best_initial, color="tab:red", ls=":", label="twice the best initial")
+    ax.set(xlabel="episode (after the 30 initial ones)", ylabel="return", ylim=(0, 1))
+    ax.set_title(f"PD gains, {len(runs)} runs: mean return ± 1 std (cf. paper Fig. 3)")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark, print its table, write results/pd.json and pd.png; give 0."""
+    args = _parser().parse_args(list(argv) if argv is not None else None)
+    task = PDTask()
+    settings = {
+        "runs": args.runs,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "initial": 30,
+        "optimizer": task.settings,
+    }
+    say(f"merit bench pd {shlex.join(argv or [])}: {settings}")
+    runs = [run_task(task, args.seed, r, args.episodes, not args.quiet) for r in range(args.runs)]
+    summary = summarise(runs)
+    out = Path(args.out)
+    write_json(
+        out / "pd.json",
+        {
+            "benchmark": "pd",
+            "command": "merit bench pd " + shlex.join(argv or []),
+            "settings": settings,
+            "task": task.metadata,
+            "paper": PAPER,
+            "summary": summary,
+            "environment": environment(),
+            "runs": [r.to_dict() for r in runs],
+        },
+    )
+    plot(runs, out / "pd.png")
+    print(
+        f"pd: {args.runs} runs x ({settings['initial']} initial + {args.episodes}) episodes, "
+        f"seed {args.seed}, settings {task.settings}"
+    )
+    print(f"{'run':>3} {'best initial':>12} {'last-20 mean':>12} {'ratio':>6} {'best':>6} goal")
+    for p in summary["runs"]:
+        print(
+            f"{p['run']:>3} {p['best_initial']:>12.3f} {p[f'mean_last_{LAST}']:>12.3f} "
+            f"{p['ratio']:>6.2f} {p['best']:>6.3f} {'met' if p['goal_met'] else 'MISSED'}"
+        )
+    print(f"paper: best initial {PAPER['best_initial']}, final about {PAPER['final']}")
+    print(f"wrote {out / 'pd.json'} and {out / 'pd.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
