@@ -9,8 +9,11 @@ so that no peer spends extra trials on random points the others do not get.
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from collections.abc import Callable
+from importlib import metadata
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -191,6 +194,30 @@ PEERS: dict[str, Factory] = {
     "bayes-opt": _without_design(BayesOptPeer),
     "random": _without_design(RandomSearch),
 }
+
+
+_DISTRIBUTIONS = {
+    "optuna-tpe": "optuna",
+    "optuna-gp": "optuna",
+    "skopt-gp": "scikit-optimize",
+    "bayes-opt": "bayesian-optimization",
+}
+
+
+def peer_version(name: str) -> str:
+    """Gives what a peer's results depend on: its package's version, or for Merit a digest of
+    app/optimizer's source (it changes while Merit is developed, its version does not)."""
+    if name == "merit":
+        import app.optimizer
+
+        folder = Path(app.optimizer.__file__).parent
+        digest = hashlib.sha256()
+        for source in sorted(folder.glob("*.py")):
+            digest.update(source.name.encode() + source.read_bytes())
+        return "source-sha256:" + digest.hexdigest()[:16]
+    if name in _DISTRIBUTIONS:
+        return f"{_DISTRIBUTIONS[name]} {metadata.version(_DISTRIBUTIONS[name])}"
+    return "numpy " + np.__version__
 
 
 def make_peer(name: str, bounds: np.ndarray, seed: int, initial_points: np.ndarray) -> Peer:

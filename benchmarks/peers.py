@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks._common import environment, say, stream, write_json
-from benchmarks.peer_adapters import PEERS, make_peer
+from benchmarks.peer_adapters import PEERS, make_peer, peer_version
 from benchmarks.problems import PROBLEMS, Instance
 
 BUDGETS = (25, 50, 100)
@@ -47,6 +47,7 @@ COLOURS = {
     "bayes-opt": "tab:blue",
     "random": "tab:gray",
 }
+SLOW_PEERS = ("skopt-gp", "bayes-opt")
 _NOISE_KEY = 1000  # the stream of observation noise, apart from the problem's own streams
 
 
@@ -76,8 +77,11 @@ def _load_checkpoint(spec: RunSpec) -> dict[str, Any] | None:
         return None
     design = PROBLEMS[spec.problem].make(spec.seed).initial_points
     k = min(len(design), spec.trials)
-    # A checkpoint made before a problem's definition changed is stale: run it again.
+    # A checkpoint made before a problem's definition changed is stale: run it again; so is
+    # one made by another version of the peer (Merit's source changes while it is developed).
     if record["n_initial"] != len(design) or not np.allclose(record["x"][:k], design[:k]):
+        return None
+    if record.get("version") != peer_version(spec.peer):
         return None
     return record
 
@@ -95,6 +99,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         "seed": spec.seed,
         "trials": spec.trials,
         "n_initial": len(instance.initial_points),
+        "version": peer_version(spec.peer),
         "error": None,
     }
     try:
@@ -381,6 +386,14 @@ def collect(out: Path, problems: list[str], peers: list[str], seeds: int, trials
     return summary
 
 
+def _priority(spec: RunSpec) -> float:
+    """Gives a run's place in the queue: seed by seed, the slow peers' seeds at half pace."""
+    # scikit-optimize and bayesian-optimization take about ten times as long per run as the
+    # others (NOTES.md, and seen here): if the time runs out, every peer has several seeds
+    # and the fast ones have all of them, rather than all peers stopping at the same seed.
+    return spec.seed * (2.0 if spec.peer in SLOW_PEERS else 1.0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Gives the parser of `merit bench peers`."""
     parser = argparse.ArgumentParser(
@@ -446,12 +459,17 @@ def main(argv: list[str]) -> int:
         n_initial = len(PROBLEMS[problem].make(0).initial_points)
         if n_initial >= args.trials:
             say(f"{problem}: its {n_initial} initial points use the whole budget of {args.trials}")
-    specs = [
-        RunSpec(problem, peer, seed, args.trials, checkpoint_path(args.out, problem, peer, seed))
-        for seed in range(args.seeds)
-        for problem in problems
-        for peer in peers
-    ]
+    specs = sorted(
+        (
+            RunSpec(
+                problem, peer, seed, args.trials, checkpoint_path(args.out, problem, peer, seed)
+            )
+            for seed in range(args.seeds)
+            for problem in problems
+            for peer in peers
+        ),
+        key=_priority,
+    )
     say(
         f"peers: problems {problems}, peers {peers}, seeds 0..{args.seeds - 1}, "
         f"{args.trials} trials, {args.jobs} process(es), out {args.out}"
