@@ -31,9 +31,15 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _db(args: argparse.Namespace) -> int:
+    from sqlalchemy.exc import SQLAlchemyError
+
     from app.db import upgrade_database
 
-    upgrade_database(args.db)
+    try:
+        upgrade_database(args.db)
+    except (SQLAlchemyError, ValueError) as error:
+        print(f"merit db upgrade: cannot upgrade {args.db!r}: {error}", file=sys.stderr)
+        return 2
     print(f"database at {args.db} is at the newest revision")
     return 0
 
@@ -76,29 +82,59 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     default_db = os.environ.get("MERIT_DB", "sqlite:///merit.db")
-    serve = sub.add_parser("serve", help="run the REST server (upgrades the database first)")
-    serve.add_argument("--db", default=default_db, help="database URL (default: %(default)s)")
-    serve.add_argument("--host", default=os.environ.get("MERIT_HOST", "127.0.0.1"))
-    serve.add_argument("--port", type=int, default=int(os.environ.get("MERIT_PORT", "8000")))
+    db_help = (
+        "database URL: sqlite:///FILE (WAL mode) or postgresql+psycopg://USER@HOST/DB "
+        "(default: %(default)s, or MERIT_DB)"
+    )
+    serve = sub.add_parser(
+        "serve",
+        help="run the REST server (upgrades the database first)",
+        description=(
+            "Run Merit's REST API (docs at /docs) under uvicorn. The database is upgraded to the "
+            "newest schema first; every told trial is committed before it is acknowledged."
+        ),
+    )
+    serve.add_argument("--db", default=default_db, help=db_help)
+    serve.add_argument(
+        "--host",
+        default=os.environ.get("MERIT_HOST", "127.0.0.1"),
+        help="address to bind; 0.0.0.0 for every interface (default: %(default)s)",
+    )
+    serve.add_argument(
+        "--port",
+        type=int,
+        default=int(os.environ.get("MERIT_PORT", "8000")),
+        help="TCP port (default: %(default)s)",
+    )
     serve.add_argument(
         "--token",
         default=os.environ.get("MERIT_TOKEN"),
         help="require 'Authorization: Bearer TOKEN' on every endpoint but /v1/health",
     )
-    serve.add_argument("--workers", type=int, default=1, help="uvicorn worker processes")
+    serve.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="uvicorn worker processes; asks stay serialised across them (default: 1)",
+    )
     serve.add_argument(
         "--lease-seconds",
         type=float,
         default=float(os.environ.get("MERIT_LEASE_SECONDS", "900")),
         help="how long an asked trial stays pending without a heartbeat (default: %(default)s)",
     )
-    serve.add_argument("--log-level", default="info")
+    serve.add_argument(
+        "--log-level",
+        default="info",
+        choices=["critical", "error", "warning", "info", "debug", "trace"],
+        help="uvicorn's log level (default: %(default)s)",
+    )
     serve.set_defaults(handler=_serve)
 
     db = sub.add_parser("db", help="database maintenance")
     db_sub = db.add_subparsers(dest="db_command", required=True, metavar="ACTION")
     upgrade = db_sub.add_parser("upgrade", help="upgrade the schema to the newest revision")
-    upgrade.add_argument("--db", default=default_db, help="database URL (default: %(default)s)")
+    upgrade.add_argument("--db", default=default_db, help=db_help)
     upgrade.set_defaults(handler=_db)
 
     worker = sub.add_parser(
