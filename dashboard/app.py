@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import math
 import signal
 import threading
 import time
@@ -27,6 +28,10 @@ from dashboard.scene import Scene
 from dashboard.source import ServerError, ServerUnreachableError, Source
 
 _EMPTY = np.zeros(0)
+# With many trials every model answer costs the server a refit (about a second at 1000 trials),
+# so what only changes slowly is asked for less often than the once-a-second poll.
+LIST_EVERY_S = 5.0  # the study list, for the selector (GET /v1/studies carries every model)
+SLICE_EVERY_S = 5.0  # the slice's predictions, while trials keep arriving
 
 
 @dataclass
@@ -39,13 +44,25 @@ class Timing:
     changed: bool = False
 
 
+@dataclass(frozen=True)
+class _SlicePrediction:
+    """The server's predictions along the slice, and for which study state they were made."""
+
+    ident: tuple[str, str]  # (study, parameter)
+    detail: str  # complete count, best trial and model they were predicted with
+    points: list[dict[str, float]]
+    predictions: list[dict[str, Any]]
+    made_at: float  # time.monotonic()
+
+
 @dataclass
 class _Shared:
     """State read by the poller and written by callbacks (guarded by Dashboard._lock)."""
 
     preferred_study: str | None = None
-    slice_key: tuple[Any, ...] | None = None
-    slice_view: views.MeritSlice | None = None
+    names: list[str] | None = None  # the study list, as last read
+    listed_at: float = -math.inf
+    slice: _SlicePrediction | None = None
     signature: str | None = None
     history: list[Timing] = field(default_factory=list)
 
@@ -142,9 +159,20 @@ class Dashboard:
             return preferred
         return names[0] if names else None
 
+    def _study_names(self) -> list[str]:
+        """Give the studies' names, re-read every LIST_EVERY_S or when the selection is unknown."""
+        now = time.monotonic()
+        with self._lock:
+            names, listed_at = self._shared.names, self._shared.listed_at
+        if names is None or now - listed_at > LIST_EVERY_S or self.page.study.value not in names:
+            names = [str(s["name"]) for s in self.source.studies()]
+            with self._lock:
+                self._shared.names, self._shared.listed_at = names, now
+        return names
+
     def _fetch(self) -> tuple[Mapping[str, Any] | None, list[dict[str, Any]], Any]:
         """Give the chosen study, its trials and the merit slice, read from the server."""
-        names = [str(s["name"]) for s in self.source.studies()]
+        names = self._study_names()
         options = tuple(names) if names else (NO_STUDY,)
         if tuple(self.page.study.options) != options:
             chosen = self._choose_study(names)
@@ -161,7 +189,11 @@ class Dashboard:
     def _slice(
         self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]
     ) -> views.MeritSlice | None:
-        """Give the merit slice, asking the server to predict only when something changed."""
+        """Give the merit slice; predictions are re-asked at most every SLICE_EVERY_S.
+
+        A new study or parameter is predicted at once; new trials of the same study wait until
+        the last prediction is SLICE_EVERY_S old. The trials drawn on the slice are always new.
+        """
         names = views.parameter_names(study)
         if tuple(self.page.slice_parameter.options) != tuple(names):
             self.page.slice_parameter.options = tuple(names)
@@ -169,18 +201,26 @@ class Dashboard:
         parameter = str(self.page.slice_parameter.value)
         if not study.get("model") or parameter not in names:
             return None
+        ident = (str(study["name"]), parameter)
         complete = sum(1 for t in trials if t.get("state") == "complete")
         best = (study.get("best") or {}).get("id")
-        key = (study.get("name"), parameter, complete, best, json.dumps(study.get("model")))
+        detail = json.dumps([complete, best, study.get("model")], sort_keys=True)
+        now = time.monotonic()
         with self._lock:
-            if key == self._shared.slice_key:
-                return self._shared.slice_view
-        points = views.slice_points(study, parameter)
-        predictions = self.source.predict(str(study["name"]), points)
-        view = views.merit_slice(parameter, points, predictions, trials)
-        with self._lock:
-            self._shared.slice_key, self._shared.slice_view = key, view
-        return view
+            cached = self._shared.slice
+        fresh = (
+            cached is not None
+            and cached.ident == ident
+            and (cached.detail == detail or now - cached.made_at < SLICE_EVERY_S)
+        )
+        if not fresh:
+            points = views.slice_points(study, parameter)
+            predictions = self.source.predict(ident[0], points)
+            cached = _SlicePrediction(ident, detail, points, predictions, now)
+            with self._lock:
+                self._shared.slice = cached
+        assert cached is not None
+        return views.merit_slice(parameter, cached.points, cached.predictions, trials)
 
     def _render(
         self,
@@ -193,7 +233,9 @@ class Dashboard:
         stamp = time.strftime("%H:%M:%S")
         page.status.content = f"REST server {self.source.url}: reachable, updated {stamp}"
         signature = None if study is None else _signature(study, trials)
-        key = f"{signature}|{page.slice_parameter.value}|{merit_slice is None}"
+        with self._lock:
+            made_at = self._shared.slice.made_at if self._shared.slice else None
+        key = f"{signature}|{page.slice_parameter.value}|{made_at}|{merit_slice is None}"
         with self._lock:
             if key == self._shared.signature:
                 return False

@@ -63,11 +63,30 @@ def _floats(value: Any, length: int | None = None) -> np.ndarray | None:
     return array
 
 
+# Viridis sampled once: asking matplotlib per trial costs a millisecond each (1 s per 1000).
+_VIRIDIS = np.round(255 * np.asarray(colormaps["viridis"](np.linspace(0.0, 1.0, 256)))[:, :3])
+_VIRIDIS = _VIRIDIS.astype(np.uint8)  # (256, 3)
+
+
 def reward_colors(rewards: np.ndarray) -> np.ndarray:
     """Give (n, 3) uint8 viridis colours for rewards in [0, 1]: dark is low, yellow is high."""
     values = np.clip(np.nan_to_num(np.asarray(rewards, dtype=float), nan=0.0), 0.0, 1.0)
-    rgba = colormaps["viridis"](values)  # (n, 4) in [0, 1]
-    return np.round(255 * np.asarray(rgba)[:, :3]).astype(np.uint8).reshape(-1, 3)
+    return _VIRIDIS[np.round(255 * values).astype(int)].reshape(-1, 3)
+
+
+def _state_colors(trials: Sequence[Trial]) -> np.ndarray:
+    """Give (n, 3) colours: viridis by reward when complete, orange pending, grey otherwise."""
+    rewards = np.zeros(len(trials))
+    colors = np.tile(np.asarray(FAILED_COLOR, dtype=np.uint8), (len(trials), 1))
+    complete = np.zeros(len(trials), dtype=bool)
+    for i, trial in enumerate(trials):
+        reward, state = trial.get("reward"), trial.get("state")
+        if state == "complete" and isinstance(reward, int | float):
+            complete[i], rewards[i] = True, reward
+        elif state == "pending":
+            colors[i] = PENDING_COLOR
+    colors[complete] = reward_colors(rewards[complete])
+    return colors
 
 
 @dataclass(frozen=True)
@@ -177,7 +196,7 @@ def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
     """Give the hand frames of all trials that carry a full pose (paper Sec. III-C)."""
     names = [str(p["name"]) for p in study.get("parameters", [])]
     layout = pose_layout(names, study.get("metadata") or {})
-    positions, rotations, colors, pending, rewards = [], [], [], [], []
+    positions, rotations, kept = [], [], []
     if layout is not None:
         for trial in trials:
             params = trial.get("params") or {}
@@ -187,15 +206,14 @@ def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
                 continue
             positions.append(pos)
             rotations.append(rot)
-            state = trial.get("state")
-            reward = trial.get("reward")
-            ok = state == "complete" and isinstance(reward, int | float)
-            rewards.append(float(reward) if ok else -math.inf)  # type: ignore[arg-type]
-            pending.append(state == "pending")
-            if ok:
-                colors.append(reward_colors(np.array([reward]))[0])
-            else:
-                colors.append(np.array(PENDING_COLOR if state == "pending" else FAILED_COLOR))
+            kept.append(trial)
+    pending = [t.get("state") == "pending" for t in kept]
+    rewards = [
+        float(t["reward"])
+        if t.get("state") == "complete" and isinstance(t.get("reward"), int | float)
+        else -math.inf
+        for t in kept
+    ]
     n = len(positions)
     if n == 0:
         return HandFrames(
@@ -208,7 +226,7 @@ def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
     return HandFrames(
         np.asarray(positions),
         rotation.as_quat(scalar_first=True),  # (n, 4) wxyz
-        np.asarray(colors, dtype=np.uint8),
+        _state_colors(kept),
         np.asarray(pending, dtype=bool),
         best,
     )
@@ -391,7 +409,7 @@ class TrialCloud:
 def trial_cloud(study: Study, trials: Sequence[Trial]) -> TrialCloud:
     """Give the point cloud for a study that is neither a grasp nor a PD study."""
     specs = list(study.get("parameters", []))[:3]
-    points, colors = [], []
+    points = []
     for trial in trials:
         params = trial.get("params") or {}
         coords = np.full(3, 0.5)
@@ -400,15 +418,7 @@ def trial_cloud(study: Study, trials: Sequence[Trial]) -> TrialCloud:
             if isinstance(value, int | float):
                 coords[i] = (value - spec["low"]) / (spec["high"] - spec["low"])
         points.append(coords)
-        state, reward = trial.get("state"), trial.get("reward")
-        if state == "complete" and isinstance(reward, int | float):
-            colors.append(reward_colors(np.array([reward]))[0])
-        else:
-            colors.append(np.array(PENDING_COLOR if state == "pending" else FAILED_COLOR))
-    return TrialCloud(
-        np.asarray(points, dtype=float).reshape(-1, 3),
-        np.asarray(colors, dtype=np.uint8).reshape(-1, 3),
-    )
+    return TrialCloud(np.asarray(points, dtype=float).reshape(-1, 3), _state_colors(trials))
 
 
 def task_of(study: Study) -> str:

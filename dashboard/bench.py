@@ -1,0 +1,174 @@
+"""How long one dashboard update takes against a real server holding many trials.
+
+`python -m dashboard.bench [--trials 10 100 1000] [--repeats 10] [--seed 0] [--out results]`
+starts `merit serve` on a fresh SQLite file, stores a grasp-like 6-D study's trials through
+`POST /v1/studies/{name}/trials`, and for each trial count times `Dashboard.refresh()` after
+one more trial was told (so every refresh re-reads, re-predicts and re-draws everything).
+Writes results/dashboard-refresh.json and .png.
+
+The page is measured without a browser attached: viser then serialises each update once into
+its state for future clients; a connected browser adds the websocket send on top.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import viser
+from tqdm import tqdm
+
+from dashboard.app import Dashboard
+from dashboard.source import Source
+
+PARAMETERS: list[dict[str, Any]] = [
+    {"name": "x", "low": -0.12, "high": 0.12},
+    {"name": "y", "low": -0.06, "high": 0.06},
+    {"name": "z", "low": -0.17, "high": 0.10},
+    {"name": "azimuth", "low": -math.pi, "high": math.pi},
+    {"name": "elevation", "low": -0.3, "high": math.pi / 2},
+    {"name": "roll", "low": -math.pi / 2, "high": math.pi / 2},
+]
+STUDY = "bench-grasp"
+
+
+def _start_server(db: Path, port: int) -> subprocess.Popen[bytes]:
+    """Start `merit serve` and give the process once /v1/health answers."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "serve", "--db", f"sqlite:///{db}",
+         "--port", str(port), "--log-level", "warning"],
+        stdout=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/v1/health", timeout=1).status_code == 200:
+                return process
+        except httpx.TransportError:
+            time.sleep(0.2)
+    process.kill()
+    raise RuntimeError(f"merit serve did not answer on port {port} within 60 s")
+
+
+def _random_trial(rng: np.random.Generator) -> dict[str, Any]:
+    """Give one stored trial: a uniform pose and a reward in [0, 1]."""
+    params = {p["name"]: float(rng.uniform(p["low"], p["high"])) for p in PARAMETERS}
+    return {"params": params, "reward": float(rng.uniform())}
+
+
+def measure(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
+    """Give per trial count the refresh times (fetch incl. predict, render, total) in seconds."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    with tempfile.TemporaryDirectory() as folder:
+        viser_server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        probe = viser_server.get_port() + 1
+        server = _start_server(Path(folder) / "bench.db", probe)
+        url = f"http://127.0.0.1:{probe}"
+        http = httpx.Client(base_url=url + "/v1", timeout=60)
+        try:
+            http.post(
+                "/studies",
+                json={"name": STUDY, "parameters": PARAMETERS, "metadata": {"task": "grasp"}},
+            ).raise_for_status()
+            source = Source(url, timeout=60)
+            dashboard = Dashboard(viser_server, source, study=STUDY)
+            stored = 0
+            for count in counts:
+                for _ in tqdm(range(count - stored), desc=f"storing up to {count} trials"):
+                    http.post(f"/studies/{STUDY}/trials", json=_random_trial(rng))
+                stored = count
+                dashboard.refresh()  # the first sight of this count: warm caches
+                fetch, render, total = [], [], []
+                for _ in range(repeats):
+                    http.post(f"/studies/{STUDY}/trials", json=_random_trial(rng))
+                    stored += 1
+                    start = time.perf_counter()
+                    timing = dashboard.refresh()
+                    total.append(time.perf_counter() - start)
+                    fetch.append(timing.fetch)
+                    render.append(timing.render)
+                    assert timing.changed, "a refresh after a new trial must redraw"
+                rows.append(
+                    {"trials": stored, "fetch_s": fetch, "render_s": render, "total_s": total}
+                )
+                print(
+                    f"{stored:5d} trials: refresh median {np.median(total):.3f} s, "
+                    f"max {max(total):.3f} s (fetch + predict median {np.median(fetch):.3f} s, "
+                    f"render median {np.median(render):.3f} s)",
+                    flush=True,
+                )
+        finally:
+            http.close()
+            server.terminate()
+            server.wait(timeout=20)
+            viser_server.stop()
+    return rows
+
+
+def _plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    """Save median and max refresh time against the number of trials."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = [r["trials"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for key, label in (("total_s", "refresh"), ("fetch_s", "fetch + predict"),
+                       ("render_s", "render")):  # fmt: skip
+        ax.plot(n, [np.median(r[key]) for r in rows], marker="o", label=f"{label} (median)")
+    ax.plot(n, [max(r["total_s"]) for r in rows], "k--", label="refresh (max)")
+    ax.axhline(1.0, color="red", lw=0.8, label="1 s goal")
+    ax.set_xscale("log")
+    ax.set_xlabel("trials in the study")
+    ax.set_ylabel("seconds")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the measurement and write results/dashboard-refresh.{json,png}."""
+    parser = argparse.ArgumentParser(
+        prog="python -m dashboard.bench",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--trials", type=int, nargs="+", default=[10, 100, 1000])
+    parser.add_argument("--repeats", type=int, default=10, help="refreshes per trial count")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("results"))
+    args = parser.parse_args(argv)
+    counts = sorted(args.trials)
+    print(f"dashboard refresh: trials {counts}, {args.repeats} repeats, seed {args.seed}")
+    rows = measure(counts, args.repeats, args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+    result = {
+        "benchmark": "dashboard-refresh",
+        "settings": {"trials": counts, "repeats": args.repeats, "seed": args.seed},
+        "machine": {"python": platform.python_version(), "machine": platform.machine()},
+        "rows": rows,
+    }
+    json_path = args.out / "dashboard-refresh.json"
+    json_path.write_text(json.dumps(result, indent=1) + "\n")
+    png_path = args.out / "dashboard-refresh.png"
+    _plot(rows, png_path, f"dashboard refresh after each new trial (seed {args.seed})")
+    print(f"wrote {json_path} and {png_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
