@@ -1,9 +1,11 @@
 """The optimizer of each study, kept in memory between requests so asks do not refit from scratch.
 
 An entry is only ever brought up to date, never trusted blindly: each use passes the study's
-complete trials and pending points as read from the database, the entry tells the optimizer the
-complete trials it has not seen and replaces its pending set. An entry whose told trials are not
-all still complete (which cannot happen while trials are never deleted) is rebuilt.
+complete trials and pending points as read from the database. Complete trials are told in the
+order they were told to the server (told time, then id) — the optimizer's hyperparameter fits
+and its shift depend on that order — so an entry that has seen a prefix of that sequence tells
+the rest and replaces its pending set, and any other entry is rebuilt. Either way the optimizer
+is in the state a fresh one told the same sequence would be in.
 """
 
 from __future__ import annotations
@@ -35,9 +37,9 @@ class StudyView:
 
 @dataclass(frozen=True)
 class TrialData:
-    """A study's trials as the optimizer sees them: told ones in id order, then pending points."""
+    """A study's trials as the optimizer sees them: told ones in told order, pending points."""
 
-    told: tuple[tuple[int, tuple[float, ...], float], ...]
+    told: tuple[tuple[tuple[datetime, int], tuple[float, ...], float], ...]  # (key, x, reward)
     pending: tuple[tuple[float, ...], ...]
     max_trial_id: int
 
@@ -45,7 +47,7 @@ class TrialData:
 @dataclass
 class _Entry:
     optimizer: Any
-    told_ids: set[int] = field(default_factory=set)
+    told: list[tuple[datetime, int]] = field(default_factory=list)  # (told time, id), in order
 
 
 def build_optimizer(view: StudyView) -> Any:
@@ -86,13 +88,12 @@ class ModelCache:
             entry = self._entries.get(key)
             if entry is not None:
                 self._entries.move_to_end(key)
-        told_ids = {trial_id for trial_id, _, _ in data.told}
-        if entry is None or not entry.told_ids <= told_ids:
+        order = [told_key for told_key, _, _ in data.told]
+        if entry is None or order[: len(entry.told)] != entry.told:
             entry = _Entry(build_optimizer(view))
-        for trial_id, x, reward in data.told:
-            if trial_id not in entry.told_ids:
-                entry.optimizer.tell(np.asarray(x, float), float(reward))
-                entry.told_ids.add(trial_id)
+        for told_key, x, reward in data.told[len(entry.told) :]:
+            entry.optimizer.tell(np.asarray(x, float), float(reward))
+            entry.told.append(told_key)
         pending = np.asarray(data.pending, float).reshape(len(data.pending), len(view.bounds))
         entry.optimizer.set_pending(pending)
         with self._guard:

@@ -280,23 +280,31 @@ class Service:
     # ---- trials --------------------------------------------------------------------------
 
     def _trial_data(self, session: Session, study: Study) -> TrialData:
-        """Gives the study's complete trials and its pending, unexpired points (the believers)."""
+        """Gives the study's complete trials in told order and its pending, unexpired points."""
         now = utc_now()
         names = [p.name for p in _study_parameters(study)]
         # One statement, so the trials and the newest id come from the same snapshot even under
         # PostgreSQL's READ COMMITTED (two statements could see different commits).
         rows = session.execute(
-            select(Trial.id, Trial.state, Trial.params, Trial.reward, Trial.lease_expires_at)
+            select(
+                Trial.id,
+                Trial.state,
+                Trial.params,
+                Trial.reward,
+                Trial.told_at,
+                Trial.lease_expires_at,
+            )
             .where(Trial.study_id == study.id)
             .order_by(Trial.id)
         ).all()
         told, pending = [], []
-        for trial_id, state, params, reward, lease in rows:
+        for trial_id, state, params, reward, told_at, lease in rows:
             x = tuple(float(params[n]) for n in names)
             if state == COMPLETE and reward is not None:
-                told.append((trial_id, x, float(reward)))
+                told.append(((told_at or datetime.min, trial_id), x, float(reward)))
             elif state == PENDING and (lease is None or lease > now):
                 pending.append(x)
+        told.sort(key=lambda item: item[0])
         max_id = rows[-1][0] if rows else 0
         return TrialData(told=tuple(told), pending=tuple(pending), max_trial_id=max_id)
 
