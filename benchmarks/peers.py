@@ -105,7 +105,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     try:
         record.update(_trials(spec, instance))
     except Exception as error:  # a peer that crashes loses this run, not the benchmark
-        record["error"] = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=5)}"
+        record["error"] = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=-8)}"
     write_json(spec.checkpoint, record)
     return record
 
@@ -387,11 +387,13 @@ def collect(out: Path, problems: list[str], peers: list[str], seeds: int, trials
 
 
 def _priority(spec: RunSpec) -> float:
-    """Gives a run's place in the queue: seed by seed, the slow peers' seeds at half pace."""
-    # scikit-optimize and bayesian-optimization take about ten times as long per run as the
-    # others (NOTES.md, and seen here): if the time runs out, every peer has several seeds
-    # and the fast ones have all of them, rather than all peers stopping at the same seed.
-    return spec.seed * (2.0 if spec.peer in SLOW_PEERS else 1.0)
+    """Gives a run's place in the queue: seed by seed, the slow peers' seeds at a third of the
+    pace."""
+    # scikit-optimize and bayesian-optimization take 5 to 15 times as long per run as the
+    # others (NOTES.md, and seen here: 250 s for skopt on Hartmann-6): if the time runs out,
+    # every peer has a few seeds and the fast ones have all of them, rather than all peers
+    # stopping at the same seed.
+    return spec.seed * (3.0 if spec.peer in SLOW_PEERS else 1.0)
 
 
 def build_parser() -> argparse.ArgumentParser:
