@@ -21,6 +21,8 @@ from pydantic import (
 )
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$"
+# The database's INTEGER (PostgreSQL int4): larger ids or seeds cannot exist.
+MAX_INT = 2**31 - 1
 
 
 def _finite_json(value: Any, where: str = "") -> Any:
@@ -41,6 +43,9 @@ def _finite_json(value: Any, where: str = "") -> Any:
 JSONObject = Annotated[dict[str, Any], AfterValidator(_finite_json)]
 Name = Annotated[str, StringConstraints(min_length=1, max_length=100, pattern=NAME_PATTERN)]
 Point = dict[str, FiniteFloat]
+# Free text stored in a column; PostgreSQL text cannot hold a NUL character.
+Text = Annotated[str, StringConstraints(max_length=2000, pattern=r"^[^\x00]*$")]
+Worker = Annotated[str, StringConstraints(max_length=200, pattern=r"^[^\x00]*$")]
 State = Literal["pending", "complete", "failed", "expired"]
 
 
@@ -78,7 +83,7 @@ class StudyCreate(_Body):
         default=None, description="points served first, in order, before any mode search"
     )
     metadata: JSONObject = Field(default_factory=dict, description="free JSON kept with it")
-    seed: int = Field(default=0, ge=0, description="seed of the study's random choices")
+    seed: int = Field(default=0, ge=0, le=MAX_INT, description="seed of its random choices")
 
     @model_validator(mode="after")
     def _unique_parameter_names(self) -> StudyCreate:
@@ -92,7 +97,7 @@ class StudyCreate(_Body):
 class AskRequest(_Body):
     """`POST …/ask`."""
 
-    worker: Annotated[str, StringConstraints(max_length=200)] | None = None
+    worker: Worker | None = None
 
 
 class TellRequest(_Body):
@@ -105,7 +110,7 @@ class TellRequest(_Body):
 class FailRequest(_Body):
     """`POST …/trials/{id}/fail`: the episode could not be run."""
 
-    reason: Annotated[str, StringConstraints(max_length=2000)] | None = None
+    reason: Text | None = None
 
 
 class TrialCreate(_Body):
@@ -114,7 +119,7 @@ class TrialCreate(_Body):
     params: Point
     reward: FiniteFloat
     info: JSONObject | None = None
-    worker: Annotated[str, StringConstraints(max_length=200)] | None = None
+    worker: Worker | None = None
 
 
 class PredictRequest(_Body):

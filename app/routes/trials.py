@@ -8,12 +8,20 @@ from fastapi import APIRouter, Body, Path, Query, status
 from fastapi.responses import Response
 
 from app.deps import ServiceDep
-from app.schemas import ErrorAnswer, FailRequest, State, TellRequest, TrialCreate, TrialPublic
+from app.schemas import (
+    MAX_INT,
+    ErrorAnswer,
+    FailRequest,
+    State,
+    TellRequest,
+    TrialCreate,
+    TrialPublic,
+)
 
 Responses = dict[int | str, dict[str, Any]]
 router = APIRouter(prefix="/v1/studies/{name}/trials", tags=["trials"])
 StudyName = Annotated[str, Path(description="the study's unique name")]
-TrialId = Annotated[int, Path(description="the trial's id, from the ask")]
+TrialId = Annotated[int, Path(ge=1, le=MAX_INT, description="the trial's id, from the ask")]
 _404: Responses = {404: {"model": ErrorAnswer, "description": "no such study or trial"}}
 _409: Responses = {409: {"model": ErrorAnswer, "description": "the trial's state forbids it"}}
 

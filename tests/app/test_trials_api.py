@@ -260,3 +260,16 @@ def test_predict_validates_its_points(api: httpx.Client) -> None:
     ]:
         response = api.post("/v1/studies/s/predict", json=body)
         assert response.status_code == 422 and words in response.json()["detail"]
+
+
+def test_values_the_database_cannot_hold_are_rejected_not_crashed_on(api: httpx.Client) -> None:
+    make_study(api)
+    huge = api.post("/v1/studies/s/trials/99999999999/tell", json={"reward": 0.1})
+    assert huge.status_code == 422 and "trial_id" in huge.json()["detail"]
+    nul = api.post("/v1/studies/s/ask", json={"worker": "w\u0000"})
+    assert nul.status_code == 422 and "worker" in nul.json()["detail"]
+    seed = api.post(
+        "/v1/studies",
+        json={"name": "t", "parameters": [{"name": "x", "low": 0, "high": 1}], "seed": 2**40},
+    )
+    assert seed.status_code == 422 and "seed" in seed.json()["detail"]
