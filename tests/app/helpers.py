@@ -8,16 +8,25 @@ import httpx
 
 PARAMETERS = [{"name": "x", "low": 0.0, "high": 1.0}, {"name": "y", "low": -2.0, "high": 2.0}]
 INITIAL = [{"x": 0.25, "y": -1.0}, {"x": 0.75, "y": 1.0}]
+# Fixed hyperparameters and few mode-search starts: asks in tens of milliseconds, so the suite
+# stays fast; the marginal-likelihood fit is the optimizer's tests' business.
+FAST = {"amplitude": 1.0, "noise": 0.1, "widths": 0.3, "max_starts": 4, "extra_starts": 1}
 
 
 def make_study(
     api: httpx.Client,
     name: str = "s",
     parameters: list[dict[str, Any]] | None = None,
+    settings: dict[str, Any] | None = None,
     **extra: Any,
 ) -> dict[str, Any]:
-    """Creates a study through the API (2-D by default) and gives its JSON; asserts 201."""
-    body = {"name": name, "parameters": parameters or PARAMETERS, **extra}
+    """Creates a study through the API (2-D, FAST settings by default) and gives its JSON."""
+    body = {
+        "name": name,
+        "parameters": parameters or PARAMETERS,
+        "settings": {**FAST, **(settings or {})},
+        **extra,
+    }
     response = api.post("/v1/studies", json=body)
     assert response.status_code == 201, response.text
     study: dict[str, Any] = response.json()

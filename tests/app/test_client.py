@@ -10,7 +10,7 @@ import httpx
 import pytest
 
 from sim_worker.client import MeritAPIError, MeritClient
-from tests.app.helpers import PARAMETERS
+from tests.app.helpers import FAST, PARAMETERS
 from tests.conftest import ServerProcess, free_port
 
 
@@ -18,7 +18,7 @@ def test_the_client_covers_the_whole_api(merit_server: ServerProcess) -> None:
     with MeritClient(merit_server.url, retries=0) as client:
         assert client.health() == {"status": "ok"}
         study = client.create_study(
-            "c", PARAMETERS, settings={"n_initial": 2}, metadata={"task": "test"}, seed=3
+            "c", PARAMETERS, settings={**FAST, "n_initial": 2}, metadata={"task": "test"}, seed=3
         )
         assert study["name"] == "c" and study["seed"] == 3
         assert client.studies()[0]["metadata"] == {"task": "test"}
@@ -46,7 +46,7 @@ def test_error_answers_become_exceptions_with_the_servers_message(
             client.get_study("nope")
         assert missing.value.status_code == 404
         assert "no study named 'nope'" in missing.value.message
-        client.create_study("c", PARAMETERS)
+        client.create_study("c", PARAMETERS, settings=FAST)
         trial_id = client.ask("c")["trial_id"]
         client.tell("c", trial_id, 0.1)
         with pytest.raises(MeritAPIError) as conflict:

@@ -7,10 +7,10 @@ from collections.abc import Callable
 from typing import Any
 
 from sim_worker.client import MeritClient
-from tests.app.helpers import PARAMETERS, reward_of
+from tests.app.helpers import FAST, PARAMETERS, reward_of
 from tests.conftest import ServerProcess
 
-THREADS, ROUNDS = 16, 3
+THREADS, ROUNDS = 16, 2
 
 
 def test_sixteen_threads_get_distinct_trials_and_lose_none(
@@ -18,7 +18,7 @@ def test_sixteen_threads_get_distinct_trials_and_lose_none(
 ) -> None:
     server = start_server(db_url)
     with MeritClient(server.url) as client:
-        client.create_study("busy", PARAMETERS, settings={"n_initial": 8})
+        client.create_study("busy", PARAMETERS, settings={**FAST, "n_initial": 16})
     asked: list[dict[str, Any]] = []
     told: list[dict[str, Any]] = []
     errors: list[BaseException] = []

@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from sim_worker.client import MeritAPIError, MeritClient
-from tests.app.helpers import PARAMETERS, reward_of
+from tests.app.helpers import FAST, PARAMETERS, reward_of
 from tests.conftest import ServerProcess
 
 StartServer = Callable[..., ServerProcess]
@@ -21,7 +21,7 @@ def test_every_acknowledged_trial_survives_a_sigkill(
     server = start_server(sqlite_url)
     acknowledged: dict[int, float] = {}
     with MeritClient(server.url, retries=0) as client:
-        client.create_study("crash", PARAMETERS, settings={"n_initial": 3})
+        client.create_study("crash", PARAMETERS, settings={**FAST, "n_initial": 3})
         for _ in range(6):
             asked = client.ask("crash", worker="w")
             trial = client.tell("crash", asked["trial_id"], reward_of(asked["params"]))
@@ -58,7 +58,7 @@ def test_two_server_processes_on_one_database_never_hand_out_a_trial_twice(
     """Asks serialised across processes: each one commits only what it computed knowing all."""
     servers = [start_server(db_url), start_server(db_url)]
     with MeritClient(servers[0].url) as client:
-        client.create_study("shared", PARAMETERS, settings={"n_initial": 4})
+        client.create_study("shared", PARAMETERS, settings={**FAST, "n_initial": 8})
     answers: list[dict[str, Any]] = []
     lock = threading.Lock()
 

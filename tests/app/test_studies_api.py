@@ -7,7 +7,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.app.helpers import INITIAL, PARAMETERS, ask_tell, make_study
+from tests.app.helpers import FAST, INITIAL, PARAMETERS, ask_tell, make_study
 
 
 def test_health_answers_ok(api: httpx.Client) -> None:
@@ -24,7 +24,7 @@ def test_created_study_is_given_back_listed_and_read(api: httpx.Client) -> None:
     assert created["parameters"] == PARAMETERS
     assert created["initial_points"] == INITIAL
     assert created["metadata"] == {"task": "pd"}
-    assert created["settings"] == {"n_initial": 2}
+    assert created["settings"] == {**FAST, "n_initial": 2}
     assert created["counts"] == {"pending": 0, "complete": 0, "failed": 0, "expired": 0}
     assert created["best"] is None and created["model"] is None
     assert created["created_at"].endswith("Z")

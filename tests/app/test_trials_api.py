@@ -11,7 +11,7 @@ import httpx
 import numpy as np
 import pytest
 
-from tests.app.helpers import INITIAL, ask_tell, make_study, reward_of
+from tests.app.helpers import FAST, INITIAL, PARAMETERS, ask_tell, make_study, reward_of
 
 
 def _ask(api: httpx.Client, study: str = "s", worker: str | None = None) -> dict[str, Any]:
@@ -52,17 +52,23 @@ def test_asks_after_the_initial_design_are_modes_inside_the_bounds(api: httpx.Cl
     assert merit == pytest.approx(mean + kappa * std, rel=1e-9, abs=1e-12)
 
 
-def test_the_server_answers_as_an_optimizer_rebuilt_from_its_trials(api: httpx.Client) -> None:
+@pytest.mark.parametrize("settings", [FAST, {}], ids=["fixed", "fitted"])
+@pytest.mark.timeout(120)
+def test_the_server_answers_as_an_optimizer_rebuilt_from_its_trials(
+    api: httpx.Client, settings: dict[str, Any]
+) -> None:
     """The cached model is never stale: every ask equals a fresh rebuild's suggestion."""
     from app.optimizer import Optimizer
 
-    study = make_study(api, settings={"n_initial": 3}, seed=7)
+    chosen = {**settings, "n_initial": 3}
+    body = {"name": "s", "parameters": PARAMETERS, "settings": chosen, "seed": 7}
+    study = api.post("/v1/studies", json=body).json()
     bounds = [(p["low"], p["high"]) for p in study["parameters"]]
     told: list[tuple[list[float], float]] = []
     pending: list[list[float]] = []
     for round_ in range(7):
         answer = _ask(api)
-        fresh = Optimizer(bounds, seed=7, settings={"n_initial": 3})
+        fresh = Optimizer(bounds, seed=7, settings=chosen)
         for x, reward in told:
             fresh.tell(np.array(x), reward)
         fresh.set_pending(np.array(pending).reshape(len(pending), 2))
@@ -242,7 +248,7 @@ def test_predict_gives_the_models_mean_std_and_merit(api: httpx.Client) -> None:
     predictions = response.json()["predictions"]
     assert len(predictions) == 3
     bounds = [(p["low"], p["high"]) for p in study["parameters"]]
-    fresh = Optimizer(bounds, seed=0, settings={"n_initial": 2})
+    fresh = Optimizer(bounds, seed=0, settings={**FAST, "n_initial": 2})
     for t in told:
         fresh.tell(np.array([t["params"]["x"], t["params"]["y"]]), t["reward"])
     expected = fresh.predict(np.array([[p["x"], p["y"]] for p in points]))
