@@ -262,6 +262,23 @@ class Pose:
         return Pose(self.position + self.rotation @ other.position, self.rotation @ other.rotation)
 
 
+def demonstration_widths(task: Task, seed: int = 0) -> list[float]:
+    """Give kernel widths (unit box) fitted on the demonstrated poses, one per parameter.
+
+    The paper optimises W "on these initial poses": here Silverman's rule, ℓ_d = 1.06 s_d n^(-1/5)
+    with s_d the spread of the n = 25 demonstrations along parameter d, so a width is the scale
+    on which the demonstrations themselves vary. The demonstrations are drawn with a fixed seed:
+    their jitter changes the widths by a few per cent, their three regions set them.
+    """
+    low = np.array([p["low"] for p in task.parameters])
+    high = np.array([p["high"] for p in task.parameters])
+    X = (
+        np.array([task.vector(p) for p in task.initial_points(np.random.default_rng(seed))]) - low
+    ) / (high - low)  # (n, d)
+    widths = 1.06 * X.std(axis=0) * len(X) ** -0.2
+    return [round(float(w), 4) for w in widths]
+
+
 class GraspTask(Task):
     """The paper's grasp task (Sec. III-C): a hand pose in the frame of a table-tennis paddle."""
 
@@ -299,8 +316,8 @@ class GraspTask(Task):
 
     @property
     def settings(self) -> dict[str, Any]:
-        """Give the paper's settings: the "grasp" preset (widths fitted on the 25 demonstrations)."""
-        return {"preset": "grasp"}
+        """Give the "grasp" preset with the kernel widths fitted on the demonstrated poses."""
+        return {"preset": "grasp", "widths": demonstration_widths(self)}
 
     @property
     def metadata(self) -> dict[str, Any]:
