@@ -1,0 +1,14 @@
+"""Merit's optimizer: the GP-UCB mode search of Kroemer & Peters (2011), numpy/scipy only.
+
+from app.optimizer import Optimizer
+opt = Optimizer(bounds=[(0.0, 1.0), (-2.0, 2.0)], seed=0)
+x = opt.ask()
+opt.tell(x, reward)
+"""
+
+from ._merit import Posterior
+from ._optimizer import Optimizer, Suggestion
+from ._settings import PRESETS, Settings
+from ._space import ParameterSpace
+
+__all__ = ["PRESETS", "Optimizer", "ParameterSpace", "Posterior", "Settings", "Suggestion"]

@@ -1,0 +1,186 @@
+"""Marginal-likelihood fit (with weak priors) of the widths W, amplitude σa and noise σs.
+
+Notation (unit box, not whitened, since the widths are what is fitted):
+
+- ``U`` (n, d) told points in the unit box, ``t`` (n,) their targets in model units
+- θ = log [ℓ_1 … ℓ_d, σa, σs] restricted to the free ones; L-BFGS-B on θ with box bounds
+- K = σa² exp(-½ Σ_k (Δ_k / ℓ_k)²) + σs² I = L Lᵀ, α = K⁻¹ t,
+  -log p(t) = ½ tᵀα + Σ log L_ii + ½ n log 2π,
+  ∂/∂θ = -½ tr((ααᵀ - K⁻¹) ∂K/∂θ)
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+from numpy.typing import NDArray
+
+from ._gp import cholesky_with_jitter
+
+# Sane bounds, relative to the targets' root-mean-square (1 when standardised): length scales
+# from a hundredth of the box to far beyond it (a dimension that does not matter), noise from
+# nearly noiseless to twice the signal.
+WIDTH_BOUNDS = (0.01, 20.0)
+AMPLITUDE_BOUNDS = (0.05, 20.0)
+NOISE_BOUNDS = (1e-3, 2.0)
+# Weak log-normal priors (the fit is a maximum a posteriori, which is the marginal likelihood
+# plus these terms): with few trials in several dimensions the likelihood alone favours tiny
+# widths that explain everything as noise. Widths follow Hvarfner et al. (2024)'s
+# dimension-scaled prior log ℓ ~ N(√2 + ½ log d, 3); log σs² ~ N(-4, 1) as in BoTorch; the
+# amplitude log σa ~ N(log rms, 1).
+_WIDTH_PRIOR_VARIANCE = 3.0
+_NOISE_PRIOR = (-4.0, 1.0)
+_AMPLITUDE_PRIOR_VARIANCE = 1.0
+_MAX_ITERATIONS = 60
+_CACHE_SIZE = 128
+
+
+@dataclass(frozen=True)
+class Hyperparameters:
+    """σa, σs (model units) and the unit-box widths ℓ (d,)."""
+
+    amplitude: float
+    noise: float
+    widths: NDArray[np.float64]
+
+
+def default_hyperparameters(d: int, scale: float) -> Hyperparameters:
+    """Gives the starting point of a fit, also used before enough trials exist to fit."""
+    return Hyperparameters(
+        amplitude=scale, noise=0.1 * scale, widths=np.full(d, min(0.3 * np.sqrt(d), 2.0))
+    )
+
+
+def negative_log_likelihood(
+    theta: NDArray[np.float64],
+    U: NDArray[np.float64],
+    t: NDArray[np.float64],
+    free: NDArray[np.bool_],
+    fixed: NDArray[np.float64],
+) -> tuple[float, NDArray[np.float64]]:
+    """Gives -log p(t | θ) and its gradient with respect to the free log-parameters θ.
+
+    ``fixed`` (d + 2,) holds every log-parameter [log ℓ, log σa, log σs]; ``free`` marks those
+    that θ replaces.
+    """
+    n, d = U.shape
+    full = fixed.copy()
+    full[free] = theta
+    widths, amplitude, noise = np.exp(full[:d]), np.exp(full[d]), np.exp(full[d + 1])
+    X = U / widths  # (n, d)
+    sq = (X * X).sum(1)
+    D2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0)  # (n, n)
+    Kf = amplitude**2 * np.exp(-0.5 * D2)  # (n, n) noise-free kernel
+    K = Kf + noise**2 * np.eye(n)
+    try:
+        L = cholesky_with_jitter(K)
+    except ValueError:
+        return 1e25, np.zeros_like(theta)
+    alpha = scipy.linalg.cho_solve((L, True), t, check_finite=False)
+    nll = 0.5 * t @ alpha + np.log(np.diag(L)).sum() + 0.5 * n * np.log(2.0 * np.pi)
+    B = np.outer(alpha, alpha) - scipy.linalg.cho_solve((L, True), np.eye(n), check_finite=False)
+    BK = B * Kf  # (n, n)
+    grad = np.empty(d + 2)
+    # ∂K/∂log ℓ_k = Kf ∘ (Δ_k / ℓ_k)², summed with B via Σ_ij M_ij (x_ik - x_jk)².
+    row = BK.sum(1)
+    grad[:d] = -0.5 * (2.0 * (row @ (X * X)) - 2.0 * np.einsum("ik,ij,jk->k", X, BK, X))
+    grad[d] = -0.5 * 2.0 * BK.sum()  # ∂K/∂log σa = 2 Kf
+    grad[d + 1] = -0.5 * 2.0 * noise**2 * np.trace(B)  # ∂K/∂log σs = 2 σs² I
+    # Priors (negative log densities up to constants) in the same log-parameters.
+    width_mean = np.sqrt(2.0) + 0.5 * np.log(d)
+    nll += 0.5 * float(np.sum((full[:d] - width_mean) ** 2)) / _WIDTH_PRIOR_VARIANCE
+    grad[:d] += (full[:d] - width_mean) / _WIDTH_PRIOR_VARIANCE
+    log_rms = 0.5 * np.log(np.mean(t**2)) if np.any(t) else 0.0
+    nll += 0.5 * (full[d] - log_rms) ** 2 / _AMPLITUDE_PRIOR_VARIANCE
+    grad[d] += (full[d] - log_rms) / _AMPLITUDE_PRIOR_VARIANCE
+    log_var = 2.0 * full[d + 1] - 2.0 * log_rms  # noise variance relative to the signal's
+    nll += 0.5 * (log_var - _NOISE_PRIOR[0]) ** 2 / _NOISE_PRIOR[1]
+    grad[d + 1] += 2.0 * (log_var - _NOISE_PRIOR[0]) / _NOISE_PRIOR[1]
+    return float(nll), grad[free]
+
+
+_cache: dict[bytes, Hyperparameters] = {}
+_cache_lock = threading.Lock()
+
+
+def fit_hyperparameters(
+    U: NDArray[np.float64],
+    t: NDArray[np.float64],
+    *,
+    amplitude: float | None,
+    noise: float | None,
+    widths: NDArray[np.float64] | None,
+    rng: np.random.Generator,
+    restarts: int,
+) -> Hyperparameters:
+    """Gives the maximum-marginal-likelihood hyperparameters; the given ones stay fixed.
+
+    Starts from the defaults and from ``restarts`` random perturbations of them (drawn from
+    ``rng``). Results are cached by their inputs, so rebuilding an optimizer from the same
+    trials (as a server does) costs no second fit and gives the same answer.
+    """
+    d = U.shape[1]
+    scale = float(np.sqrt(np.mean(t**2))) or 1.0
+    start = default_hyperparameters(d, scale)
+    fixed = np.log(
+        np.concatenate(
+            [
+                widths if widths is not None else start.widths,
+                [amplitude if amplitude is not None else start.amplitude],
+                [noise if noise is not None else start.noise],
+            ]
+        )
+    )
+    free = np.array([widths is None] * d + [amplitude is None, noise is None])
+
+    def assemble(full: NDArray[np.float64]) -> Hyperparameters:
+        # The given values exactly (not exp(log(x))), the fitted ones from θ.
+        return Hyperparameters(
+            amplitude if amplitude is not None else float(np.exp(full[d])),
+            noise if noise is not None else float(np.exp(full[d + 1])),
+            widths.copy() if widths is not None else np.exp(full[:d]),
+        )
+
+    if not free.any():
+        return assemble(fixed)
+    draws = rng.standard_normal((restarts, int(free.sum())))
+    key = b"".join([U.tobytes(), t.tobytes(), fixed.tobytes(), free.tobytes(), draws.tobytes()])
+    with _cache_lock:
+        if key in _cache:
+            return _cache[key]
+    lower = np.log(
+        np.concatenate(
+            [np.full(d, WIDTH_BOUNDS[0]), [AMPLITUDE_BOUNDS[0] * scale], [NOISE_BOUNDS[0] * scale]]
+        )
+    )[free]
+    upper = np.log(
+        np.concatenate(
+            [np.full(d, WIDTH_BOUNDS[1]), [AMPLITUDE_BOUNDS[1] * scale], [NOISE_BOUNDS[1] * scale]]
+        )
+    )[free]
+    theta0 = np.clip(fixed[free], lower, upper)
+    best_theta, best_value = theta0, np.inf
+    for x0 in [theta0, *[np.clip(theta0 + z, lower, upper) for z in draws]]:
+        result = scipy.optimize.minimize(
+            negative_log_likelihood,
+            x0,
+            args=(U, t, free, fixed),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=list(zip(lower, upper, strict=True)),
+            options={"maxiter": _MAX_ITERATIONS},
+        )
+        if np.isfinite(result.fun) and result.fun < best_value:
+            best_theta, best_value = result.x, float(result.fun)
+    full = fixed.copy()
+    full[free] = best_theta
+    fitted = assemble(full)
+    with _cache_lock:
+        if len(_cache) >= _CACHE_SIZE:
+            _cache.pop(next(iter(_cache)))
+        _cache[key] = fitted
+    return fitted

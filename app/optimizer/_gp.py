@@ -1,0 +1,176 @@
+"""The Gaussian-process posterior of the return, in whitened coordinates.
+
+Notation (paper, Sec. II-A), all in whitened coordinates z = u / widths, where the kernel's W is
+the identity:
+
+- ``Y``   (n, d)  stored points y_j (told trials, then pending "believers")
+- ``t``   (n,)    their targets (already shifted/scaled by the caller)
+- ``a``           amplitude σa, k(z, y) = a² exp(-½ ‖z - y‖²)
+- ``s``           noise σs, the Gram matrix is K + s² I = L Lᵀ, ``L`` (n, n) lower triangular;
+                  ``noise_var`` (n,) holds each point's s² (pending believers get less, so that
+                  σ collapses at them)
+- ``alpha`` (n,)  α = (K + s² I)⁻¹ t
+- ``Z``   (q, d)  query points; ``Ks`` (q, n) their kernel rows k(z_q, y_j)
+
+μ(z) = k(z)ᵀ α and v(z) = a² - k(z)ᵀ (K + s² I)⁻¹ k(z), prior mean zero. The inverse is never
+formed in the hot path (triangular solves); it is formed once, lazily, for the mode search's
+bounds, which need its entries (the paper's γ_ij).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+# Smallest posterior variance reported, relative to a²: round-off can push a²-kᵀAk below zero.
+VARIANCE_FLOOR = 1e-12
+# Jitter added to the diagonal only when a Cholesky fails, relative to the mean diagonal.
+_FIRST_JITTER = 1e-10
+_MAX_JITTER = 1e-2
+
+
+def squared_distances(Z: NDArray[np.float64], Y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Gives the (q, n) matrix of squared Euclidean distances between rows of Z and Y."""
+    sq = (Z * Z).sum(1)[:, None] + (Y * Y).sum(1)[None, :] - 2.0 * (Z @ Y.T)
+    return np.maximum(sq, 0.0)  # (q, n); round-off can make tiny distances negative
+
+
+def kernel(Z: NDArray[np.float64], Y: NDArray[np.float64], amplitude: float) -> NDArray[np.float64]:
+    """Gives the (q, n) Gaussian kernel a² exp(-½ ‖z - y‖²) in whitened coordinates."""
+    return amplitude**2 * np.exp(-0.5 * squared_distances(Z, Y))  # Sec. II-A kernel, W = I
+
+
+def cholesky_with_jitter(K: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Gives the lower Cholesky factor of K, adding a growing diagonal jitter only on failure."""
+    try:
+        return scipy.linalg.cholesky(K, lower=True, check_finite=False)
+    except scipy.linalg.LinAlgError:
+        pass
+    scale = float(np.mean(np.abs(np.diag(K)))) if K.size else 1.0
+    if not np.isfinite(scale) or scale <= 0.0:
+        scale = 1.0
+    jitter = _FIRST_JITTER * scale
+    while jitter <= _MAX_JITTER * scale:
+        try:
+            return scipy.linalg.cholesky(
+                K + jitter * np.eye(K.shape[0]), lower=True, check_finite=False
+            )
+        except scipy.linalg.LinAlgError:
+            jitter *= 10.0
+    raise ValueError(
+        "the Gram matrix is not positive definite even with jitter: "
+        "increase the noise setting or check the data for NaN"
+    )
+
+
+@dataclass(frozen=True)
+class Gradients:
+    """μ, σ, v at q points and their gradients in whitened coordinates."""
+
+    mean: NDArray[np.float64]  # (q,)
+    var: NDArray[np.float64]  # (q,)
+    std: NDArray[np.float64]  # (q,)
+    grad_mean: NDArray[np.float64]  # (q, d)
+    grad_var: NDArray[np.float64]  # (q, d)
+    grad_std: NDArray[np.float64]  # (q, d)
+    sq_dist: NDArray[np.float64] = field(repr=False)  # (q, n) ‖z_q - y_j‖²
+
+
+@dataclass(frozen=True)
+class GaussianProcess:
+    """The GP posterior given stored points, targets and fixed hyperparameters."""
+
+    Y: NDArray[np.float64]  # (n, d)
+    t: NDArray[np.float64]  # (n,)
+    amplitude: float
+    noise: float
+    noise_var: NDArray[np.float64] = field(repr=False)  # (n,)
+    L: NDArray[np.float64] = field(repr=False)  # (n, n)
+    alpha: NDArray[np.float64] = field(repr=False)  # (n,)
+
+    @classmethod
+    def condition(
+        cls,
+        Y: NDArray[np.float64],
+        t: NDArray[np.float64],
+        amplitude: float,
+        noise: float,
+        noise_var: NDArray[np.float64] | None = None,
+    ) -> GaussianProcess:
+        """Gives the posterior after conditioning the zero-mean prior on (Y, t).
+
+        Each point has noise variance σs² unless ``noise_var`` (n,) says otherwise.
+        """
+        Y = np.atleast_2d(np.asarray(Y, dtype=float))
+        t = np.asarray(t, dtype=float)
+        n = len(t)
+        K = kernel(Y, Y, amplitude)  # (n, n)
+        nv = np.full(n, float(noise) ** 2) if noise_var is None else np.asarray(noise_var, float)
+        K[np.diag_indices(n)] += nv  # K + σs² I
+        L = cholesky_with_jitter(K)
+        alpha = scipy.linalg.cho_solve((L, True), t, check_finite=False)  # α = (K + σs² I)⁻¹ t
+        return cls(
+            Y=Y, t=t, amplitude=float(amplitude), noise=float(noise), noise_var=nv, L=L, alpha=alpha
+        )
+
+    @property
+    def n(self) -> int:
+        """Gives the number of stored points."""
+        return int(self.t.shape[0])
+
+    @cached_property
+    def inverse(self) -> NDArray[np.float64]:
+        """Gives A = (K + σs² I)⁻¹ (n, n), formed once for the mode search's bounds."""
+        return scipy.linalg.cho_solve((self.L, True), np.eye(self.n), check_finite=False)
+
+    def mean_var(self, Z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Gives the posterior mean and variance (q,) at Z (q, d)."""
+        a2 = self.amplitude**2
+        if self.n == 0:
+            return np.zeros(len(Z)), np.full(len(Z), a2)
+        Ks = kernel(Z, self.Y, self.amplitude)  # (q, n)
+        mean = Ks @ self.alpha  # μ = k(z)ᵀ α
+        V = scipy.linalg.solve_triangular(self.L, Ks.T, lower=True, check_finite=False)  # (n, q)
+        var = a2 - np.einsum("nq,nq->q", V, V)  # v = a² - k(z)ᵀ (K + σs² I)⁻¹ k(z)
+        return mean, np.maximum(var, VARIANCE_FLOOR * a2)
+
+    def gradients(self, Z: NDArray[np.float64]) -> Gradients:
+        """Gives μ, v, σ at Z (q, d) and their gradients with respect to z."""
+        q, d = Z.shape
+        a2 = self.amplitude**2
+        if self.n == 0:
+            zeros = np.zeros((q, d))
+            return Gradients(
+                mean=np.zeros(q),
+                var=np.full(q, a2),
+                std=np.full(q, self.amplitude),
+                grad_mean=zeros,
+                grad_var=zeros,
+                grad_std=zeros,
+                sq_dist=np.zeros((q, 0)),
+            )
+        sq_dist = squared_distances(Z, self.Y)  # (q, n)
+        Ks = a2 * np.exp(-0.5 * sq_dist)  # (q, n)
+        mean = Ks @ self.alpha
+        W = scipy.linalg.cho_solve((self.L, True), Ks.T, check_finite=False).T  # (q, n): A k(z)
+        var = np.maximum(a2 - np.einsum("qn,qn->q", Ks, W), VARIANCE_FLOOR * a2)
+        std = np.sqrt(var)
+        # ∂k(z, y_j)/∂z = k(z, y_j) (y_j - z), so Σ_j c_j ∂k_j = (Ks∘c) Y - (Σ_j Ks∘c) z.
+        Ka = Ks * self.alpha  # (q, n)
+        grad_mean = Ka @ self.Y - Ka.sum(1)[:, None] * Z  # Eq. 2's ∂μ (W = I)
+        Kw = Ks * W  # (q, n)
+        grad_var = -2.0 * (Kw @ self.Y - Kw.sum(1)[:, None] * Z)  # ∂v = -2 (∂k)ᵀ A k
+        grad_std = grad_var / (2.0 * std[:, None])  # ∂σ = ∂v / (2σ)
+        return Gradients(
+            mean=mean,
+            var=var,
+            std=std,
+            grad_mean=grad_mean,
+            grad_var=grad_var,
+            grad_std=grad_std,
+            sq_dist=sq_dist,
+        )

@@ -1,0 +1,349 @@
+"""The mode search of Sec. II-C: Eq. 2's bounded step, run from many starts at once.
+
+Notation (whitened coordinates z = u / widths, W = I; see ``_gp``):
+
+- ``gp``     the posterior: stored points Y (n, d), α (n,), A = (K + σs² I)⁻¹ (n, n), a = σa
+- ``Z``      (S, d) the current point x_n of each of S starts; ``D`` (S, n) ‖z - y_j‖
+- ``r``      (S,) the radius of the ball the bounds hold on (≤ m, the max step)
+- midpoints  c_ij = (y_i + y_j) / 2 and Δ_ij = ‖y_i - y_j‖; ρ_ij = ‖z - c_ij‖ with
+             ρ_ij² = ½ D_i² + ½ D_j² - ¼ Δ_ij²
+
+The paper's sum-of-Gaussians form (Sec. II-A, with the constants checked: the product of the
+Gaussians at y_i and y_j is exp(-¼ Δ_ij²) exp(-ρ_ij²)):
+
+    μ(z) = Σ_j α_j a² exp(-½ D_j²)
+    v(z) = a² - Σ_ij γ_ij a² exp(-ρ_ij²),   γ_ij = a² A_ij exp(-¼ Δ_ij²)
+
+Per-Gaussian bounds over a ball of radius r (each Gaussian is radial, so its worst point in the
+ball is its closest approach, distance (D - r)⁺, or its farthest, D + r):
+
+- H1(δ) = sup_{ρ≥δ} ‖∂² exp(-½ρ²)‖ = sup max(|ρ²-1|, 1) exp(-½ρ²), ≤ exp(-δ²/6) (the paper's)
+- H2(δ) = sup_{ρ≥δ} ‖∂² exp(-ρ²)‖ = 2 H1(√2 δ)
+
+Superposition (Sec. II-C): q(μ) = a² Σ_j |α_j| H1((D_j - r)⁺), exact and O(S n). For v the
+superposition runs over n² midpoints; instead of O(S n² d) distances it uses a Gaussian
+envelope H2((ρ - r)⁺) ≤ C_β(r) exp(-β ρ²), β < 1, which factorises,
+
+    exp(-β ρ_ij²) = exp(-½β D_i²) exp(-½β D_j²) exp(¼β Δ_ij²),
+
+so Σ_ij |γ_ij| H2(...) ≤ C_β uᵀ G_β u with u_i = exp(-½β D_i²): one matrix product (BLAS) per
+β instead of S n² transcendental functions. The bound used is the smallest over a few β.
+
+p(v), a positive lower bound of v on the ball, is the largest of three valid bounds:
+superposition (a² - Σ_{γ>0} γ_ij a² max_ball exp(-ρ²), the γ<0 terms only add), a Taylor
+bound v(z) - ‖∂v‖ r - ½ q(v) r², and a floor that can never be ≤ 0: the posterior precision
+of f(z) is at most 1/a² + Σ_j k(z, y_j)² / (a⁴ σs²) (f(y_j) = β_j f(z) + e_j, and the residual
+noise covariance is at least diag(σ_j²)), so v ≥ 1 / (1/a² + Σ_j max_ball k(·, y_j)² / (a⁴ σ_j²)).
+
+Tighter, data-free curvature bounds, used where they are smaller. Along a unit direction e let
+g(τ) = f(z + τe); for the whitened kernel Var g' = a² and Var g'' = 3a² a priori, and a
+posterior variance never exceeds the prior one. With v = Var(g | data) and σ = √v,
+
+    σ'' = [Cov(g'', g) + Var(g') - Cov(g', g)² / v] / σ ≥ Cov(g'', g) / σ ≥ -√(Var g'') ≥ -√3 a,
+
+the middle terms being a conditional variance (≥ 0) and the last step Cauchy-Schwarz. So the
+merit's σ part can never curve down faster than √3 a, whatever the data; the Sec. II-D
+argument needs only this one-sided bound. For μ, which lies in the kernel's RKHS with norm²
+αᵀKα, Cauchy-Schwarz gives |μ''| ≤ √3 a ‖μ‖_H. The superposition bounds sum |α_j| and |γ_ij|,
+and with clustered data and little noise the signed coefficients cancel in μ and v but not in
+the bounds, which then exceed the true curvature a hundredfold (measured): the data-free
+bounds keep the steps usable there.
+
+Step (Eq. 2): s = ∂M / (q(μ) + κ q(v) / √p(v)), each term the smaller of the superposition and
+the data-free bound, truncated to ‖s‖ ≤ r. The ball shrinks to about
+twice the last step and grows back when the step is truncated: a smaller ball gives tighter
+bounds, and every step is still an Eq. 2 step on a ball of radius ≤ m. A step leaving the box
+is clipped back; clipping each coordinate keeps the step's sign and shrinks it, so the Sec. II-D
+lower bound on the merit gain stays non-negative. A guard makes M non-decreasing in floating
+point (and covers the -∂v∂vᵀ/(4σ³) part of ∂²σ that the paper's q(v)/√p(v) omits): a step
+that would lower M is halved until it does not, or dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._gp import GaussianProcess
+from ._merit import merit, merit_gradient
+
+# Exponents β of the Gaussian envelopes; the tightest wins per start. Small β has a small
+# constant (good for near midpoints), larger β decays faster (good for far ones).
+ENVELOPE_BETAS = (0.3, 0.6)
+# The ball radius takes values m 2^-k; below m 2^-(LEVELS-1) it stops shrinking.
+RADIUS_LEVELS = 30
+_GUARD_HALVINGS = 30
+_LOG2 = float(np.log(2.0))
+_U_STAR = 3.0 - 2.0 * _LOG2  # where exp(-u/2) meets the plateau 2 exp(-3/2) of H1
+
+
+def log_h1(delta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Gives log H1(δ), the log of sup_{ρ≥δ} ‖∂² exp(-½ρ²)‖ (Sec. II-C bound for μ's Gaussians)."""
+    u = np.asarray(delta, dtype=float) ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tail = np.log(np.maximum(u - 1.0, 1e-300)) - 0.5 * u
+    return np.where(u <= _U_STAR, -0.5 * u, np.where(u <= 3.0, _LOG2 - 1.5, tail))
+
+
+def log_h2(delta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Gives log H2(δ), the log of sup_{ρ≥δ} ‖∂² exp(-ρ²)‖ = 2 H1(√2 δ) (bound for v's)."""
+    return _LOG2 + log_h1(np.sqrt(2.0) * np.asarray(delta, dtype=float))
+
+
+@lru_cache(maxsize=64)
+def envelope_constants(max_step: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gives C_β(r) for H2((ρ-r)⁺) and for exp(-((ρ-r)⁺)²), each (RADIUS_LEVELS, len(BETAS)).
+
+    C_β(r) = sup_ρ f((ρ - r)⁺) exp(β ρ²), taken on a fine grid up to where the product is
+    decreasing for good, then raised by 1 % so that the grid cannot miss the peak.
+    """
+    radii = max_step * 2.0 ** -np.arange(RADIUS_LEVELS)
+    c_h2 = np.empty((RADIUS_LEVELS, len(ENVELOPE_BETAS)))
+    c_g2 = np.empty_like(c_h2)
+    for b, beta in enumerate(ENVELOPE_BETAS):
+        for k, r in enumerate(radii):
+            rho = np.linspace(0.0, r / (1.0 - beta) + 12.0 / np.sqrt(1.0 - beta), 40001)
+            delta = np.maximum(rho - r, 0.0)
+            c_h2[k, b] = 1.01 * np.exp(np.max(log_h2(delta) + beta * rho**2))
+            c_g2[k, b] = 1.01 * np.exp(np.max(-(delta**2) + beta * rho**2))
+    return c_h2, c_g2
+
+
+@dataclass(frozen=True)
+class LocalBounds:
+    """q(μ), q(v) and p(v) on the ball of radius r around each of S points, each (S,)."""
+
+    q_mean: NDArray[np.float64]
+    q_var: NDArray[np.float64]
+    p_var: NDArray[np.float64]
+
+
+class BoundTerms:
+    """The per-data matrices the bounds need, computed once per posterior."""
+
+    def __init__(self, gp: GaussianProcess, max_step: float) -> None:
+        self.gp = gp
+        self.max_step = float(max_step)
+        self.c_h2, self.c_g2 = envelope_constants(self.max_step)
+        a2 = gp.amplitude**2
+        n = gp.n
+        A = gp.inverse  # (n, n)
+        self.delta_sq = _pairwise_sq(gp.Y)  # (n, n) Δ_ij²
+        A_abs = np.abs(A)
+        A_pos = np.maximum(A, 0.0)
+        # G_β = a⁴ |A| exp(-(1-β) Δ²/4): the Gaussian-envelope form of Σ |γ_ij| (...) (see top).
+        # Data-free curvature bounds (derivation at the top): -∂²σ ≤ √3 a along any direction,
+        # and |∂²μ| ≤ √3 a ‖μ‖_H with ‖μ‖_H² = αᵀKα = tᵀα - σs² αᵀα.
+        rkhs_sq = float(gp.t @ gp.alpha - gp.alpha @ (gp.noise_var * gp.alpha)) if n else 0.0
+        self.q_std_global = np.sqrt(3.0) * gp.amplitude
+        self.q_mean_global = np.sqrt(3.0) * gp.amplitude * np.sqrt(max(rkhs_sq, 0.0))
+        self.stacked: list[NDArray[np.float64]] = []
+        for beta in ENVELOPE_BETAS:
+            E = a2 * a2 * np.exp(-(1.0 - beta) * 0.25 * self.delta_sq)  # (n, n)
+            self.stacked.append(np.hstack([A_abs * E, A_pos * E]))  # (n, 2n)
+
+    def radius(self, level: NDArray[np.intp]) -> NDArray[np.float64]:
+        """Gives the ball radius m 2^-k of each level k."""
+        return self.max_step * 2.0 ** -level.astype(float)
+
+    def bounds(
+        self,
+        sq_dist: NDArray[np.float64],
+        var: NDArray[np.float64],
+        grad_var_norm: NDArray[np.float64],
+        level: NDArray[np.intp],
+    ) -> LocalBounds:
+        """Gives q(μ), q(v), p(v) on the balls of radius m 2^-level around the S points.
+
+        ``sq_dist`` (S, n) holds D², ``var`` (S,) v and ``grad_var_norm`` (S,) ‖∂v‖ at the centres.
+        """
+        gp = self.gp
+        n = gp.n
+        a2 = gp.amplitude**2
+        r = self.radius(level)  # (S,)
+        D = np.sqrt(sq_dist)  # (S, n)
+        near = np.maximum(D - r[:, None], 0.0)  # (S, n) closest approach of the ball to y_j
+        q_mean = a2 * (np.exp(log_h1(near)) @ np.abs(gp.alpha))  # Sec. II-C bound q(μ)
+        q_var = np.full(len(r), np.inf)
+        p_sup = np.full(len(r), -np.inf)
+        for b, beta in enumerate(ENVELOPE_BETAS):
+            U = np.exp(-0.5 * beta * sq_dist)  # (S, n) u_i = exp(-½β D_i²)
+            T = U @ self.stacked[b]  # (S, 2n)
+            q_b = self.c_h2[level, b] * np.einsum("sn,sn->s", T[:, :n], U)
+            p_b = a2 - self.c_g2[level, b] * np.einsum("sn,sn->s", T[:, n:], U)
+            q_var = np.minimum(q_var, q_b)  # Sec. II-C bound q(v), Gaussian envelope
+            p_sup = np.maximum(p_sup, p_b)  # superposition lower bound of v
+        p_taylor = var - grad_var_norm * r - 0.5 * q_var * r**2
+        # Σ_j max_ball k(·, y_j)² / σ_j², each point with its own noise variance
+        information = (a2 * a2) * (np.exp(-(near**2)) @ (1.0 / gp.noise_var))
+        p_floor = a2 * a2 / (a2 + information)  # information bound: v ≥ 1 / (1/a² + Σ k²/(a⁴σ²))
+        p_var = np.maximum(np.maximum(p_sup, p_taylor), p_floor)
+        return LocalBounds(q_mean=q_mean, q_var=q_var, p_var=p_var)
+
+
+def _pairwise_sq(Y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Gives the (n, n) squared distances between rows of Y, exactly zero on the diagonal."""
+    sq = (Y * Y).sum(1)
+    out = np.maximum(sq[:, None] + sq[None, :] - 2.0 * (Y @ Y.T), 0.0)
+    np.fill_diagonal(out, 0.0)
+    return out
+
+
+@dataclass(frozen=True)
+class Modes:
+    """The end points of S mode searches, in whitened coordinates, with their merit."""
+
+    z: NDArray[np.float64]  # (S, d)
+    mean: NDArray[np.float64]  # (S,)
+    std: NDArray[np.float64]  # (S,)
+    merit: NDArray[np.float64]  # (S,)
+    iterations: NDArray[np.int64]  # (S,)
+    converged: NDArray[np.bool_]  # (S,)
+    guarded_steps: int  # steps the floating-point guard had to shrink or drop
+
+
+class _State:
+    """μ, σ and their gradients at the S current points, updated in place per subset."""
+
+    def __init__(self, gp: GaussianProcess, Z: NDArray[np.float64], kappa: float) -> None:
+        g = gp.gradients(Z)
+        self.Z = Z.copy()
+        self.mean, self.std, self.var = g.mean, g.std, g.var
+        self.grad_mean, self.grad_var, self.grad_std = g.grad_mean, g.grad_var, g.grad_std
+        self.sq_dist = g.sq_dist
+        self.merit = merit(g.mean, g.std, kappa)
+
+    def update(
+        self, idx: NDArray[np.intp], gp: GaussianProcess, Z: NDArray[np.float64], kappa: float
+    ) -> None:
+        """Moves the points idx to Z (len(idx), d) and recomputes their posterior."""
+        g = gp.gradients(Z)
+        self.Z[idx] = Z
+        self.mean[idx], self.std[idx], self.var[idx] = g.mean, g.std, g.var
+        self.grad_mean[idx], self.grad_var[idx] = g.grad_mean, g.grad_var
+        self.grad_std[idx], self.sq_dist[idx] = g.grad_std, g.sq_dist
+        self.merit[idx] = merit(g.mean, g.std, kappa)
+
+
+def mode_search(
+    gp: GaussianProcess,
+    starts: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    *,
+    kappa: float,
+    max_step: float,
+    tolerance: float,
+    max_iterations: int,
+    expansions: int = 0,
+    terms: BoundTerms | None = None,
+    record: list[NDArray[np.float64]] | None = None,
+) -> Modes:
+    """Gives the modes of M = μ + κσ reached by Eq. 2 from each start (S, d), whitened.
+
+    The search stays in the box [0, upper]; a start stops when its step is below ``tolerance``
+    and no longer growing, when no step raises M, or after ``max_iterations`` steps. With
+    ``expansions`` > 0, an accepted Eq. 2 step is doubled up to that many times (never beyond
+    m) while each doubling raises M further: the same direction and the same guarantee (M never
+    drops), but far fewer iterations where the bounds are loose (next to a stored point with
+    little noise, where √p(v) is tiny). ``expansions=0`` is the paper's Eq. 2 exactly.
+    ``record``, if given, receives a copy of every start's merit before each iteration and at
+    the end (the trajectories, for tests and plots).
+    """
+    if terms is None:
+        terms = BoundTerms(gp, max_step)
+    S = starts.shape[0]
+    st = _State(gp, np.clip(starts, 0.0, upper), kappa)
+    level = np.zeros(S, dtype=np.intp)
+    previous = np.zeros(S)
+    iterations = np.zeros(S, dtype=np.int64)
+    active = np.ones(S, dtype=bool)
+    converged = np.zeros(S, dtype=bool)
+    guarded = 0
+    for _ in range(max_iterations):
+        if record is not None:
+            record.append(st.merit.copy())
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        grad = merit_gradient(st.grad_mean[idx], st.grad_std[idx], kappa)  # (a, d) ∂M
+        b = terms.bounds(
+            st.sq_dist[idx], st.var[idx], np.linalg.norm(st.grad_var[idx], axis=1), level[idx]
+        )
+        q_mean = np.minimum(b.q_mean, terms.q_mean_global)
+        q_std = np.minimum(b.q_var / np.sqrt(b.p_var), terms.q_std_global)
+        denominator = q_mean + kappa * q_std  # Eq. 2: q(μ) + q(v)/√p(v)
+        # Far from all data (or with constant rewards) the gradient and the bounds both vanish:
+        # a zero step, not 0/0.
+        safe = np.where(denominator > 0.0, denominator, np.inf)
+        full = grad / safe[:, None]  # (a, d) Eq. 2 step before truncation
+        full_norm = np.linalg.norm(full, axis=1)
+        r = terms.radius(level[idx])
+        shrink = np.minimum(1.0, r / np.maximum(full_norm, 1e-300))  # ‖s‖ ≤ r ≤ m
+        Z_old = st.Z[idx]
+        step = np.clip(Z_old + full * shrink[:, None], 0.0, upper) - Z_old  # back into the box
+        M_old = st.merit[idx].copy()
+        st.update(idx, gp, Z_old + step, kappa)
+        worse = st.merit[idx] < M_old
+        for _ in range(_GUARD_HALVINGS):
+            if not worse.any():
+                break
+            guarded += int(worse.sum())
+            step[worse] *= 0.5  # guard: M must not drop (round-off, the omitted σ term)
+            st.update(idx[worse], gp, Z_old[worse] + step[worse], kappa)
+            worse = st.merit[idx] < M_old
+        if worse.any():
+            step[worse] = 0.0
+            st.update(idx[worse], gp, Z_old[worse], kappa)
+        if expansions:
+            _expand(st, idx, gp, Z_old, step, upper, kappa, max_step, expansions)
+        step_norm = np.linalg.norm(step, axis=1)
+        target = np.clip(2.0 * full_norm, max_step * 2.0 ** -(RADIUS_LEVELS - 1), max_step)
+        level[idx] = np.clip(np.floor(np.log2(max_step / target)), 0, RADIUS_LEVELS - 1)
+        done = (step_norm <= tolerance) & (step_norm <= previous[idx])
+        previous[idx] = step_norm
+        iterations[idx] += 1
+        converged[idx[done]] = True
+        active[idx[done]] = False
+    if record is not None:
+        record.append(st.merit.copy())
+    return Modes(
+        z=st.Z,
+        mean=st.mean,
+        std=st.std,
+        merit=st.merit,
+        iterations=iterations,
+        converged=converged,
+        guarded_steps=guarded,
+    )
+
+
+def _expand(
+    st: _State,
+    idx: NDArray[np.intp],
+    gp: GaussianProcess,
+    Z_old: NDArray[np.float64],
+    step: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    kappa: float,
+    max_step: float,
+    expansions: int,
+) -> None:
+    """Doubles the accepted steps (in place) while that raises M, keeping ‖step‖ ≤ m."""
+    trying = np.linalg.norm(step, axis=1) > 0.0
+    for _ in range(expansions):
+        trying &= np.linalg.norm(step, axis=1) * 2.0 <= max_step
+        sub = np.flatnonzero(trying)
+        if sub.size == 0:
+            return
+        candidate = np.clip(Z_old[sub] + 2.0 * step[sub], 0.0, upper)
+        mean, var = gp.mean_var(candidate)
+        better = merit(mean, np.sqrt(var), kappa) > st.merit[idx[sub]]
+        if not better.any():
+            return
+        won = sub[better]
+        step[won] = candidate[better] - Z_old[won]
+        st.update(idx[won], gp, candidate[better], kappa)
+        trying[sub[~better]] = False

@@ -1,0 +1,365 @@
+"""Algorithm 1 of the paper behind an ask/tell interface.
+
+Notation: d parameters; N told trials with unit-box points ``U`` (N, d) and rewards ``r`` (N,);
+P pending points ``P`` (P, d) in the unit box; widths ℓ (d,) so whitened points are U / ℓ.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.stats import qmc
+
+from ._fit import Hyperparameters, default_hyperparameters, fit_hyperparameters
+from ._gp import GaussianProcess
+from ._merit import Posterior, posterior
+from ._mode_search import BoundTerms, mode_search
+from ._settings import Settings
+from ._space import ParameterSpace
+
+# Two unit-box points closer than this (max-norm) are the same point (a pending trial told).
+SAME_POINT = 1e-9
+# A pending believer is conditioned on with this fraction of σs as its noise: the GP-BUCB
+# believer is a noiseless observation (σ collapses there), the small noise keeps K + σ²I
+# well conditioned when a believer sits on a told point.
+BELIEVER_NOISE = 0.05
+# Up to this many told trials a fit runs after every tell; beyond, on the refit_growth schedule.
+_DENSE_FIT_UNTIL = 32
+
+
+@dataclass(frozen=True)
+class Suggestion:
+    """The next trial and why: the quantities of the paper's Fig. 4."""
+
+    x: NDArray[np.float64]  # (d,) original units
+    mean: float  # μ, reward units
+    std: float  # σ, reward units
+    merit: float  # μ + κσ
+    confidence_share: float  # κσ / merit (nan before any data)
+    shift: float  # ‖(x - x_prev) / ℓ‖ in the unit box from the previous told point (nan: none)
+    initial: bool  # an initial point, not a mode
+
+
+@dataclass(frozen=True)
+class _Model:
+    """The GP with believers, and the map from model units to reward units."""
+
+    gp: GaussianProcess
+    hyper: Hyperparameters
+    offset: float
+    scale: float
+
+
+class Optimizer:
+    """Kroemer & Peters (2011) GP-UCB mode search: ``ask`` a point, ``tell`` its reward."""
+
+    def __init__(
+        self,
+        bounds: Sequence[tuple[float, float]] | ArrayLike,
+        seed: int | np.random.Generator = 0,
+        settings: Settings | Mapping[str, Any] | None = None,
+        initial_points: ArrayLike | None = None,
+    ) -> None:
+        self.space = ParameterSpace(bounds)
+        self.settings = Settings.coerce(settings)
+        d = self.space.dim
+        widths = self.settings.widths
+        if isinstance(widths, tuple) and len(widths) != d:
+            raise ValueError(
+                f"setting 'widths' has {len(widths)} values but there are {d} parameters: "
+                "give one width per parameter, or a single number"
+            )
+        if isinstance(seed, np.random.Generator):
+            self._seed = int(seed.integers(2**63 - 1))
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            self._seed = int(seed)
+        else:
+            raise ValueError(f"seed must be an int or a numpy Generator, got {seed!r}")
+        self._user_initial = initial_points is not None
+        if initial_points is not None:
+            points = np.asarray(initial_points, dtype=float)
+            if points.size == 0:
+                self._initial = np.empty((0, d))
+            else:
+                self._initial = self.space.validate(points, "initial point")
+        else:
+            self._initial = self._initial_design()
+        self._U = np.empty((0, d))
+        self._r = np.empty(0)
+        self._P = np.empty((0, d))
+        self._fits: dict[int, Hyperparameters] = {}
+
+    # ---- state -------------------------------------------------------------------------
+
+    @property
+    def n_told(self) -> int:
+        """Gives the number of told trials."""
+        return int(self._r.shape[0])
+
+    @property
+    def dim(self) -> int:
+        """Gives the number of parameters d."""
+        return self.space.dim
+
+    def tell(self, x: ArrayLike, reward: float) -> None:
+        """Stores a trial's reward; any point inside the bounds, suggested or not."""
+        u = self.space.validate(x, "x")
+        if u.shape[0] != 1:
+            raise ValueError(f"tell takes one point of shape ({self.dim},), got {np.shape(x)}")
+        if isinstance(reward, bool) or not isinstance(reward, int | float | np.number):
+            raise ValueError(f"reward must be a finite number, got {reward!r}")
+        value = float(reward)
+        if not math.isfinite(value):
+            raise ValueError(
+                f"reward is {value}: a completed trial needs a finite reward "
+                "(report a failed episode as failed instead)"
+            )
+        self._U = np.vstack([self._U, u])
+        self._r = np.append(self._r, value)
+        match = self._find(self._P, u[0])
+        if match is not None:
+            self._P = np.delete(self._P, match, axis=0)
+
+    def set_pending(self, X: ArrayLike) -> None:
+        """Replaces the pending points (asked, not told) that the GP conditions on as believers."""
+        points = np.asarray(X, dtype=float)
+        if points.size == 0:
+            self._P = np.empty((0, self.dim))
+            return
+        self._P = self.space.validate(points, "pending point")
+
+    def ask(self) -> NDArray[np.float64]:
+        """Gives the next point to try (d,) and marks it pending."""
+        s = self.suggest()
+        self._P = np.vstack([self._P, self.space.validate(s.x, "x")])
+        return s.x.copy()
+
+    # ---- model ---------------------------------------------------------------------------
+
+    @property
+    def hyperparameters(self) -> dict[str, Any]:
+        """Gives the model's σa, σs (reward units), widths (unit box), m, κ and M at infinity."""
+        model = self._model()
+        a = model.hyper.amplitude * model.scale
+        return {
+            "amplitude": a,
+            "noise": model.hyper.noise * model.scale,
+            "widths": [float(w) for w in model.hyper.widths],
+            "max_step": self.settings.max_step,
+            "kappa": self.settings.kappa,
+            "merit_at_infinity": model.offset + self.settings.kappa * a,
+        }
+
+    def predict(self, X: ArrayLike) -> Posterior:
+        """Gives μ, σ and the merit (reward units) at points X (n, d), pending ones included."""
+        U = self.space.validate(X, "X")
+        model = self._model()
+        mean, var = model.gp.mean_var(U / model.hyper.widths)
+        return posterior(
+            model.offset + model.scale * mean, model.scale * np.sqrt(var), self.settings.kappa
+        )
+
+    def suggest(self) -> Suggestion:
+        """Gives the next trial: an initial point, else the best mode of the merit (Alg. 1)."""
+        initial = self._next_initial()
+        if initial is not None:
+            return self._explain(initial, initial=True)
+        model = self._model()
+        widths = model.hyper.widths
+        upper = 1.0 / widths  # the unit box in whitened coordinates
+        starts = self._starts(model, self._rng())
+        s = self.settings
+        modes = mode_search(
+            model.gp,
+            starts / widths,
+            upper,
+            kappa=s.kappa,
+            max_step=s.max_step,
+            tolerance=s.tolerance,
+            max_iterations=s.max_iterations,
+            expansions=s.expansions,
+            terms=BoundTerms(model.gp, s.max_step),
+        )
+        best = int(np.argmax(modes.merit))
+        return self._explain(np.clip(modes.z[best] * widths, 0.0, 1.0), initial=False)
+
+    # ---- Algorithm 1's pieces ----------------------------------------------------------
+
+    def _rng(self) -> np.random.Generator:
+        """Gives the Generator of this state: the same told/pending counts, the same draws."""
+        return np.random.default_rng([self._seed, self.n_told, self._P.shape[0]])
+
+    def _initial_design(self) -> NDArray[np.float64]:
+        """Gives the initial design (n_initial, d) in the unit box."""
+        d = self.dim
+        s = self.settings
+        n = s.n_initial if s.n_initial is not None else max(4, min(10, 2 * d))
+        if n == 0:
+            return np.empty((0, d))
+        if s.initial_design == "equispaced":
+            if d != 1:
+                raise ValueError(
+                    "initial_design 'equispaced' is defined for one parameter (the paper's 1-D "
+                    f"benchmark) but there are {d}: use 'sobol'"
+                )
+            return ((np.arange(n) + 0.5) / n)[:, None]  # cell midpoints, symmetric in [0, 1]
+        sobol = qmc.Sobol(d, scramble=True, seed=np.random.default_rng([self._seed, 1]))
+        return sobol.random_base2(max(0, math.ceil(math.log2(n))))[:n]
+
+    def _next_initial(self) -> NDArray[np.float64] | None:
+        """Gives the first initial point neither told nor pending, or None."""
+        if not self._user_initial and self.n_told >= self._initial.shape[0]:
+            return None  # enough trials: the design is skipped
+        for u in self._initial:
+            if self._find(self._U, u) is None and self._find(self._P, u) is None:
+                return u
+        return None
+
+    @staticmethod
+    def _find(points: NDArray[np.float64], u: NDArray[np.float64]) -> int | None:
+        """Gives the index of the first row of points equal to u within SAME_POINT, or None."""
+        if points.shape[0] == 0:
+            return None
+        hits = np.flatnonzero(np.max(np.abs(points - u), axis=1) <= SAME_POINT)
+        return int(hits[0]) if hits.size else None
+
+    def _targets(self, r: NDArray[np.float64]) -> tuple[float, float]:
+        """Gives (offset, scale) mapping rewards to model units: zero mean or standardised."""
+        if not self.settings.standardize or r.size == 0:
+            return 0.0, 1.0
+        offset = float(np.mean(r))
+        spread = float(np.std(r))
+        return offset, spread if spread > 1e-12 * (1.0 + abs(offset)) else 1.0
+
+    def _fit_size(self) -> int | None:
+        """Gives how many of the first told trials the current fit uses (None: no fit yet)."""
+        s = self.settings
+        n = self.n_told
+        if n < s.fit_start:
+            return None
+        if s.refit_growth is None:
+            return s.fit_start
+        if n <= _DENSE_FIT_UNTIL:
+            return n
+        size = _DENSE_FIT_UNTIL
+        while True:
+            nxt = max(size + 1, math.ceil(size * (1.0 + s.refit_growth)))
+            if nxt > n:
+                return size
+            size = nxt
+
+    def _hyperparameters(self) -> Hyperparameters:
+        """Gives the hyperparameters: fixed ones as set, the others fitted on the schedule."""
+        s = self.settings
+        d = self.dim
+        fixed_widths = (
+            None
+            if s.widths is None
+            else np.broadcast_to(np.asarray(s.widths, dtype=float), (d,)).copy()
+        )
+        size = self._fit_size()
+        if size is None or (
+            s.amplitude is not None and s.noise is not None and fixed_widths is not None
+        ):
+            offset, scale = self._targets(self._r)
+            t = (self._r - offset) / scale
+            rms = float(np.sqrt(np.mean(t**2))) if t.size else 0.0
+            guess = default_hyperparameters(d, rms if rms > 0.0 else 1.0)
+            return Hyperparameters(
+                amplitude=s.amplitude if s.amplitude is not None else guess.amplitude,
+                noise=s.noise if s.noise is not None else guess.noise,
+                widths=fixed_widths if fixed_widths is not None else guess.widths,
+            )
+        if size not in self._fits:
+            U, r = self._U[:size], self._r[:size]
+            rng = np.random.default_rng([self._seed, 2, size])
+            if size > s.fit_max_points:
+                keep = np.sort(rng.choice(size, s.fit_max_points, replace=False))
+                U, r = U[keep], r[keep]
+            offset, scale = self._targets(r)
+            self._fits[size] = fit_hyperparameters(
+                U,
+                (r - offset) / scale,
+                amplitude=s.amplitude,
+                noise=s.noise,
+                widths=fixed_widths,
+                rng=rng,
+                restarts=s.fit_restarts,
+            )
+        return self._fits[size]
+
+    def _model(self) -> _Model:
+        """Gives the GP on the told trials plus the pending believers."""
+        hyper = self._hyperparameters()
+        offset, scale = self._targets(self._r)
+        t = (self._r - offset) / scale
+        Y = self._U / hyper.widths  # (N, d) whitened
+        gp = GaussianProcess.condition(Y, t, hyper.amplitude, hyper.noise)
+        if self._P.shape[0]:
+            Yp = self._P / hyper.widths  # (P, d)
+            believed, _ = gp.mean_var(Yp)  # GP-BUCB: a pending point's target is its own mean
+            noise_var = np.concatenate(
+                [
+                    np.full(len(t), hyper.noise**2),
+                    np.full(len(Yp), (BELIEVER_NOISE * hyper.noise) ** 2),
+                ]
+            )
+            gp = GaussianProcess.condition(
+                np.vstack([Y, Yp]),
+                np.concatenate([t, believed]),
+                hyper.amplitude,
+                hyper.noise,
+                noise_var,
+            )
+        return _Model(gp=gp, hyper=hyper, offset=offset, scale=scale)
+
+    def _starts(self, model: _Model, rng: np.random.Generator) -> NDArray[np.float64]:
+        """Gives the mode-search starts (S, d) in the unit box.
+
+        Every told point (Alg. 1) up to ``max_starts`` of them, beyond that the best by merit,
+        plus ``extra_starts`` uniform random points.
+        """
+        s = self.settings
+        n = self.n_told
+        told = self._U
+        if n > s.max_starts:
+            gp = model.gp
+            # μ and v at the stored points from the inverse: μ = t - σs² α, v = σs² - σs⁴ A_ii.
+            s2 = gp.noise_var[:n]
+            mean = gp.t[:n] - s2 * gp.alpha[:n]
+            var = np.maximum(s2 - s2 * s2 * np.diag(gp.inverse)[:n], 0.0)
+            score = mean + s.kappa * np.sqrt(var)
+            told = told[np.argsort(-score, kind="stable")[: s.max_starts]]
+        extra = rng.random((s.extra_starts, self.dim))
+        return np.vstack([told, extra])
+
+    def _explain(self, u: NDArray[np.float64], *, initial: bool) -> Suggestion:
+        """Gives the Suggestion of the unit-box point u with its μ, σ, merit and shift."""
+        x = self.space.from_unit(u[None, :])[0]
+        kappa = self.settings.kappa
+        if self.n_told == 0 and self._P.shape[0] == 0:
+            mean, std, merit_value, share = math.nan, math.nan, math.nan, math.nan
+            widths = self._hyperparameters().widths
+        else:
+            model = self._model()
+            widths = model.hyper.widths
+            m, v = model.gp.mean_var((u / widths)[None, :])
+            mean = model.offset + model.scale * float(m[0])
+            std = model.scale * math.sqrt(float(v[0]))
+            merit_value = mean + kappa * std
+            share = kappa * std / merit_value if merit_value != 0.0 else math.nan
+        shift = float(np.linalg.norm((u - self._U[-1]) / widths)) if self.n_told else math.nan
+        return Suggestion(
+            x=x,
+            mean=mean,
+            std=std,
+            merit=merit_value,
+            confidence_share=share,
+            shift=shift,
+            initial=initial,
+        )

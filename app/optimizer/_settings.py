@@ -1,0 +1,163 @@
+"""Settings of the optimizer: one frozen dataclass, its JSON form and the named presets."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+INITIAL_DESIGNS = ("sobol", "equispaced")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Hyperparameters and search options; ``None`` for amplitude/noise/widths means "fit".
+
+    Units: ``amplitude`` (σa) and ``noise`` (σs) are in reward units when ``standardize`` is
+    false (the paper: prior mean zero, returns in [0, 1]) and in units of the told rewards'
+    standard deviation when it is true (prior mean = mean told reward). ``widths`` are the
+    kernel's length scales ℓ in the unit box (W = diag(ℓ⁻²)); ``max_step`` (m) is in widths.
+    """
+
+    preset: str | None = None
+    amplitude: float | None = None
+    noise: float | None = None
+    widths: float | tuple[float, ...] | None = None
+    max_step: float = 0.5
+    kappa: float = 1.0
+    n_initial: int | None = None  # None: max(4, min(10, 2d)) scrambled-Sobol points
+    initial_design: str = "sobol"
+    standardize: bool = True
+    expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
+    max_starts: int = 32  # every stored point up to this many, then the best by merit
+    extra_starts: int = 8  # random starts added to the stored points
+    max_iterations: int = 100
+    tolerance: float = 1e-4  # smallest step that counts, in widths
+    fit_start: int = 3  # fewest told trials for a marginal-likelihood fit
+    refit_growth: float | None = 0.1  # refit when N grew by this fraction (None: fit once)
+    fit_max_points: int = 256  # a fit uses at most this many trials (a seeded subset)
+    fit_restarts: int = 2  # random restarts of L-BFGS-B beside the default start
+
+    def __post_init__(self) -> None:
+        _check(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> Settings:
+        """Gives the Settings of a JSON dict: the preset's values first, then the other keys."""
+        if data is None:
+            return cls()
+        if not isinstance(data, Mapping):
+            raise ValueError(f"settings must be a JSON object, got {type(data).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(
+                f"unknown setting(s) {unknown}: the known settings are {sorted(known)}"
+            )
+        preset = data.get("preset")
+        if preset is None:
+            base = cls()
+        elif not isinstance(preset, str) or preset not in PRESETS:
+            raise ValueError(f"unknown preset {preset!r}: choose one of {sorted(PRESETS)}")
+        else:
+            base = PRESETS[preset]
+        values = {k: v for k, v in data.items() if k != "preset"}
+        if isinstance(values.get("widths"), list):
+            values["widths"] = tuple(values["widths"])
+        try:
+            return replace(base, preset=preset, **values)
+        except TypeError as exc:
+            raise ValueError(f"invalid settings {dict(data)}: {exc}") from exc
+
+    @classmethod
+    def coerce(cls, settings: Settings | Mapping[str, Any] | None) -> Settings:
+        """Gives Settings from a Settings, a JSON dict or None (the defaults)."""
+        if isinstance(settings, Settings):
+            return settings
+        return cls.from_dict(settings)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Gives the JSON form; ``Settings.from_dict(s.to_dict()) == s``."""
+        out = asdict(self)
+        if isinstance(self.widths, tuple):
+            out["widths"] = list(self.widths)
+        return out
+
+
+def _number(name: str, value: Any, *, positive: bool = True, allow_none: bool = False) -> None:
+    if value is None and allow_none:
+        return
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"setting {name!r} must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ValueError(f"setting {name!r} must be > 0, got {value!r}")
+
+
+def _integer(name: str, value: Any, minimum: int, *, allow_none: bool = False) -> None:
+    if value is None and allow_none:
+        return
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"setting {name!r} must be an integer >= {minimum}, got {value!r}")
+
+
+def _check(s: Settings) -> None:
+    """Raises a ValueError naming the first bad value of s."""
+    _number("amplitude", s.amplitude, allow_none=True)
+    _number("noise", s.noise, allow_none=True)
+    if isinstance(s.widths, tuple):
+        if not s.widths:
+            raise ValueError("setting 'widths' must be a number or a non-empty list of numbers")
+        for w in s.widths:
+            _number("widths", w)
+    else:
+        _number("widths", s.widths, allow_none=True)
+    _number("max_step", s.max_step)
+    _number("kappa", s.kappa, positive=False)
+    if s.kappa < 0:
+        raise ValueError(f"setting 'kappa' must be >= 0, got {s.kappa!r}")
+    _integer("n_initial", s.n_initial, 0, allow_none=True)
+    if s.initial_design not in INITIAL_DESIGNS:
+        raise ValueError(
+            f"setting 'initial_design' must be one of {INITIAL_DESIGNS}, got {s.initial_design!r}"
+        )
+    if not isinstance(s.standardize, bool):
+        raise ValueError(f"setting 'standardize' must be true or false, got {s.standardize!r}")
+    _integer("expansions", s.expansions, 0)
+    _integer("max_starts", s.max_starts, 1)
+    _integer("extra_starts", s.extra_starts, 0)
+    _integer("max_iterations", s.max_iterations, 1)
+    _number("tolerance", s.tolerance)
+    _integer("fit_start", s.fit_start, 2)
+    _number("refit_growth", s.refit_growth, allow_none=True)
+    _integer("fit_max_points", s.fit_max_points, 2)
+    _integer("fit_restarts", s.fit_restarts, 0)
+
+
+PRESETS: dict[str, Settings] = {
+    # Robust defaults for problems nobody tuned: standardised rewards, everything fitted.
+    "default": Settings(preset="default"),
+    # Sec. III-A exactly: zero prior mean, W⁻¹ = 0.01 (ℓ = 0.1), fixed σa and σs, 4
+    # equispaced initial points, the plain Eq. 2 step.
+    "paper-1d": Settings(
+        preset="paper-1d",
+        amplitude=0.5,
+        noise=0.05,
+        widths=0.1,
+        standardize=False,
+        n_initial=4,
+        initial_design="equispaced",
+        expansions=0,
+    ),
+    # Sec. III-B: σa² = 0.5 on returns in [0, 1]; widths and noise by marginal likelihood.
+    "pd": Settings(preset="pd", amplitude=math.sqrt(0.5), standardize=False),
+    # Sec. III-C: widths fitted once on the demonstrations (the first 25 trials); σa, σs fixed.
+    "grasp": Settings(
+        preset="grasp",
+        amplitude=0.6,
+        noise=0.1,
+        standardize=False,
+        fit_start=25,
+        refit_growth=None,
+    ),
+}

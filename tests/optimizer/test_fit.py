@@ -1,0 +1,44 @@
+"""The marginal-likelihood fit: its gradient, and that it finds what generated the data."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import approx_fprime
+
+from app.optimizer._fit import fit_hyperparameters, negative_log_likelihood
+
+
+def test_likelihood_gradient_matches_finite_differences() -> None:
+    rng = np.random.default_rng(0)
+    U = rng.random((20, 3))
+    t = np.sin(5 * U[:, 0]) + 0.1 * rng.standard_normal(20)
+    fixed = np.log(np.array([0.3, 0.5, 0.8, 1.2, 0.1]))
+    free = np.ones(5, dtype=bool)
+    theta = fixed + 0.1 * rng.standard_normal(5)
+    _, grad = negative_log_likelihood(theta, U, t, free, fixed)
+    numeric = approx_fprime(theta, lambda th: negative_log_likelihood(th, U, t, free, fixed)[0])
+    np.testing.assert_allclose(grad, numeric, rtol=1e-4, atol=1e-4)
+
+
+def test_fit_recovers_an_irrelevant_dimension_and_the_noise() -> None:
+    rng = np.random.default_rng(1)
+    U = rng.random((60, 2))
+    t = np.sin(6 * U[:, 0]) + 0.05 * rng.standard_normal(60)
+    t = (t - t.mean()) / t.std()
+    h = fit_hyperparameters(
+        U, t, amplitude=None, noise=None, widths=None, rng=np.random.default_rng(0), restarts=2
+    )
+    assert h.widths[1] > 3 * h.widths[0]  # the second parameter does not matter
+    assert 0.1 < h.widths[0] < 0.5
+    assert h.noise < 0.3
+
+
+def test_fixed_values_stay_fixed() -> None:
+    rng = np.random.default_rng(2)
+    U = rng.random((15, 2))
+    t = U[:, 0] - 0.5
+    h = fit_hyperparameters(
+        U, t, amplitude=0.7, noise=0.05, widths=None, rng=np.random.default_rng(0), restarts=1
+    )
+    assert h.amplitude == 0.7 and h.noise == 0.05
+    assert h.widths.shape == (2,)

@@ -1,0 +1,91 @@
+"""The GP posterior against scikit-learn and against finite differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import approx_fprime
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+from app.optimizer._gp import GaussianProcess, cholesky_with_jitter
+from app.optimizer._merit import merit, merit_gradient
+
+from .conftest import random_gp
+
+
+@pytest.mark.parametrize("d", [1, 3])
+def test_posterior_equals_scikit_learn_with_the_same_fixed_kernel(d: int) -> None:
+    rng = np.random.default_rng(d)
+    widths = rng.uniform(0.2, 0.6, d)
+    amplitude, noise = 0.8, 0.15
+    U = rng.random((12, d))
+    t = np.cos(4 * U).sum(1)
+    gp = GaussianProcess.condition(U / widths, t, amplitude, noise)
+    kernel = ConstantKernel(amplitude**2, "fixed") * RBF(widths, "fixed") + WhiteKernel(
+        noise**2, "fixed"
+    )
+    sk = GaussianProcessRegressor(kernel, optimizer=None, normalize_y=False).fit(U, t)
+    Q = rng.random((30, d))
+    mean, var = gp.mean_var(Q / widths)
+    # scikit-learn's predictive std includes the white noise; the latent variance does not.
+    sk_mean, sk_std = sk.predict(Q, return_std=True)
+    np.testing.assert_allclose(mean, sk_mean, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(var + noise**2, sk_std**2, rtol=1e-7, atol=1e-10)
+
+
+def test_posterior_interpolates_when_noise_vanishes() -> None:
+    rng = np.random.default_rng(0)
+    Y = rng.random((8, 2)) * 4
+    t = rng.standard_normal(8)
+    gp = GaussianProcess.condition(Y, t, 1.0, 1e-5)
+    mean, var = gp.mean_var(Y)
+    np.testing.assert_allclose(mean, t, atol=1e-6)
+    assert np.all(var < 1e-8)
+
+
+def test_far_from_data_the_prior_returns() -> None:
+    gp = random_gp(1, 10, 2)
+    mean, var = gp.mean_var(np.array([[100.0, 100.0]]))
+    assert abs(mean[0]) < 1e-12
+    assert var[0] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(("d", "seed"), [(1, 0), (2, 1), (5, 2), (8, 3)])
+def test_gradients_of_mean_std_and_merit_match_finite_differences(d: int, seed: int) -> None:
+    gp = random_gp(seed, 15, d)
+    rng = np.random.default_rng(seed + 100)
+    for z in rng.random((4, d)) * 3:
+        g = gp.gradients(z[None, :])
+
+        def mu(x: np.ndarray) -> float:
+            return float(gp.mean_var(x[None, :])[0][0])
+
+        def sd(x: np.ndarray) -> float:
+            return float(np.sqrt(gp.mean_var(x[None, :])[1][0]))
+
+        def m(x: np.ndarray) -> float:
+            mean, var = gp.mean_var(x[None, :])
+            return float(merit(mean, np.sqrt(var), 1.5)[0])
+
+        eps = 1e-6
+        np.testing.assert_allclose(g.grad_mean[0], approx_fprime(z, mu, eps), atol=1e-5)
+        np.testing.assert_allclose(g.grad_std[0], approx_fprime(z, sd, eps), atol=1e-5)
+        np.testing.assert_allclose(
+            merit_gradient(g.grad_mean, g.grad_std, 1.5)[0], approx_fprime(z, m, eps), atol=1e-5
+        )
+
+
+def test_cholesky_adds_jitter_only_when_it_must() -> None:
+    K = np.ones((3, 3))  # rank one: plain Cholesky fails
+    L = cholesky_with_jitter(K)
+    assert np.allclose(L @ L.T, K, atol=1e-6)
+    good = np.array([[2.0, 0.5], [0.5, 1.0]])
+    np.testing.assert_allclose(cholesky_with_jitter(good), np.linalg.cholesky(good))
+
+
+def test_no_data_gives_the_prior() -> None:
+    gp = GaussianProcess.condition(np.empty((0, 2)), np.empty(0), 0.7, 0.1)
+    g = gp.gradients(np.zeros((3, 2)))
+    np.testing.assert_allclose(g.std, 0.7)
+    assert np.all(g.grad_mean == 0.0)

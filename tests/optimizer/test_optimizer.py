@@ -1,0 +1,228 @@
+"""Algorithm 1 behind ask/tell: the contract of DESIGN.md and docs/INTERFACES.md."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.optimizer import PRESETS, Optimizer, ParameterSpace, Settings
+
+
+def bump(x: np.ndarray) -> float:
+    """A 1-D reward with a narrow global maximum 1.0 at 0.7 and a local one 0.5 at 0.2."""
+    return float(np.exp(-((x[0] - 0.7) ** 2) / 0.01) + 0.5 * np.exp(-((x[0] - 0.2) ** 2) / 0.02))
+
+
+def run(opt: Optimizer, f, n: int) -> list[float]:  # type: ignore[no-untyped-def]
+    rewards = []
+    for _ in range(n):
+        x = opt.ask()
+        y = f(x)
+        opt.tell(x, y)
+        rewards.append(y)
+    return rewards
+
+
+def test_search_reaches_the_global_maximum_of_a_known_1d_function() -> None:
+    for preset in ("default", "paper-1d"):
+        opt = Optimizer([(0.0, 1.0)], seed=0, settings={"preset": preset})
+        rewards = run(opt, bump, 25)
+        assert max(rewards) > 0.99, preset
+
+
+def test_asks_stay_inside_the_bounds_and_a_seed_reproduces_a_run() -> None:
+    bounds = [(-5.0, 10.0), (0.0, 15.0), (100.0, 101.0)]
+
+    def f(x: np.ndarray) -> float:
+        return -float(np.sum(((x - [10.0, 0.0, 100.5]) / [15.0, 15.0, 1.0]) ** 2))
+
+    xs = []
+    for _ in range(2):
+        opt = Optimizer(bounds, seed=3)
+        points = []
+        for _ in range(15):
+            x = opt.ask()
+            lo, hi = np.array(bounds).T
+            assert np.all(x >= lo) and np.all(x <= hi)
+            opt.tell(x, f(x))
+            points.append(x)
+        xs.append(np.array(points))
+    np.testing.assert_array_equal(xs[0], xs[1])
+    assert not np.array_equal(xs[0], _run_points(bounds, f, seed=4))
+
+
+def _run_points(bounds, f, seed: int) -> np.ndarray:  # type: ignore[no-untyped-def]
+    opt = Optimizer(bounds, seed=seed)
+    return np.array([_ask_tell(opt, f) for _ in range(15)])
+
+
+def _ask_tell(opt: Optimizer, f) -> np.ndarray:  # type: ignore[no-untyped-def]
+    x = opt.ask()
+    opt.tell(x, f(x))
+    return x
+
+
+@pytest.mark.parametrize(
+    "bounds",
+    [[], [(0.0, 0.0)], [(1.0, 0.0)], [(0.0, math.inf)], [(math.nan, 1.0)], [(0.0, 1.0, 2.0)]],
+)
+def test_bad_bounds_raise_a_clear_value_error(bounds: list) -> None:  # type: ignore[type-arg]
+    with pytest.raises(ValueError, match=r"bounds|low >= high"):
+        Optimizer(bounds)
+
+
+@pytest.mark.parametrize(
+    ("x", "reward", "message"),
+    [
+        ([0.5, 0.5], math.nan, "finite reward"),
+        ([0.5, 0.5], math.inf, "finite reward"),
+        ([0.5, 0.5], "high", "finite number"),
+        ([0.5], 1.0, "shape"),
+        ([[0.5, 0.5], [0.1, 0.1]], 1.0, "one point"),
+        ([0.5, 1.5], 1.0, "outside the bounds"),
+        ([0.5, math.nan], 1.0, "NaN"),
+    ],
+)
+def test_bad_tells_raise_a_clear_value_error(x: list, reward: object, message: str) -> None:  # type: ignore[type-arg]
+    opt = Optimizer([(0.0, 1.0), (0.0, 1.0)])
+    with pytest.raises(ValueError, match=message):
+        opt.tell(x, reward)  # type: ignore[arg-type]
+    assert opt.n_told == 0
+
+
+def test_degenerate_data_does_not_crash() -> None:
+    opt = Optimizer([(0.0, 1.0), (0.0, 2.0)], seed=0)
+    for _ in range(1000):
+        opt.tell([0.3, 1.0], 0.5)  # 1,000 identical points, constant reward
+    s = opt.suggest()
+    assert np.all(np.isfinite(s.x)) and math.isfinite(s.merit)
+    assert s.mean == pytest.approx(0.5)
+
+    dup = Optimizer([(0.0, 1.0)], seed=0)
+    for x, r in [(0.2, 1.0), (0.2, 0.0), (0.2, 1.0), (0.8, 0.3)]:
+        dup.tell([x], r)  # duplicates with different rewards
+    assert 0.0 <= dup.ask()[0] <= 1.0
+
+
+def test_initial_points_are_served_first_in_order_then_the_design_is_skipped() -> None:
+    pts = [[0.1, 0.2], [0.9, 0.8], [0.5, 0.5]]
+    opt = Optimizer([(0.0, 1.0), (0.0, 1.0)], initial_points=pts)
+    for p in pts:
+        s = opt.suggest()
+        assert s.initial
+        np.testing.assert_allclose(opt.ask(), p)
+    assert not opt.suggest().initial
+
+    design = Optimizer([(0.0, 1.0)] * 3, settings={"n_initial": 5})
+    for _ in range(5):
+        design.tell(np.full(3, 0.3), 1.0)  # imported history: the design is no longer needed
+    assert not design.suggest().initial
+
+
+def test_paper_1d_preset_uses_four_equispaced_points_and_zero_mean() -> None:
+    opt = Optimizer([(0.0, 1.0)], settings={"preset": "paper-1d"})
+    firsts = [opt.ask()[0] for _ in range(4)]
+    np.testing.assert_allclose(firsts, [0.125, 0.375, 0.625, 0.875])
+    for x in firsts:
+        opt.tell([x], 0.8)
+    h = opt.hyperparameters
+    assert h["widths"] == [0.1] and h["amplitude"] == 0.5 and h["noise"] == 0.05
+    # Zero prior mean: far from the data the mean returns to 0, not to the rewards' mean.
+    p = opt.predict([[0.0], [0.375]])
+    assert p.mean[1] > 0.7 and p.mean[0] < p.mean[1]
+
+
+def test_pending_points_are_believers_that_spread_successive_asks() -> None:
+    opt = Optimizer([(0.0, 1.0)], seed=1, settings={"preset": "paper-1d"})
+    for x in (0.125, 0.375, 0.625, 0.875):
+        opt.tell([x], 0.3)
+    asks = np.array([opt.ask()[0] for _ in range(4)])
+    gaps = np.abs(asks[:, None] - asks[None, :])[np.triu_indices(4, 1)]
+    assert gaps.min() > 0.1  # a width apart: each ask went to another unexplored place
+    assert opt.predict(asks[:, None]).std.max() < 0.1 * opt.hyperparameters["amplitude"]
+    opt.set_pending([])  # released (failed or expired): the next ask may go there again
+    assert opt.ask()[0] == pytest.approx(asks[0])
+
+
+def test_believer_keeps_the_mean_and_collapses_the_std() -> None:
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings={"preset": "paper-1d"})
+    for x in (0.1, 0.4, 0.9):
+        opt.tell([x], x)
+    p0 = opt.predict([[0.65]])
+    opt.set_pending([[0.65]])
+    p1 = opt.predict([[0.65]])
+    np.testing.assert_allclose(p1.mean, p0.mean, atol=1e-12)
+    assert p1.std[0] < 0.2 * p0.std[0]
+
+
+def test_tell_removes_the_matching_pending_point() -> None:
+    opt = Optimizer([(0.0, 1.0)], seed=0)
+    x = opt.ask()
+    y = opt.ask()
+    opt.tell(x, 1.0)
+    assert opt._P.shape[0] == 1
+    np.testing.assert_allclose(opt._P[0], ParameterSpace([(0.0, 1.0)]).to_unit(y))
+
+
+def test_suggestion_explains_itself() -> None:
+    opt = Optimizer([(0.0, 10.0), (0.0, 1.0)], seed=0)
+    first = opt.suggest()
+    assert first.initial and math.isnan(first.confidence_share) and math.isnan(first.shift)
+    rng = np.random.default_rng(0)
+    for x in rng.random((10, 2)) * [10.0, 1.0]:
+        opt.tell(x, float(np.sin(x[0]) + x[1]))
+    s = opt.suggest()
+    assert not s.initial
+    assert s.merit == pytest.approx(s.mean + s.std)
+    assert s.confidence_share == pytest.approx(s.std / s.merit)
+    widths = np.array(opt.hyperparameters["widths"])
+    expected = np.linalg.norm((s.x - x) / [10.0, 1.0] / widths)
+    assert s.shift == pytest.approx(expected)
+    p = opt.predict([s.x])
+    assert p.merit[0] == pytest.approx(s.merit)
+
+
+def test_a_rebuilt_optimizer_gives_the_same_answer() -> None:
+    bounds = [(0.0, 1.0)] * 3
+    live = Optimizer(bounds, seed=5)
+    told = []
+    for _ in range(14):
+        x = live.ask()
+        y = float(-np.sum((x - 0.3) ** 2))
+        live.tell(x, y)
+        told.append((x, y))
+    pending = live.ask()
+    rebuilt = Optimizer(bounds, seed=5)
+    for x, y in told:
+        rebuilt.tell(x, y)
+    rebuilt.set_pending([pending])
+    np.testing.assert_array_equal(rebuilt.suggest().x, live.suggest().x)
+
+
+def test_settings_round_trip_and_clear_errors() -> None:
+    for name, preset in PRESETS.items():
+        assert Settings.from_dict(preset.to_dict()) == preset, name
+    s = Settings.from_dict({"preset": "pd", "kappa": 2.0, "widths": [0.1, 0.2]})
+    assert s.amplitude == pytest.approx(math.sqrt(0.5)) and s.kappa == 2.0
+    assert s.widths == (0.1, 0.2)
+    with pytest.raises(ValueError, match="unknown setting"):
+        Settings.from_dict({"kapa": 1.0})
+    with pytest.raises(ValueError, match="unknown preset"):
+        Settings.from_dict({"preset": "nope"})
+    with pytest.raises(ValueError, match="'noise' must be > 0"):
+        Settings.from_dict({"noise": -1.0})
+    with pytest.raises(ValueError, match="one width per parameter"):
+        Optimizer([(0.0, 1.0)] * 3, settings={"widths": [0.1, 0.2]})
+
+
+def test_hyperparameters_report_the_model() -> None:
+    opt = Optimizer([(0.0, 1.0), (-2.0, 2.0)], seed=0)
+    rng = np.random.default_rng(0)
+    for x in rng.random((8, 2)) * [1.0, 4.0] - [0.0, 2.0]:
+        opt.tell(x, float(100 + 10 * x[0]))
+    h = opt.hyperparameters
+    assert set(h) == {"amplitude", "noise", "widths", "max_step", "kappa", "merit_at_infinity"}
+    assert len(h["widths"]) == 2 and h["kappa"] == 1.0
+    assert h["merit_at_infinity"] > 100  # standardised: the prior mean is the rewards' mean
