@@ -75,6 +75,8 @@ class ModelCache:
         self._entries: OrderedDict[tuple[int, datetime], _Entry] = OrderedDict()
         self._locks: dict[int, threading.Lock] = {}
         self._guard = threading.Lock()
+        # The last hyperparameters given per study, with the told sequence they belong to.
+        self._hyper: dict[tuple[int, datetime], tuple[list[tuple[datetime, int]], Any]] = {}
 
     def lock(self, study_id: int) -> threading.Lock:
         """Gives the lock that guards the study's optimizer."""
@@ -102,3 +104,23 @@ class ModelCache:
             while len(self._entries) > self._max_studies:
                 self._entries.popitem(last=False)
         return entry.optimizer
+
+    def hyperparameters(self, view: StudyView, data: TrialData) -> dict[str, Any]:
+        """Gives the study's model hyperparameters for `data`'s told trials.
+
+        They depend on the told trials only (not on pending ones), so while those are unchanged
+        they are given from memory without waiting for an ask that holds the study's lock.
+        """
+        key = (view.id, view.created_at)
+        order = [told_key for told_key, _, _ in data.told]
+        with self._guard:
+            memo = self._hyper.get(key)
+        if memo is not None and memo[0] == order:
+            return dict(memo[1])
+        with self.lock(view.id):
+            hyper = dict(self.optimizer(view, data).hyperparameters)
+        with self._guard:
+            self._hyper[key] = (order, hyper)
+            while len(self._hyper) > self._max_studies:
+                self._hyper.pop(next(iter(self._hyper)))
+        return dict(hyper)

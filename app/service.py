@@ -265,8 +265,7 @@ class Service:
 
     def _model(self, session: Session, study: Study) -> Model:
         view, data = _view(study), self._trial_data(session, study)
-        with self.models.lock(study.id):
-            hyper = dict(self.models.optimizer(view, data).hyperparameters)
+        hyper = self.models.hyperparameters(view, data)
         widths = np.broadcast_to(np.asarray(hyper["widths"], float), (len(view.names),))
         return Model(
             amplitude=float(hyper["amplitude"]),

@@ -9,6 +9,7 @@ Writes results/service.json and results/service.png.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import socket
@@ -42,11 +43,39 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
             "ask p50 < 100 ms with 200 trials in 8-D."
         ),
     )
-    parser.add_argument("--clients", type=int, default=16, help="concurrent client threads")
-    parser.add_argument("--rounds", type=int, default=5, help="ask -> tell rounds per client")
-    parser.add_argument("--prefill", type=int, default=200, help="completed trials stored first")
-    parser.add_argument("--dim", type=int, default=8, help="number of parameters")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the points and objective")
+    parser.add_argument(
+        "--clients", type=int, default=16, help="concurrent client threads (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--rounds", type=int, default=5, help="ask -> tell rounds per client (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--prefill",
+        type=int,
+        default=200,
+        help="completed trials stored first (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--dim", type=int, default=8, help="number of parameters (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the points and objective (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--settings",
+        type=json.loads,
+        default={},
+        help="optimizer settings of the study as JSON, e.g. '{\"max_starts\": 8}' (default: {})",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=600.0,
+        help="seconds a client waits for one answer; asks queue behind each other (default: 600)",
+    )
     parser.add_argument("--server", default=None, help="use this running server instead")
     parser.add_argument("--token", default=os.environ.get("MERIT_TOKEN"), help="its token")
     parser.add_argument(
@@ -120,6 +149,7 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
         client.create_study(
             study,
             [{"name": n, "low": 0.0, "high": 1.0} for n in names],
+            settings=args.settings,
             metadata={"benchmark": "service"},
             seed=args.seed,
         )
@@ -133,7 +163,7 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
     bar = tqdm(total=args.clients * args.rounds, desc="ask -> tell", unit="trial")
 
     def client_loop(index: int) -> None:
-        with MeritClient(url, token=args.token, retries=0) as client:
+        with MeritClient(url, token=args.token, timeout=args.timeout, retries=0) as client:
             start.wait()
             for _ in range(args.rounds):
                 try:
@@ -172,6 +202,8 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
             "prefill": args.prefill,
             "dim": args.dim,
             "seed": args.seed,
+            "settings": args.settings,
+            "timeout_s": args.timeout,
             "server": args.server or "started here",
             "db": args.db or ("temporary SQLite file" if args.server is None else "unknown"),
         },
@@ -201,7 +233,8 @@ def _table(result: dict[str, Any]) -> str:
     s = result["settings"]
     lines = [
         f"merit bench service: {s['clients']} clients x {s['rounds']} rounds, "
-        f"{s['prefill']} prefilled trials in {s['dim']}-D, seed {s['seed']}, server {s['server']}",
+        f"{s['prefill']} prefilled trials in {s['dim']}-D, seed {s['seed']}, settings "
+        f"{json.dumps(s['settings'])}, server {s['server']}",
         f"{'':6} {'count':>6} {'per s':>8} {'p50 ms':>9} {'p99 ms':>9} {'max ms':>9}",
     ]
     for op in ("ask", "tell"):

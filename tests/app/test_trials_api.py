@@ -83,6 +83,13 @@ def test_the_server_answers_as_an_optimizer_rebuilt_from_its_trials(
         reward = reward_of(params)
         assert _tell(api, answer["trial_id"], reward).status_code == 200
         told.append((x, reward))
+    fresh.tell(np.array(told[-1][0]), told[-1][1])
+    fresh.set_pending(np.array(pending))
+    model = api.get("/v1/studies/s").json()["model"]
+    hyper = fresh.hyperparameters
+    assert model["amplitude"] == pytest.approx(hyper["amplitude"], rel=1e-12)
+    assert list(model["widths"].values()) == pytest.approx(hyper["widths"], rel=1e-12)
+    assert model["merit_at_infinity"] == pytest.approx(hyper["merit_at_infinity"], rel=1e-12)
 
 
 def test_a_tell_completes_the_trial_and_repeating_it_is_safe(api: httpx.Client) -> None:
