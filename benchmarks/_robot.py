@@ -19,7 +19,7 @@ from app.optimizer import Optimizer
 from benchmarks._common import stream
 from sim_worker.tasks import Task
 
-_INITIAL_KEY = 1  # stream keys after [seed, run]
+INITIAL_KEY = 1  # stream keys after [seed, run]
 _OPTIMIZER_KEY = 2
 _EPISODE_KEY = 3
 
@@ -49,7 +49,7 @@ class Run:
 
 def run_task(task: Task, seed: int, run: int, trials: int, progress: bool = True) -> Run:
     """Give one run: the task's initial trials then `trials` mode-search trials."""
-    initial = task.initial_points(stream(seed, run, _INITIAL_KEY))
+    initial = task.initial_points(stream(seed, run, INITIAL_KEY))
     names = [p["name"] for p in task.parameters]
     optimizer = Optimizer(
         [(p["low"], p["high"]) for p in task.parameters],

@@ -42,7 +42,48 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="base seed (%(default)s)")
     parser.add_argument("--out", default="results", help="folder for pd.json and pd.png")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--landscape",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead: the returns of N uniformly random gains and of the initial sets of each "
+        "run, to see how much of the gain box is poor (writes pd.landscape.json)",
+    )
     return parser
+
+
+def landscape(task: PDTask, samples: int, runs: int, seed: int) -> dict[str, Any]:
+    """Give quantiles of the return over random gains and the best return of each initial set."""
+    from benchmarks._common import stream
+    from benchmarks._robot import INITIAL_KEY
+
+    rng = stream(seed, 9001)
+    low = np.array([p["low"] for p in task.parameters])
+    high = np.array([p["high"] for p in task.parameters])
+    rewards = [
+        task.run_episode(
+            task.as_params(low + rng.uniform(size=len(low)) * (high - low)), rng
+        ).reward
+        for _ in range(samples)
+    ]
+    best_initial = [
+        max(
+            task.run_episode(p, rng).reward
+            for p in task.initial_points(stream(seed, r, INITIAL_KEY))
+        )
+        for r in range(runs)
+    ]
+    levels = [0.1, 0.25, 0.5, 0.75, 0.9, 0.99, 1.0]
+    return {
+        "samples": samples,
+        "seed": seed,
+        "quantiles": dict(
+            zip([str(q) for q in levels], np.quantile(rewards, levels).tolist(), strict=True)
+        ),
+        "share_above_0.3": float(np.mean(np.array(rewards) > 0.3)),
+        "best_initial_per_run": best_initial,
+    }
 
 
 def summarise(runs: list[Run]) -> dict[str, Any]:
@@ -102,6 +143,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark, print its table, write results/pd.json and pd.png; give 0."""
     args = _parser().parse_args(list(argv) if argv is not None else None)
     task = PDTask()
+    if args.landscape > 0:
+        result = landscape(task, args.landscape, args.runs, args.seed)
+        path = write_json(Path(args.out) / "pd.landscape.json", result)
+        print(f"pd landscape, {args.landscape} random gains, seed {args.seed}:")
+        print(
+            "  return quantiles "
+            + ", ".join(f"{k}: {v:.3f}" for k, v in result["quantiles"].items())
+        )
+        print(f"  share above 0.3: {result['share_above_0.3']:.1%}")
+        print(
+            f"  best initial return per run: {np.round(result['best_initial_per_run'], 3).tolist()}"
+        )
+        print(f"wrote {path}")
+        return 0
     settings = {
         "runs": args.runs,
         "episodes": args.episodes,

@@ -25,7 +25,7 @@ e^−0.5. Torques reach the motors one 2 ms control period after the state they 
 and the encoders are noisy: so, as on a real servo loop, too large a derivative gain chatters
 and too small a proportional gain lets gravity win. A controller whose error exceeds 3 rad is
 stopped and scored 0; a return is never NaN. With these constants most of the gain box is poor
-(the median of random gains returns about 0.06), the best gains reach about 0.6.
+and good gains are rare (`merit bench pd --landscape 200` measures it; numbers in the README).
 """
 
 from __future__ import annotations
@@ -202,9 +202,8 @@ class PDTask(Task):
         """Give the paper's settings (σa² = 0.5) with hand-set widths and noise, as in III-B."""
         # The paper fixes the PD hyperparameters by hand. A marginal-likelihood fit on 30
         # tightly clustered points runs to its longest widths (the clusters say nothing about
-        # the space between them), so widths are set to a fifth of each gain's range, about
-        # the change that moves the return by half (see the module's scan in the README), and
-        # σs = 0.02 regularises returns whose episode-to-episode spread is about 0.001.
+        # the space between them), so the widths are set by hand to a fifth of each gain's
+        # range, and σs = 0.02 regularises returns whose spread between seeds is about 0.001.
         return {"preset": "pd", "amplitude": math.sqrt(0.5), "widths": 0.2, "noise": 0.02}
 
     @property

@@ -200,3 +200,13 @@ def test_grasp_returns_are_finite_and_in_the_unit_interval(grasp: GraspTask) -> 
         for _ in range(15)
     ]
     assert all(math.isfinite(r) and 0.0 <= r <= 1.0 for r in rewards)
+
+
+def test_grasp_widths_are_fitted_on_the_demonstrated_poses(grasp: GraspTask) -> None:
+    widths = grasp.settings["widths"]
+    assert len(widths) == 6 and all(0.0 < w < 1.0 for w in widths)
+    low = np.array([p["low"] for p in grasp.parameters])
+    span = np.array([p["high"] for p in grasp.parameters]) - low
+    X = np.array([grasp.vector(p) for p in grasp.initial_points(np.random.default_rng(0))]) - low
+    spread = (X / span).std(axis=0)
+    np.testing.assert_allclose(widths, 1.06 * spread * 25**-0.2, atol=1e-4)  # Silverman's rule
