@@ -47,7 +47,9 @@ class Run:
         return dict(self.__dict__)
 
 
-def run_task(task: Task, seed: int, run: int, trials: int, progress: bool = True) -> Run:
+def run_task(
+    task: Task, seed: int, run: int, trials: int, progress: bool = True, position: int = 0
+) -> Run:
     """Give one run: the task's initial trials then `trials` mode-search trials."""
     initial = task.initial_points(stream(seed, run, INITIAL_KEY))
     names = [p["name"] for p in task.parameters]
@@ -60,7 +62,13 @@ def run_task(task: Task, seed: int, run: int, trials: int, progress: bool = True
     result = Run(seed=seed, run=run, n_initial=len(initial))
     episodes = stream(seed, run, _EPISODE_KEY)
     total = len(initial) + trials
-    bar = tqdm(range(total), desc=f"{task.name} run {run}", unit="trial", disable=not progress)
+    bar = tqdm(
+        range(total),
+        desc=f"{task.name} run {run}",
+        unit="trial",
+        disable=not progress,
+        position=position,
+    )
     for k in bar:
         start = time.process_time()
         suggestion = optimizer.suggest()
@@ -82,6 +90,29 @@ def run_task(task: Task, seed: int, run: int, trials: int, progress: bool = True
         best = max(result.rewards)
         bar.set_postfix(ret=f"{episode.reward:.3f}", best=f"{best:.3f}")
     return result
+
+
+def _run_named(name: str, seed: int, run: int, trials: int, progress: bool) -> Run:
+    """Give one run of the task called `name` (a process of its own builds its own model)."""
+    from sim_worker.tasks import get_task
+
+    return run_task(get_task(name), seed, run, trials, progress, position=run)
+
+
+def run_many(
+    name: str, seed: int, runs: int, trials: int, jobs: int = 1, progress: bool = True
+) -> list[Run]:
+    """Give `runs` independent runs of a task, `jobs` of them at a time in separate processes.
+
+    Each run has its own seeded streams, so the results do not depend on `jobs`.
+    """
+    if jobs <= 1:
+        return [_run_named(name, seed, r, trials, progress) for r in range(runs)]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_run_named, name, seed, r, trials, progress) for r in range(runs)]
+        return [f.result() for f in futures]
 
 
 def mean_std(rows: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:

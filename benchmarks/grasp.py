@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks._common import environment, say, write_json
-from benchmarks._robot import Run, mean_std, run_task
+from benchmarks._robot import Run, mean_std, run_many
 from sim_worker.tasks.grasp import GraspTask
 
 PAPER = {"success_rate": 0.764, "mean_return": 0.701, "trials": 55, "runs": 5}
@@ -45,6 +45,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="base seed (%(default)s)")
     parser.add_argument("--out", default="results", help="folder for grasp.json and grasp.png")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--jobs", type=int, default=1, help="runs at a time, in separate processes (%(default)s)"
+    )
     return parser
 
 
@@ -136,9 +139,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "seed": args.seed,
         "demonstrations": 25,
         "optimizer": task.settings,
+        "jobs": args.jobs,
     }
     say(f"merit bench grasp {shlex.join(argv or [])}: {settings}")
-    runs = [run_task(task, args.seed, r, args.trials, not args.quiet) for r in range(args.runs)]
+    runs = run_many(task.name, args.seed, args.runs, args.trials, args.jobs, not args.quiet)
     summary = summarise(runs)
     out = Path(args.out)
     write_json(

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks._common import environment, say, write_json
-from benchmarks._robot import Run, mean_std, run_task
+from benchmarks._robot import Run, mean_std, run_many
 from sim_worker.tasks.pd import PDTask
 
 PAPER = {"best_initial": [0.393, 0.367, 0.379], "final": 0.8}
@@ -42,6 +42,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="base seed (%(default)s)")
     parser.add_argument("--out", default="results", help="folder for pd.json and pd.png")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--jobs", type=int, default=1, help="runs at a time, in separate processes (%(default)s)"
+    )
     parser.add_argument(
         "--landscape",
         type=int,
@@ -163,9 +166,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "seed": args.seed,
         "initial": 30,
         "optimizer": task.settings,
+        "jobs": args.jobs,
     }
     say(f"merit bench pd {shlex.join(argv or [])}: {settings}")
-    runs = [run_task(task, args.seed, r, args.episodes, not args.quiet) for r in range(args.runs)]
+    runs = run_many(task.name, args.seed, args.runs, args.episodes, args.jobs, not args.quiet)
     summary = summarise(runs)
     out = Path(args.out)
     write_json(
