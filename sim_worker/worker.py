@@ -192,6 +192,13 @@ def run(args: argparse.Namespace) -> int:
         try:
             info = ensure_study(client, task, study, np.random.default_rng(args.seed))
             _check_study(info, task)
+        except httpx.HTTPError as error:
+            print(
+                f"cannot reach the server at {args.server} ({error}): is `merit serve` running "
+                "there? (--server URL or $MERIT_SERVER)",
+                file=sys.stderr,
+            )
+            return 1
         except (MeritAPIError, ValueError) as error:
             print(f"cannot use study {study!r} on {args.server}: {error}", file=sys.stderr)
             return 1
