@@ -1,14 +1,18 @@
 """`merit dashboard`: a viser page that polls the REST API about once a second.
 
-One polling thread owns every update: it reads the server, computes the views (pure functions
-in views.py and geometry.py) and assigns them to handles created once, grouped in
-``server.atomic()``. GUI callbacks run in viser's thread pool; they only wake the poller, and
-the little state they share with it sits behind a lock.
+One polling thread owns every update of the page: it reads the trial list, computes the views
+(pure functions in views.py and geometry.py) and assigns them to handles created once, grouped
+in ``server.atomic()``. What costs the server a model — the study with its hyperparameters and
+the slice's predictions, about a second each at 1000 trials — is re-read by a second thread,
+at most every MODEL_EVERY_S, so the page keeps its one-second pace on a big study. GUI callbacks
+run in viser's thread pool and only wake the poller; state shared between threads sits behind
+one lock.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import math
@@ -31,7 +35,8 @@ _EMPTY = np.zeros(0)
 # With many trials every model answer costs the server a refit (about a second at 1000 trials),
 # so what only changes slowly is asked for less often than the once-a-second poll.
 LIST_EVERY_S = 5.0  # the study list, for the selector (GET /v1/studies carries every model)
-SLICE_EVERY_S = 5.0  # the slice's predictions, while trials keep arriving
+HISTORY = 1000  # timings kept, for `merit`'s benchmark of the page
+MODEL_EVERY_S = 3.0  # the study's model and the slice; counts and best come from the trials
 
 
 @dataclass
@@ -49,7 +54,6 @@ class _SlicePrediction:
     """The server's predictions along the slice, and for which study state they were made."""
 
     ident: tuple[str, str]  # (study, parameter)
-    detail: str  # complete count, best trial and model they were predicted with
     points: list[dict[str, float]]
     predictions: list[dict[str, Any]]
     made_at: float  # time.monotonic()
@@ -62,9 +66,14 @@ class _Shared:
     preferred_study: str | None = None
     names: list[str] | None = None  # the study list, as last read
     listed_at: float = -math.inf
+    study: dict[str, Any] | None = None  # the chosen study (with its model), as last read
+    study_at: float = -math.inf
+    model_complete: int = -1  # complete trials when the study was last read
     slice: _SlicePrediction | None = None
+    wanted: tuple[str, str, int] | None = None  # (study, parameter, complete) to read anew
     signature: str | None = None
     history: list[Timing] = field(default_factory=list)
+    model_reads: list[float] = field(default_factory=list)  # seconds per model read
 
 
 def _signature(study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]) -> str:
@@ -94,28 +103,53 @@ class Dashboard:
         self._lock = threading.Lock()
         self._shared = _Shared(preferred_study=study)
         self._wake = threading.Event()
+        self._model_wake = threading.Event()
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._threads: list[threading.Thread] = []
         self.page.study.on_update(lambda _event: self._wake.set())
         self.page.slice_parameter.on_update(lambda _event: self._wake.set())
 
     @property
     def timings(self) -> list[Timing]:
-        """Give the timings of the refreshes so far (the newest last, at most 100)."""
+        """Give the timings of the refreshes so far (the newest last, at most HISTORY)."""
         with self._lock:
             return list(self._shared.history)
 
+    @property
+    def model_reads(self) -> list[float]:
+        """Give the seconds each model read took (the newest last, at most HISTORY)."""
+        with self._lock:
+            return list(self._shared.model_reads)
+
     def start(self) -> None:
-        """Start the polling thread."""
-        self._thread = threading.Thread(target=self._loop, name="merit-dashboard", daemon=True)
-        self._thread.start()
+        """Start the polling thread and the model thread."""
+        for target, name in ((self._loop, "merit-poll"), (self._model_loop, "merit-model")):
+            thread = threading.Thread(target=target, name=name, daemon=True)
+            thread.start()
+            self._threads.append(thread)
 
     def stop(self) -> None:
-        """Stop the polling thread and wait for it."""
+        """Stop both threads and wait for them."""
         self._stop.set()
         self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout=10)
+        self._model_wake.set()
+        for thread in self._threads:
+            thread.join(timeout=10)
+
+    def _model_loop(self) -> None:
+        """Re-read the model when the poller saw new trials, at most every MODEL_EVERY_S."""
+        while not self._stop.is_set():
+            self._model_wake.wait()
+            self._model_wake.clear()
+            with self._lock:
+                wanted, self._shared.wanted = self._shared.wanted, None
+            if wanted is None:
+                continue
+            # A failure is the poller's to show; the next new trial asks again.
+            with contextlib.suppress(ServerUnreachableError, ServerError):
+                self._read_model(*wanted)
+            self._wake.set()
+            self._stop.wait(MODEL_EVERY_S)
 
     def _loop(self) -> None:
         """Refresh, then sleep until the interval passes or a control changes."""
@@ -145,7 +179,7 @@ class Dashboard:
         timing.render = time.perf_counter() - start
         timing.trials = len(fetched[1])
         with self._lock:
-            self._shared.history = [*self._shared.history[-99:], timing]
+            self._shared.history = [*self._shared.history[-(HISTORY - 1) :], timing]
         return timing
 
     def _choose_study(self, names: list[str]) -> str | None:
@@ -182,45 +216,83 @@ class Dashboard:
         name = self._choose_study(names)
         if name is None:
             return None, [], None
-        study = self.source.study(name)
         trials = self.source.trials(name)
+        study = views.with_trials(self._model(name, trials), trials)
         return study, trials, self._slice(study, trials)
 
-    def _slice(
-        self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]
-    ) -> views.MeritSlice | None:
-        """Give the merit slice; predictions are re-asked at most every SLICE_EVERY_S.
-
-        A new study or parameter is predicted at once; new trials of the same study wait until
-        the last prediction is SLICE_EVERY_S old. The trials drawn on the slice are always new.
-        """
+    def _parameter(self, study: Mapping[str, Any]) -> str:
+        """Give the slice's parameter, after offering the study's parameters in its selector."""
         names = views.parameter_names(study)
         if tuple(self.page.slice_parameter.options) != tuple(names):
             self.page.slice_parameter.options = tuple(names)
             self.page.slice_parameter.value = names[0]  # type: ignore[misc]
-        parameter = str(self.page.slice_parameter.value)
-        if not study.get("model") or parameter not in names:
-            return None
-        ident = (str(study["name"]), parameter)
+        return str(self.page.slice_parameter.value)
+
+    def _model(self, name: str, trials: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+        """Give the study with its model: read now when there is none to show, else as cached.
+
+        New trials only ask the model thread to read it again, so this poll is not held up.
+        """
         complete = sum(1 for t in trials if t.get("state") == "complete")
-        best = (study.get("best") or {}).get("id")
-        detail = json.dumps([complete, best, study.get("model")], sort_keys=True)
-        now = time.monotonic()
         with self._lock:
-            cached = self._shared.slice
-        fresh = (
-            cached is not None
-            and cached.ident == ident
-            and (cached.detail == detail or now - cached.made_at < SLICE_EVERY_S)
+            cached, seen, prediction = (
+                self._shared.study,
+                self._shared.model_complete,
+                self._shared.slice,
+            )
+        parameter = self._parameter(cached) if cached and cached.get("name") == name else ""
+        missing = (
+            cached is None
+            or cached.get("name") != name
+            # The first told trial brings the first model: show it without waiting.
+            or (complete > 0 and not cached.get("model"))
+            or (
+                bool(cached.get("model"))
+                and (prediction is None or prediction.ident != (name, parameter))
+            )
         )
-        if not fresh:
-            points = views.slice_points(study, parameter)
-            predictions = self.source.predict(ident[0], points)
-            cached = _SlicePrediction(ident, detail, points, predictions, now)
+        if missing:
+            self._read_model(name, parameter, complete)
+        elif seen != complete:
             with self._lock:
-                self._shared.slice = cached
-        assert cached is not None
-        return views.merit_slice(parameter, cached.points, cached.predictions, trials)
+                self._shared.wanted = (name, parameter, complete)
+            self._model_wake.set()
+        with self._lock:
+            study = self._shared.study
+        assert study is not None
+        return study
+
+    def _read_model(self, name: str, parameter: str, complete: int) -> None:
+        """Read the study (with its model) and the slice's predictions into the shared state."""
+        start = time.perf_counter()
+        study = self.source.study(name)
+        if parameter not in views.parameter_names(study):
+            parameter = views.parameter_names(study)[0]
+        prediction = None
+        if study.get("model"):
+            points = views.slice_points(study, parameter)
+            predictions = self.source.predict(name, points)
+            prediction = _SlicePrediction((name, parameter), points, predictions, time.monotonic())
+        with self._lock:
+            self._shared.study, self._shared.study_at = study, time.monotonic()
+            self._shared.model_complete = complete
+            if prediction is not None:
+                self._shared.slice = prediction
+            spent = time.perf_counter() - start
+            self._shared.model_reads = [*self._shared.model_reads[-(HISTORY - 1) :], spent]
+
+    def _slice(
+        self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]
+    ) -> views.MeritSlice | None:
+        """Give the merit slice from the last predictions, with the trials as they are now."""
+        parameter = self._parameter(study)
+        with self._lock:
+            prediction = self._shared.slice
+        if not study.get("model") or prediction is None:
+            return None
+        if prediction.ident != (study.get("name"), parameter):
+            return None  # another parameter was just chosen: drawn once the model thread read it
+        return views.merit_slice(parameter, prediction.points, prediction.predictions, trials)
 
     def _render(
         self,
@@ -235,7 +307,8 @@ class Dashboard:
         signature = None if study is None else _signature(study, trials)
         with self._lock:
             made_at = self._shared.slice.made_at if self._shared.slice else None
-        key = f"{signature}|{page.slice_parameter.value}|{made_at}|{merit_slice is None}"
+            read_at = self._shared.study_at
+        key = f"{signature}|{page.slice_parameter.value}|{made_at}|{read_at}|{merit_slice is None}"
         with self._lock:
             if key == self._shared.signature:
                 return False

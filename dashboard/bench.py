@@ -1,9 +1,11 @@
 """How long one dashboard update takes against a real server holding many trials.
 
 `python -m dashboard.bench [--trials 10 100 1000] [--repeats 10] [--seed 0] [--out results]`
-starts `merit serve` on a fresh SQLite file, stores a grasp-like 6-D study's trials through
-`POST /v1/studies/{name}/trials`, and for each trial count times `Dashboard.refresh()` after
-one more trial was told (so every refresh re-reads, re-predicts and re-draws everything).
+starts `merit serve` on a fresh SQLite file and a running dashboard (both its threads) on it,
+stores a grasp-like 6-D study's trials through `POST /v1/studies/{name}/trials`, and at each
+trial count tells one more trial `--repeats` times, measuring how long until the page's
+summary shows it (latency: up to one poll interval of waiting plus one refresh), what each
+refresh of the poller took (read trials + compute + draw) and what each model read took.
 Writes results/dashboard-refresh.json and .png.
 
 The page is measured without a browser attached: viser then serialises each update once into
@@ -66,8 +68,19 @@ def _random_trial(rng: np.random.Generator) -> dict[str, Any]:
     return {"params": params, "reward": float(rng.uniform())}
 
 
+def _latency(dashboard: Dashboard, expected: int, timeout: float = 60.0) -> float:
+    """Give the seconds until the page's summary shows ``expected`` complete trials."""
+    start = time.perf_counter()
+    text = f"{expected} complete"
+    while text not in dashboard.page.summary.content:
+        if time.perf_counter() - start > timeout:
+            raise RuntimeError(f"the page did not show {text!r} within {timeout:g} s")
+        time.sleep(0.005)
+    return time.perf_counter() - start
+
+
 def measure(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
-    """Give per trial count the refresh times (fetch incl. predict, render, total) in seconds."""
+    """Give per trial count: tell-to-page latency, poll refresh and model read times (s)."""
     rng = np.random.default_rng(seed)
     rows = []
     with tempfile.TemporaryDirectory() as folder:
@@ -76,42 +89,60 @@ def measure(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
         server = _start_server(Path(folder) / "bench.db", probe)
         url = f"http://127.0.0.1:{probe}"
         http = httpx.Client(base_url=url + "/v1", timeout=60)
+        source = Source(url, timeout=60)
+        dashboard = Dashboard(viser_server, source, study=STUDY)
         try:
             http.post(
                 "/studies",
                 json={"name": STUDY, "parameters": PARAMETERS, "metadata": {"task": "grasp"}},
             ).raise_for_status()
-            source = Source(url, timeout=60)
-            dashboard = Dashboard(viser_server, source, study=STUDY)
+            dashboard.start()
             stored = 0
             for count in counts:
                 for _ in tqdm(range(count - stored), desc=f"storing up to {count} trials"):
                     http.post(f"/studies/{STUDY}/trials", json=_random_trial(rng))
                 stored = count
-                dashboard.refresh()  # the first sight of this count: warm caches
-                fetch, render, total = [], [], []
+                _latency(dashboard, stored)
+                before, reads_before = len(dashboard.timings), len(dashboard.model_reads)
+                latency = []
                 for _ in range(repeats):
                     http.post(f"/studies/{STUDY}/trials", json=_random_trial(rng))
                     stored += 1
-                    start = time.perf_counter()
-                    timing = dashboard.refresh()
-                    total.append(time.perf_counter() - start)
-                    fetch.append(timing.fetch)
-                    render.append(timing.render)
-                    assert timing.changed, "a refresh after a new trial must redraw"
-                rows.append(
-                    {"trials": stored, "fetch_s": fetch, "render_s": render, "total_s": total}
-                )
+                    latency.append(_latency(dashboard, stored))
+                    time.sleep(float(rng.uniform(0.0, 1.0)))  # tell at any phase of the poll
+                # The histories keep HISTORY entries, far more than one bench run makes.
+                timings = [t for t in dashboard.timings[before:] if t.changed]
+                refresh = [t.fetch + t.render for t in timings]
+                reads = dashboard.model_reads[reads_before:]
+                render = [t.render for t in timings]
+                row = {
+                    "trials": count,
+                    "latency_s": latency,
+                    "refresh_s": refresh,
+                    "fetch_s": [t.fetch for t in timings],
+                    "render_s": render,
+                    "model_read_s": reads,
+                }
+                rows.append(row)
                 print(
-                    f"{stored:5d} trials: refresh median {np.median(total):.3f} s, "
-                    f"max {max(total):.3f} s (fetch + predict median {np.median(fetch):.3f} s, "
-                    f"render median {np.median(render):.3f} s)",
+                    f"{count:5d} trials: tell → page median {np.median(latency):.3f} s, "
+                    f"max {max(latency):.3f} s; poll refresh median {np.median(refresh):.3f} s "
+                    f"(render {np.median(render):.3f} s); model read (study + "
+                    f"predict, its own thread) median "
+                    f"{np.median(reads) if reads else math.nan:.3f} s",
                     flush=True,
                 )
         finally:
+            dashboard.stop()
+            source.close()
             http.close()
             server.terminate()
-            server.wait(timeout=20)
+            try:
+                server.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                # uvicorn waits for a model refit in flight; the numbers are already taken.
+                server.kill()
+                server.wait()
             viser_server.stop()
     return rows
 
@@ -125,10 +156,16 @@ def _plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
 
     n = [r["trials"] for r in rows]
     fig, ax = plt.subplots(figsize=(6, 4))
-    for key, label in (("total_s", "refresh"), ("fetch_s", "fetch + predict"),
-                       ("render_s", "render")):  # fmt: skip
-        ax.plot(n, [np.median(r[key]) for r in rows], marker="o", label=f"{label} (median)")
-    ax.plot(n, [max(r["total_s"]) for r in rows], "k--", label="refresh (max)")
+    series = {
+        "latency_s": "tell → page",
+        "refresh_s": "poll refresh",
+        "render_s": "render",
+        "model_read_s": "model read (own thread)",
+    }
+    for key, label in series.items():
+        medians = [np.median(r[key]) if r[key] else np.nan for r in rows]
+        ax.plot(n, medians, marker="o", label=f"{label} (median)")
+    ax.plot(n, [max(r["latency_s"]) for r in rows], "k--", label="tell → page (max)")
     ax.axhline(1.0, color="red", lw=0.8, label="1 s goal")
     ax.set_xscale("log")
     ax.set_xlabel("trials in the study")
@@ -165,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     json_path = args.out / "dashboard-refresh.json"
     json_path.write_text(json.dumps(result, indent=1) + "\n")
     png_path = args.out / "dashboard-refresh.png"
-    _plot(rows, png_path, f"dashboard refresh after each new trial (seed {args.seed})")
+    _plot(rows, png_path, f"dashboard: a new trial reaches the page (seed {args.seed})")
     print(f"wrote {json_path} and {png_path}")
     return 0
 

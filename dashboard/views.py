@@ -122,6 +122,29 @@ def confidence_series(trials: Sequence[Trial]) -> TrialSeries:
     return TrialSeries(np.asarray(numbers, dtype=float), percent, line)
 
 
+def best_trial(trials: Sequence[Trial]) -> Trial | None:
+    """Give the complete trial with the highest reward (the earliest on a tie), None if none."""
+    best: Trial | None = None
+    for trial in ordered(trials):
+        reward = _number(trial.get("reward"))
+        complete = trial.get("state") == "complete" and math.isfinite(reward)
+        if complete and (best is None or reward > _number(best.get("reward"))):
+            best = trial
+    return best
+
+
+def with_trials(study: Study, trials: Sequence[Trial]) -> dict[str, Any]:
+    """Give the study with its counts and best trial recomputed from ``trials``.
+
+    Lets the page show a fresh trial list with a study (and its model) read a little earlier.
+    """
+    counts = {"pending": 0, "complete": 0, "failed": 0, "expired": 0}
+    for trial in trials:
+        state = str(trial.get("state"))
+        counts[state] = counts.get(state, 0) + 1
+    return {**study, "counts": counts, "best": best_trial(trials)}
+
+
 def parameter_names(study: Study) -> list[str]:
     """Give the study's parameter names in their declared order."""
     return [str(p["name"]) for p in study.get("parameters", [])]

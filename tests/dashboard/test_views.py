@@ -144,3 +144,15 @@ def test_recent_table_lists_newest_first_and_only_the_last_ones():
     assert len(table) == 2 + 3
     assert table[2].startswith("| 30 | 30 | complete | 0.3 | 0.5 | 25 | 1 |")
     assert table[4].startswith("| 28 | 28 |")
+
+
+def test_best_trial_and_counts_come_from_the_trials():
+    trials = [_trial(3, reward=0.7), _trial(1, reward=0.7), _trial(2, state="pending"),
+              _trial(4, state="failed"), _trial(5, reward=0.2)]  # fmt: skip
+    best = views.best_trial(trials)
+    assert best is not None and best["id"] == 1  # the earliest of the tied
+    study = views.with_trials({**STUDY, "best": None}, trials)
+    assert study["best"]["id"] == 1
+    assert study["counts"] == {"pending": 1, "complete": 3, "failed": 1, "expired": 0}
+    assert study["model"] == STUDY["model"]
+    assert views.best_trial([_trial(1, state="pending")]) is None
