@@ -122,28 +122,37 @@ class LocalBounds:
 
 
 class BoundTerms:
-    """The per-data matrices the bounds need, computed once per posterior."""
+    """The per-data quantities the bounds need, computed once per posterior (the n² ones lazily)."""
 
     def __init__(self, gp: GaussianProcess, max_step: float) -> None:
         self.gp = gp
         self.max_step = float(max_step)
         self.c_h2, self.c_g2 = envelope_constants(self.max_step)
-        a2 = gp.amplitude**2
         n = gp.n
-        A = gp.inverse  # (n, n)
-        self.delta_sq = _pairwise_sq(gp.Y)  # (n, n) Δ_ij²
-        A_abs = np.abs(A)
-        A_pos = np.maximum(A, 0.0)
-        # G_β = a⁴ |A| exp(-(1-β) Δ²/4): the Gaussian-envelope form of Σ |γ_ij| (...) (see top).
         # Data-free curvature bounds (derivation at the top): -∂²σ ≤ √3 a along any direction,
-        # and |∂²μ| ≤ √3 a ‖μ‖_H with ‖μ‖_H² = αᵀKα = tᵀα - σs² αᵀα.
+        # and |∂²μ| ≤ √3 a ‖μ‖_H with ‖μ‖_H² = αᵀKα = tᵀα - Σ σ_j² α_j².
         rkhs_sq = float(gp.t @ gp.alpha - gp.alpha @ (gp.noise_var * gp.alpha)) if n else 0.0
-        self.q_std_global = np.sqrt(3.0) * gp.amplitude
-        self.q_mean_global = np.sqrt(3.0) * gp.amplitude * np.sqrt(max(rkhs_sq, 0.0))
-        self.stacked: list[NDArray[np.float64]] = []
-        for beta in ENVELOPE_BETAS:
-            E = a2 * a2 * np.exp(-(1.0 - beta) * 0.25 * self.delta_sq)  # (n, n)
-            self.stacked.append(np.hstack([A_abs * E, A_pos * E]))  # (n, 2n)
+        self.q_std_global = float(np.sqrt(3.0) * gp.amplitude)
+        self.q_mean_global = float(np.sqrt(3.0) * gp.amplitude * np.sqrt(max(rkhs_sq, 0.0)))
+        # (A⁻¹)_ii ≥ 1 / (K + σ²I)_ii for a positive definite matrix: a cheap lower bound of
+        # the diagonal of A, hence of the superposition, used to skip it where it cannot win.
+        self._diag_lower = gp.amplitude**4 / (gp.amplitude**2 + gp.noise_var)  # (n,)
+        self._G: list[tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None
+
+    def _matrices(self) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+        """Gives, per β, G_β = a⁴ |A| exp(-(1-β) Δ²/4) and its part with A > 0 (n, n)."""
+        if self._G is None:
+            gp = self.gp
+            a4 = gp.amplitude**4
+            A = gp.inverse  # (n, n)
+            delta_sq = _pairwise_sq(gp.Y)  # (n, n) Δ_ij²
+            A_abs = np.abs(A)
+            A_pos = np.maximum(A, 0.0)
+            self._G = []
+            for beta in ENVELOPE_BETAS:
+                E = a4 * np.exp(-(1.0 - beta) * 0.25 * delta_sq)  # (n, n) Gaussian envelope form
+                self._G.append((A_abs * E, A_pos * E))
+        return self._G
 
     def radius(self, level: NDArray[np.intp]) -> NDArray[np.float64]:
         """Gives the ball radius m 2^-k of each level k."""
@@ -155,31 +164,49 @@ class BoundTerms:
         var: NDArray[np.float64],
         grad_var_norm: NDArray[np.float64],
         level: NDArray[np.intp],
+        needed_below: float | None = None,
     ) -> LocalBounds:
         """Gives q(μ), q(v), p(v) on the balls of radius m 2^-level around the S points.
 
-        ``sq_dist`` (S, n) holds D², ``var`` (S,) v and ``grad_var_norm`` (S,) ‖∂v‖ at the centres.
+        ``sq_dist`` (S, n) holds D², ``var`` (S,) v and ``grad_var_norm`` (S,) ‖∂v‖ at the
+        centres. With ``needed_below``, the O(n²) superposition for v is skipped at the points
+        where q(v)/√p(v) provably cannot be below it (the data-free bound wins there): their
+        q(v) is returned as inf and p(v) is the floor.
         """
         gp = self.gp
-        n = gp.n
         a2 = gp.amplitude**2
+        S = len(var)
         r = self.radius(level)  # (S,)
         D = np.sqrt(sq_dist)  # (S, n)
         near = np.maximum(D - r[:, None], 0.0)  # (S, n) closest approach of the ball to y_j
         q_mean = a2 * (np.exp(log_h1(near)) @ np.abs(gp.alpha))  # Sec. II-C bound q(μ)
-        q_var = np.full(len(r), np.inf)
-        p_sup = np.full(len(r), -np.inf)
-        for b, beta in enumerate(ENVELOPE_BETAS):
-            U = np.exp(-0.5 * beta * sq_dist)  # (S, n) u_i = exp(-½β D_i²)
-            T = U @ self.stacked[b]  # (S, 2n)
-            q_b = self.c_h2[level, b] * np.einsum("sn,sn->s", T[:, :n], U)
-            p_b = a2 - self.c_g2[level, b] * np.einsum("sn,sn->s", T[:, n:], U)
-            q_var = np.minimum(q_var, q_b)  # Sec. II-C bound q(v), Gaussian envelope
-            p_sup = np.maximum(p_sup, p_b)  # superposition lower bound of v
-        p_taylor = var - grad_var_norm * r - 0.5 * q_var * r**2
         # Σ_j max_ball k(·, y_j)² / σ_j², each point with its own noise variance
         information = (a2 * a2) * (np.exp(-(near**2)) @ (1.0 / gp.noise_var))
         p_floor = a2 * a2 / (a2 + information)  # information bound: v ≥ 1 / (1/a² + Σ k²/(a⁴σ²))
+        U = [np.exp(-0.5 * beta * sq_dist) for beta in ENVELOPE_BETAS]  # (S, n) u_i per β
+        todo = np.ones(S, dtype=bool)
+        if needed_below is not None and gp.n:
+            # The diagonal terms alone (G ≥ 0) bound the superposition from below, and p ≤ v.
+            lower = np.min(
+                [self.c_h2[level, b] * ((u * u) @ self._diag_lower) for b, u in enumerate(U)],
+                axis=0,
+            )
+            todo = lower / np.sqrt(var) < needed_below
+        q_var = np.full(S, np.inf)
+        p_sup = np.full(S, -np.inf)
+        if todo.any() and gp.n:
+            rows = np.flatnonzero(todo)
+            for b, (G_abs, G_pos) in enumerate(self._matrices()):
+                u = U[b][rows]  # (s, n)
+                q_b = self.c_h2[level[rows], b] * np.einsum("sn,sn->s", u @ G_abs, u)
+                p_b = a2 - self.c_g2[level[rows], b] * np.einsum("sn,sn->s", u @ G_pos, u)
+                q_var[rows] = np.minimum(q_var[rows], q_b)  # Sec. II-C bound q(v), envelope form
+                p_sup[rows] = np.maximum(p_sup[rows], p_b)  # superposition lower bound of v
+        elif not gp.n:
+            q_var[:] = 0.0
+        with np.errstate(invalid="ignore"):
+            p_taylor = var - grad_var_norm * r - 0.5 * q_var * r**2
+        p_taylor = np.where(np.isfinite(p_taylor), p_taylor, -np.inf)
         p_var = np.maximum(np.maximum(p_sup, p_taylor), p_floor)
         return LocalBounds(q_mean=q_mean, q_var=q_var, p_var=p_var)
 
@@ -215,6 +242,22 @@ class _State:
         self.grad_mean, self.grad_var, self.grad_std = g.grad_mean, g.grad_var, g.grad_std
         self.sq_dist = g.sq_dist
         self.merit = merit(g.mean, g.std, kappa)
+
+    _FIELDS = ("Z", "mean", "std", "var", "grad_mean", "grad_var", "grad_std", "sq_dist", "merit")
+
+    def snapshot(self, idx: NDArray[np.intp]) -> dict[str, NDArray[np.float64]]:
+        """Gives copies of every array's rows idx."""
+        return {name: getattr(self, name)[idx].copy() for name in self._FIELDS}
+
+    def restore(
+        self, idx: NDArray[np.intp], saved: dict[str, NDArray[np.float64]], mask: NDArray[np.bool_]
+    ) -> None:
+        """Puts the saved rows back where mask holds, bit for bit.
+
+        Recomputing them in another batch could round differently and lower M by an ulp.
+        """
+        for name in self._FIELDS:
+            getattr(self, name)[idx[mask]] = saved[name][mask]
 
     def update(
         self, idx: NDArray[np.intp], gp: GaussianProcess, Z: NDArray[np.float64], kappa: float
@@ -270,7 +313,11 @@ def mode_search(
             break
         grad = merit_gradient(st.grad_mean[idx], st.grad_std[idx], kappa)  # (a, d) ∂M
         b = terms.bounds(
-            st.sq_dist[idx], st.var[idx], np.linalg.norm(st.grad_var[idx], axis=1), level[idx]
+            st.sq_dist[idx],
+            st.var[idx],
+            np.linalg.norm(st.grad_var[idx], axis=1),
+            level[idx],
+            needed_below=terms.q_std_global,
         )
         q_mean = np.minimum(b.q_mean, terms.q_mean_global)
         q_std = np.minimum(b.q_var / np.sqrt(b.p_var), terms.q_std_global)
@@ -284,7 +331,8 @@ def mode_search(
         shrink = np.minimum(1.0, r / np.maximum(full_norm, 1e-300))  # ‖s‖ ≤ r ≤ m
         Z_old = st.Z[idx]
         step = np.clip(Z_old + full * shrink[:, None], 0.0, upper) - Z_old  # back into the box
-        M_old = st.merit[idx].copy()
+        saved = st.snapshot(idx)
+        M_old = saved["merit"]
         st.update(idx, gp, Z_old + step, kappa)
         worse = st.merit[idx] < M_old
         for _ in range(_GUARD_HALVINGS):
@@ -296,7 +344,7 @@ def mode_search(
             worse = st.merit[idx] < M_old
         if worse.any():
             step[worse] = 0.0
-            st.update(idx[worse], gp, Z_old[worse], kappa)
+            st.restore(idx, saved, worse)
         if expansions:
             _expand(st, idx, gp, Z_old, step, upper, kappa, max_step, expansions)
         step_norm = np.linalg.norm(step, axis=1)

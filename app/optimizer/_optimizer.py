@@ -93,6 +93,7 @@ class Optimizer:
         self._r = np.empty(0)
         self._P = np.empty((0, d))
         self._fits: dict[int, Hyperparameters] = {}
+        self._cached: tuple[tuple[int, bytes], _Model] | None = None
 
     # ---- state -------------------------------------------------------------------------
 
@@ -294,7 +295,14 @@ class Optimizer:
         return self._fits[size]
 
     def _model(self) -> _Model:
-        """Gives the GP on the told trials plus the pending believers."""
+        """Gives the GP on the told trials plus the pending believers (cached per state)."""
+        key = (self.n_told, self._P.tobytes())
+        if self._cached is None or self._cached[0] != key:
+            self._cached = (key, self._build_model())
+        return self._cached[1]
+
+    def _build_model(self) -> _Model:
+        """Gives a new GP on the told trials plus the pending believers."""
         hyper = self._hyperparameters()
         offset, scale = self._targets(self._r)
         t = (self._r - offset) / scale
@@ -328,15 +336,29 @@ class Optimizer:
         n = self.n_told
         told = self._U
         if n > s.max_starts:
-            gp = model.gp
-            # μ and v at the stored points from the inverse: μ = t - σs² α, v = σs² - σs⁴ A_ii.
-            s2 = gp.noise_var[:n]
-            mean = gp.t[:n] - s2 * gp.alpha[:n]
-            var = np.maximum(s2 - s2 * s2 * np.diag(gp.inverse)[:n], 0.0)
-            score = mean + s.kappa * np.sqrt(var)
-            told = told[np.argsort(-score, kind="stable")[: s.max_starts]]
+            told = told[self._best_stored(model, s.max_starts)]
         extra = rng.random((s.extra_starts, self.dim))
         return np.vstack([told, extra])
+
+    def _best_stored(self, model: _Model, k: int) -> NDArray[np.intp]:
+        """Gives the indices of the k told points of highest merit, best first.
+
+        At a stored point μ_i = t_i - σs² α_i exactly, and 0 ≤ σ_i ≤ σs a / √(a² + σs²)
+        (since (K + σs² I)⁻¹_ii ≥ 1 / (a² + σs²)): only the points whose upper bound reaches
+        the k-th best lower bound can be in the top k, and only those need their σ computed.
+        """
+        gp = model.gp
+        n = self.n_told
+        kappa = self.settings.kappa
+        s2 = gp.noise_var[:n]
+        a2 = gp.amplitude**2
+        mean = gp.t[:n] - s2 * gp.alpha[:n]
+        upper = mean + kappa * np.sqrt(s2 * a2 / (a2 + s2))
+        kth = np.partition(mean, n - k)[n - k]
+        candidates = np.flatnonzero(upper >= kth)
+        _, var = gp.mean_var(gp.Y[candidates])
+        score = mean[candidates] + kappa * np.sqrt(var)
+        return candidates[np.argsort(-score, kind="stable")[:k]]
 
     def _explain(self, u: NDArray[np.float64], *, initial: bool) -> Suggestion:
         """Gives the Suggestion of the unit-box point u with its μ, σ, merit and shift."""
