@@ -7,21 +7,24 @@ shift recorded with its return and info.
 
 from __future__ import annotations
 
+import json
 import time
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
 from app.optimizer import Optimizer
-from benchmarks._common import stream
+from benchmarks._common import stream, write_json
 from sim_worker.tasks import Task
 
 INITIAL_KEY = 1  # stream keys after [seed, run]
 _OPTIMIZER_KEY = 2
 _EPISODE_KEY = 3
+CHECKPOINT_EVERY = 5
 
 
 @dataclass
@@ -48,7 +51,13 @@ class Run:
 
 
 def run_task(
-    task: Task, seed: int, run: int, trials: int, progress: bool = True, position: int = 0
+    task: Task,
+    seed: int,
+    run: int,
+    trials: int,
+    progress: bool = True,
+    position: int = 0,
+    checkpoint: Path | None = None,
 ) -> Run:
     """Give one run: the task's initial trials then `trials` mode-search trials."""
     initial = task.initial_points(stream(seed, run, INITIAL_KEY))
@@ -89,29 +98,81 @@ def run_task(
         result.infos.append(episode.info)
         best = max(result.rewards)
         bar.set_postfix(ret=f"{episode.reward:.3f}", best=f"{best:.3f}")
+        if checkpoint is not None and (k + 1) % CHECKPOINT_EVERY == 0:
+            write_json(checkpoint, result.to_dict())
+    if checkpoint is not None:
+        write_json(checkpoint, result.to_dict())
     return result
 
 
-def _run_named(name: str, seed: int, run: int, trials: int, progress: bool) -> Run:
+def checkpoint_path(out: Path, name: str, run: int) -> Path:
+    """Give the file where run `run` of task `name` saves its progress."""
+    return out / "tmp" / f"{name}-run{run}.json"
+
+
+def load_checkpoints(out: Path, name: str, runs: int) -> list[Run]:
+    """Give the runs saved so far (possibly unfinished), cut to the shortest of them."""
+    loaded = []
+    for run in range(runs):
+        path = checkpoint_path(out, name, run)
+        if path.exists():
+            data = json.loads(path.read_text())
+            loaded.append(Run(**{k: _nan(v) for k, v in data.items()}))
+    if not loaded:
+        raise FileNotFoundError(f"no checkpoints of {name!r} under {out / 'tmp'}")
+    length = min(len(r.rewards) for r in loaded)
+    for saved in loaded:
+        for key, value in saved.__dict__.items():
+            if isinstance(value, list):
+                setattr(saved, key, value[:length])
+    return loaded
+
+
+def _nan(value: Any) -> Any:
+    """Give a checkpoint's list with JSON nulls back as NaN (the JSON writer turns NaN to null)."""
+    if isinstance(value, list) and value and not isinstance(value[0], dict):
+        return [float("nan") if v is None else v for v in value]
+    return value
+
+
+def _run_named(name: str, seed: int, run: int, trials: int, progress: bool, out: Path) -> Run:
     """Give one run of the task called `name` (a process of its own builds its own model)."""
     from sim_worker.tasks import get_task
 
-    return run_task(get_task(name), seed, run, trials, progress, position=run)
+    path = checkpoint_path(out, name, run)
+    return run_task(get_task(name), seed, run, trials, progress, run, checkpoint=path)
 
 
 def run_many(
-    name: str, seed: int, runs: int, trials: int, jobs: int = 1, progress: bool = True
+    name: str,
+    seed: int,
+    runs: int,
+    trials: int,
+    out: Path,
+    jobs: int = 1,
+    progress: bool = True,
 ) -> list[Run]:
     """Give `runs` independent runs of a task, `jobs` of them at a time in separate processes.
 
-    Each run has its own seeded streams, so the results do not depend on `jobs`.
+    Each run has its own seeded streams, so the results do not depend on `jobs`. Every run
+    saves its progress under out/tmp/ (see `load_checkpoints`) every CHECKPOINT_EVERY trials.
     """
     if jobs <= 1:
-        return [_run_named(name, seed, r, trials, progress) for r in range(runs)]
+        return [_run_named(name, seed, r, trials, progress, out) for r in range(runs)]
+    import multiprocessing
+    import os
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(_run_named, name, seed, r, trials, progress) for r in range(runs)]
+    # One BLAS thread per run: several runs with a multi-threaded BLAS each oversubscribe the
+    # cores (spinning threads made every trial ~50x slower on 2 cores). The variables must be
+    # set before numpy loads, hence fresh ("spawn") processes that inherit them.
+    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(variable, "1")
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        futures = [
+            pool.submit(_run_named, name, seed, r, trials, progress, out) for r in range(runs)
+        ]
         return [f.result() for f in futures]
 
 

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks._common import environment, say, write_json
-from benchmarks._robot import Run, mean_std, run_many
+from benchmarks._robot import Run, load_checkpoints, mean_std, run_many
 from sim_worker.tasks.grasp import GraspTask
 
 PAPER = {"success_rate": 0.764, "mean_return": 0.701, "trials": 55, "runs": 5}
@@ -45,6 +45,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="base seed (%(default)s)")
     parser.add_argument("--out", default="results", help="folder for grasp.json and grasp.png")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--from-checkpoints",
+        action="store_true",
+        help="summarise the runs saved under OUT/tmp/ so far instead of running",
+    )
     parser.add_argument(
         "--jobs", type=int, default=1, help="runs at a time, in separate processes (%(default)s)"
     )
@@ -142,9 +147,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         "jobs": args.jobs,
     }
     say(f"merit bench grasp {shlex.join(argv or [])}: {settings}")
-    runs = run_many(task.name, args.seed, args.runs, args.trials, args.jobs, not args.quiet)
-    summary = summarise(runs)
     out = Path(args.out)
+    if args.from_checkpoints:
+        runs = load_checkpoints(out, task.name, args.runs)
+        settings["from_checkpoints"] = f"{len(runs[0].rewards)} trials per run saved so far"
+    else:
+        runs = run_many(
+            task.name, args.seed, args.runs, args.trials, out, args.jobs, not args.quiet
+        )
+    summary = summarise(runs)
     write_json(
         out / "grasp.json",
         {

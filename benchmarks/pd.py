@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks._common import environment, say, write_json
-from benchmarks._robot import Run, mean_std, run_many
+from benchmarks._robot import Run, load_checkpoints, mean_std, run_many
 from sim_worker.tasks.pd import PDTask
 
 PAPER = {"best_initial": [0.393, 0.367, 0.379], "final": 0.8}
@@ -42,6 +42,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="base seed (%(default)s)")
     parser.add_argument("--out", default="results", help="folder for pd.json and pd.png")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--from-checkpoints",
+        action="store_true",
+        help="summarise the runs saved under OUT/tmp/ so far instead of running",
+    )
     parser.add_argument(
         "--jobs", type=int, default=1, help="runs at a time, in separate processes (%(default)s)"
     )
@@ -169,9 +174,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         "jobs": args.jobs,
     }
     say(f"merit bench pd {shlex.join(argv or [])}: {settings}")
-    runs = run_many(task.name, args.seed, args.runs, args.episodes, args.jobs, not args.quiet)
-    summary = summarise(runs)
     out = Path(args.out)
+    if args.from_checkpoints:
+        runs = load_checkpoints(out, task.name, args.runs)
+        settings["from_checkpoints"] = f"{len(runs[0].rewards)} trials per run saved so far"
+    else:
+        runs = run_many(
+            task.name, args.seed, args.runs, args.episodes, out, args.jobs, not args.quiet
+        )
+    summary = summarise(runs)
     write_json(
         out / "pd.json",
         {
