@@ -20,6 +20,7 @@ from app import __version__
 from app.db import Database, require_head
 from app.deps import require_token
 from app.errors import MeritError
+from app.limits import BodyLimit
 from app.routes import studies, trials
 from app.schemas import Health
 from app.service import Service
@@ -99,9 +100,12 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     database = Database(settings.db)
     require_head(database)
 
+    service = Service(database, settings.lease_seconds, model_process=settings.model_process)
+
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         yield
+        service.models.close()
         database.dispose()
 
     app = FastAPI(
@@ -115,8 +119,9 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.settings = settings
-    app.state.service = Service(database, settings.lease_seconds)
+    app.state.service = service
     _install_error_handlers(app)
+    app.add_middleware(BodyLimit)
 
     @app.get("/v1/health", response_model=Health, tags=["health"])
     def health() -> Health:

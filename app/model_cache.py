@@ -63,25 +63,29 @@ def build_optimizer(view: StudyView) -> Any:
     )
 
 
+@dataclass(frozen=True)
+class Suggested:
+    """An optimizer's Suggestion as plain numbers (it crosses process boundaries)."""
+
+    x: tuple[float, ...]
+    mean: float
+    std: float
+    merit: float
+    confidence_share: float
+    shift: float
+    initial: bool
+
+
 class ModelCache:
     """Gives each study's optimizer, brought up to date with the trials passed in.
 
-    Callers hold `lock(study_id)` while they use the optimizer: the optimizer is not
-    thread-safe, and holding the lock across a whole ask serialises the asks of one process.
+    Not thread-safe: callers serialise the use of one study (ModelRunner's per-study lock).
     """
 
     def __init__(self, max_studies: int = MAX_CACHED_STUDIES) -> None:
         self._max_studies = max_studies
         self._entries: OrderedDict[tuple[int, datetime], _Entry] = OrderedDict()
-        self._locks: dict[int, threading.Lock] = {}
         self._guard = threading.Lock()
-        # The last hyperparameters given per study, with the told sequence they belong to.
-        self._hyper: dict[tuple[int, datetime], tuple[list[tuple[datetime, int]], Any]] = {}
-
-    def lock(self, study_id: int) -> threading.Lock:
-        """Gives the lock that guards the study's optimizer."""
-        with self._guard:
-            return self._locks.setdefault(study_id, threading.Lock())
 
     def optimizer(self, view: StudyView, data: TrialData) -> Any:
         """Gives the study's optimizer with exactly `data`'s told trials and pending points."""
@@ -105,22 +109,34 @@ class ModelCache:
                 self._entries.popitem(last=False)
         return entry.optimizer
 
-    def hyperparameters(self, view: StudyView, data: TrialData) -> dict[str, Any]:
-        """Gives the study's model hyperparameters for `data`'s told trials.
+    def suggest(self, view: StudyView, data: TrialData) -> Suggested:
+        """Gives the study's next trial for `data` (the state is not changed)."""
+        s = self.optimizer(view, data).suggest()
+        return Suggested(
+            x=tuple(float(v) for v in np.asarray(s.x, float)),
+            mean=float(s.mean),
+            std=float(s.std),
+            merit=float(s.merit),
+            confidence_share=float(s.confidence_share),
+            shift=float(s.shift),
+            initial=bool(s.initial),
+        )
 
-        They depend on the told trials only (not on pending ones), so while those are unchanged
-        they are given from memory without waiting for an ask that holds the study's lock.
-        """
-        key = (view.id, view.created_at)
-        order = [told_key for told_key, _, _ in data.told]
-        with self._guard:
-            memo = self._hyper.get(key)
-        if memo is not None and memo[0] == order:
-            return dict(memo[1])
-        with self.lock(view.id):
-            hyper = dict(self.optimizer(view, data).hyperparameters)
-        with self._guard:
-            self._hyper[key] = (order, hyper)
-            while len(self._hyper) > self._max_studies:
-                self._hyper.pop(next(iter(self._hyper)))
-        return dict(hyper)
+    def predict(
+        self, view: StudyView, data: TrialData, X: list[list[float]]
+    ) -> tuple[list[float], list[float], list[float]]:
+        """Gives μ, σ and merit at the points X (original units)."""
+        posterior = self.optimizer(view, data).predict(np.asarray(X, float))
+        return (
+            [float(v) for v in posterior.mean],
+            [float(v) for v in posterior.std],
+            [float(v) for v in posterior.merit],
+        )
+
+    def hyperparameters(self, view: StudyView, data: TrialData) -> dict[str, Any]:
+        """Gives the model's hyperparameters for `data` as plain JSON values."""
+        hyper = self.optimizer(view, data).hyperparameters
+        return {
+            k: ([float(w) for w in np.atleast_1d(v)] if k == "widths" else float(v))
+            for k, v in hyper.items()
+        }

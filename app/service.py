@@ -27,7 +27,8 @@ from sqlalchemy.orm import Session
 
 from app.db import Database
 from app.errors import ConflictError, InvalidError, NotFoundError
-from app.model_cache import ModelCache, StudyView, TrialData, build_optimizer
+from app.model_cache import StudyView, Suggested, TrialData, build_optimizer
+from app.model_runner import ModelRunner
 from app.models import COMPLETE, EXPIRED, FAILED, PENDING, Study, Trial
 from app.schemas import (
     AskAnswer,
@@ -139,10 +140,10 @@ def _view(study: Study) -> StudyView:
 class Service:
     """Gives the answers of the HTTP API, on one database."""
 
-    def __init__(self, db: Database, lease_seconds: float) -> None:
+    def __init__(self, db: Database, lease_seconds: float, model_process: bool = True) -> None:
         self.db = db
         self.lease_seconds = lease_seconds
-        self.models = ModelCache()
+        self.models = ModelRunner(in_child_process=model_process)
 
     # ---- studies -------------------------------------------------------------------------
 
@@ -324,12 +325,12 @@ class Service:
             with self.db.session(write=True) as session:
                 study = self._study(session, name, lock=True)
                 data = self._trial_data(session, study)
-                suggestion = self.models.optimizer(_view(study), data).suggest()
+                suggestion = self.models.suggest(_view(study), data)
                 return self._store_asked(session, study, suggestion, worker)
         with self.db.session() as session:
             study = self._study(session, name)
             view, data = _view(study), self._trial_data(session, study)
-        suggestion = self.models.optimizer(view, data).suggest()
+        suggestion = self.models.suggest(view, data)
         with self.db.session(write=True) as session:
             study = self._study(session, name, lock=True)
             latest = session.scalar(select(func.max(Trial.id)).where(Trial.study_id == study.id))
@@ -338,7 +339,7 @@ class Service:
             return self._store_asked(session, study, suggestion, worker)
 
     def _store_asked(
-        self, session: Session, study: Study, suggestion: Any, worker: str | None
+        self, session: Session, study: Study, suggestion: Suggested, worker: str | None
     ) -> AskAnswer:
         now = utc_now()
         names = [p.name for p in _study_parameters(study)]
@@ -529,15 +530,12 @@ class Service:
         """Gives μ, σ and merit at each point, from the model the next ask would use."""
         with self.db.session() as session:
             study = self._study(session, name)
-            X = np.asarray(
-                [point_vector(study, p, f"points[{i}]") for i, p in enumerate(points)], float
-            )
+            X = [point_vector(study, p, f"points[{i}]") for i, p in enumerate(points)]
             view, data = _view(study), self._trial_data(session, study)
-        with self.models.lock(view.id):
-            posterior = self.models.optimizer(view, data).predict(X)
+        means, stds, merits = self.models.predict(view, data, X)
         return Predictions(
             predictions=[
-                Prediction(mean=float(m), std=float(s), merit=float(u))
-                for m, s, u in zip(posterior.mean, posterior.std, posterior.merit, strict=True)
+                Prediction(mean=m, std=s, merit=u)
+                for m, s, u in zip(means, stds, merits, strict=True)
             ]
         )

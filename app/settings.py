@@ -29,6 +29,14 @@ class ServerSettings(BaseSettings):
         description="how long an asked trial stays pending without a heartbeat",
     )
 
+    model_process: bool = Field(
+        default=True,
+        description=(
+            "run the Gaussian-process work in a child process, so tells never wait for the GIL "
+            "behind a mode search (off: in the request's thread, as tests do)"
+        ),
+    )
+
     @field_validator("token")
     @classmethod
     def _empty_token_means_none(cls, value: str | None) -> str | None:

@@ -88,7 +88,9 @@ def api(db_url: str) -> Iterator[httpx.Client]:
     from app.settings import ServerSettings
 
     upgrade_database(db_url)
-    with TestClient(create_app(ServerSettings(db=db_url, token=None))) as client:
+    # The GP work in the request's thread: one child process per test would cost seconds.
+    settings = ServerSettings(db=db_url, token=None, model_process=False)
+    with TestClient(create_app(settings)) as client:
         yield client
 
 

@@ -1,0 +1,115 @@
+"""Where the Gaussian-process work runs: in a child process by default, so that the server's
+threads answering tells and reads never wait for the GIL behind a mode search.
+
+The child holds the ModelCache (one optimizer per study, kept up to date); the server sends it
+the study and its trials and gets plain numbers back. Per-study locks stay in the server
+process: they serialise its asks, and the child runs one request at a time anyway.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import threading
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from datetime import datetime
+from typing import Any, TypeVar
+
+from app.model_cache import ModelCache, StudyView, Suggested, TrialData
+
+T = TypeVar("T")
+_child_cache: ModelCache | None = None
+
+
+def _in_child(method: str, *args: Any) -> Any:
+    """Runs a ModelCache method in the child process, on the child's own cache."""
+    global _child_cache
+    if _child_cache is None:
+        _child_cache = ModelCache()
+    return getattr(_child_cache, method)(*args)
+
+
+class ModelRunner:
+    """Gives suggestions, predictions and hyperparameters, computed in a child process or here."""
+
+    def __init__(self, in_child_process: bool = True) -> None:
+        self._in_child = in_child_process
+        self._local = ModelCache()
+        self._pool: ProcessPoolExecutor | None = None
+        self._pool_guard = threading.Lock()
+        self._locks: dict[int, threading.Lock] = {}
+        self._guard = threading.Lock()
+        # The last hyperparameters given per study, with the told sequence they belong to.
+        self._hyper: dict[tuple[int, datetime], tuple[list[tuple[datetime, int]], Any]] = {}
+
+    def lock(self, study_id: int) -> threading.Lock:
+        """Gives the lock that serialises the study's optimizer work in this process."""
+        with self._guard:
+            return self._locks.setdefault(study_id, threading.Lock())
+
+    def _run(self, method: str, *args: Any) -> Any:
+        if not self._in_child:
+            call: Callable[..., Any] = getattr(self._local, method)
+            return call(*args)
+        for attempt in range(2):
+            with self._pool_guard:
+                if self._pool is None:
+                    # spawn: forking a process that runs threads (uvicorn's pool) is unsafe.
+                    self._pool = ProcessPoolExecutor(
+                        max_workers=1, mp_context=multiprocessing.get_context("spawn")
+                    )
+                pool = self._pool
+            try:
+                return pool.submit(_in_child, method, *args).result()
+            except BrokenProcessPool:
+                # The child died (killed, out of memory): start a new one, whose cache rebuilds
+                # from the trials passed in, and try once more.
+                with self._pool_guard:
+                    if self._pool is pool:
+                        self._pool = None
+                if attempt == 1:
+                    raise
+        raise AssertionError("unreachable")
+
+    def suggest(self, view: StudyView, data: TrialData) -> Suggested:
+        """Gives the study's next trial for `data`; call it holding `lock(view.id)`."""
+        suggested: Suggested = self._run("suggest", view, data)
+        return suggested
+
+    def predict(
+        self, view: StudyView, data: TrialData, X: list[list[float]]
+    ) -> tuple[list[float], list[float], list[float]]:
+        """Gives μ, σ and merit at the points X."""
+        with self.lock(view.id):
+            answer: tuple[list[float], list[float], list[float]] = self._run(
+                "predict", view, data, X
+            )
+        return answer
+
+    def hyperparameters(self, view: StudyView, data: TrialData) -> dict[str, Any]:
+        """Gives the model's hyperparameters for `data`'s told trials.
+
+        They depend on the told trials only (not on pending ones), so while those are unchanged
+        they come from memory without waiting for an ask that holds the study's lock.
+        """
+        key = (view.id, view.created_at)
+        order = [told_key for told_key, _, _ in data.told]
+        with self._guard:
+            memo = self._hyper.get(key)
+        if memo is not None and memo[0] == order:
+            return dict(memo[1])
+        with self.lock(view.id):
+            hyper: dict[str, Any] = self._run("hyperparameters", view, data)
+        with self._guard:
+            self._hyper[key] = (order, hyper)
+            while len(self._hyper) > 64:
+                self._hyper.pop(next(iter(self._hyper)))
+        return dict(hyper)
+
+    def close(self) -> None:
+        """Stops the child process, if one was started."""
+        with self._pool_guard:
+            if self._pool is not None:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
