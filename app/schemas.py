@@ -25,18 +25,27 @@ NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$"
 MAX_INT = 2**31 - 1
 
 
-def _finite_json(value: Any, where: str = "") -> Any:
-    """Gives the JSON value back, or raises ValueError naming a NaN or infinite number in it."""
+# Deepest nesting accepted in free JSON (info, metadata, settings): deeper documents made the
+# answer's serialisation fail (a 500) after they were stored.
+MAX_JSON_DEPTH = 32
+
+
+def _finite_json(value: Any, where: str = "", depth: int = 0) -> Any:
+    """Gives the JSON value back, or raises ValueError naming a NaN, an infinity or deep nesting."""
     if isinstance(value, float) and not math.isfinite(value):
         raise ValueError(
             f"{where or 'the value'} is {value}; JSON numbers must be finite (send null instead)"
         )
+    if isinstance(value, dict | list) and depth >= MAX_JSON_DEPTH:
+        raise ValueError(
+            f"{where or 'the value'} is nested more than {MAX_JSON_DEPTH} levels deep; flatten it"
+        )
     if isinstance(value, dict):
         for key, item in value.items():
-            _finite_json(item, f"{where}.{key}" if where else str(key))
+            _finite_json(item, f"{where}.{key}" if where else str(key), depth + 1)
     elif isinstance(value, list):
         for index, item in enumerate(value):
-            _finite_json(item, f"{where}[{index}]")
+            _finite_json(item, f"{where}[{index}]", depth + 1)
     return value
 
 
