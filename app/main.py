@@ -21,7 +21,6 @@ from app.db import Database, require_head
 from app.deps import require_token
 from app.errors import MeritError
 from app.limits import BodyLimit
-from app.limits import BodyLimit
 from app.routes import studies, trials
 from app.schemas import Health
 from app.service import Service
@@ -122,7 +121,6 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.service = service
     _install_error_handlers(app)
-    app.add_middleware(BodyLimit)
     app.add_middleware(BodyLimit)
 
     @app.get("/v1/health", response_model=Health, tags=["health"])
