@@ -1,9 +1,9 @@
 """How long one dashboard update takes against a real server holding many trials.
 
 `python -m dashboard.bench [--trials 10 100 1000] [--repeats 10] [--seed 0] [--out results]`
-starts `merit serve` on a fresh SQLite file and a running dashboard (both its threads) on it,
-stores a grasp-like 6-D study's trials through `POST /v1/studies/{name}/trials`, and at each
-trial count tells one more trial `--repeats` times, measuring how long until the page's
+starts `merit serve` on a fresh SQLite file, stores a grasp-like 6-D study's trials through
+`POST /v1/studies/{name}/trials`, and at each trial count opens a running dashboard (both its
+threads) and tells one more trial `--repeats` times, measuring how long until the page's
 summary shows it (latency: up to one poll interval of waiting plus one refresh), what each
 refresh of the poller took (read trials + compute + draw) and what each model read took.
 Writes results/dashboard-refresh.json and .png.
@@ -18,6 +18,7 @@ import argparse
 import json
 import math
 import platform
+import socket
 import subprocess
 import sys
 import tempfile
@@ -62,6 +63,16 @@ def _start_server(db: Path, port: int) -> subprocess.Popen[bytes]:
     raise RuntimeError(f"merit serve did not answer on port {port} within 60 s")
 
 
+def _store_trial(http: httpx.Client, rng: np.random.Generator) -> None:
+    """Store one random trial, once more if a kept-alive connection was closed meanwhile."""
+    body = _random_trial(rng)
+    try:
+        http.post(f"/studies/{STUDY}/trials", json=body).raise_for_status()
+    except httpx.TransportError:
+        # uvicorn closes connections idle for 5 s; the pool only learns it on the next use.
+        http.post(f"/studies/{STUDY}/trials", json=body).raise_for_status()
+
+
 def _random_trial(rng: np.random.Generator) -> dict[str, Any]:
     """Give one stored trial: a uniform pose and a reward in [0, 1]."""
     params = {p["name"]: float(rng.uniform(p["low"], p["high"])) for p in PARAMETERS}
@@ -79,62 +90,84 @@ def _latency(dashboard: Dashboard, expected: int, timeout: float = 60.0) -> floa
     return time.perf_counter() - start
 
 
+def _free_port() -> int:
+    """Give a TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port: int = probe.getsockname()[1]
+        return port
+
+
+def _median(values: list[float]) -> float:
+    """Give the median, NaN for no values."""
+    return float(np.median(values)) if values else math.nan
+
+
+def _measure_page(
+    url: str, http: httpx.Client, stored: int, repeats: int, rng: np.random.Generator
+) -> dict[str, Any]:
+    """Open a page on the study, tell ``repeats`` trials one by one, give what it measured."""
+    viser_server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    source = Source(url, timeout=120)
+    dashboard = Dashboard(viser_server, source, study=STUDY)
+    dashboard.start()
+    try:
+        _latency(dashboard, stored, timeout=300)  # the first sight: reads the model at once
+        before, reads_before = len(dashboard.timings), len(dashboard.model_reads)
+        latency = []
+        for _ in range(repeats):
+            _store_trial(http, rng)
+            stored += 1
+            latency.append(_latency(dashboard, stored))
+            time.sleep(float(rng.uniform(0.0, 1.0)))  # tell at any phase of the poll
+        timings = [t for t in dashboard.timings[before:] if t.changed]
+        return {
+            "trials": stored - repeats,
+            "latency_s": latency,
+            "refresh_s": [t.fetch + t.render for t in timings],
+            "fetch_s": [t.fetch for t in timings],
+            "render_s": [t.render for t in timings],
+            "model_read_s": dashboard.model_reads[reads_before:],
+        }
+    finally:
+        dashboard.stop()
+        source.close()
+        viser_server.stop()
+
+
 def measure(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
     """Give per trial count: tell-to-page latency, poll refresh and model read times (s)."""
     rng = np.random.default_rng(seed)
     rows = []
     with tempfile.TemporaryDirectory() as folder:
-        viser_server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-        probe = viser_server.get_port() + 1
-        server = _start_server(Path(folder) / "bench.db", probe)
-        url = f"http://127.0.0.1:{probe}"
-        http = httpx.Client(base_url=url + "/v1", timeout=60)
-        source = Source(url, timeout=60)
-        dashboard = Dashboard(viser_server, source, study=STUDY)
+        port = _free_port()
+        server = _start_server(Path(folder) / "bench.db", port)
+        url = f"http://127.0.0.1:{port}"
+        http = httpx.Client(base_url=url + "/v1", timeout=120)
         try:
             http.post(
                 "/studies",
                 json={"name": STUDY, "parameters": PARAMETERS, "metadata": {"task": "grasp"}},
             ).raise_for_status()
-            dashboard.start()
             stored = 0
             for count in counts:
+                # Stored with no page open: a page re-reading the model every few seconds would
+                # keep the server refitting and slow the storing down, which measures nothing.
                 for _ in tqdm(range(count - stored), desc=f"storing up to {count} trials"):
-                    http.post(f"/studies/{STUDY}/trials", json=_random_trial(rng))
+                    _store_trial(http, rng)
                 stored = count
-                _latency(dashboard, stored)
-                before, reads_before = len(dashboard.timings), len(dashboard.model_reads)
-                latency = []
-                for _ in range(repeats):
-                    http.post(f"/studies/{STUDY}/trials", json=_random_trial(rng))
-                    stored += 1
-                    latency.append(_latency(dashboard, stored))
-                    time.sleep(float(rng.uniform(0.0, 1.0)))  # tell at any phase of the poll
-                # The histories keep HISTORY entries, far more than one bench run makes.
-                timings = [t for t in dashboard.timings[before:] if t.changed]
-                refresh = [t.fetch + t.render for t in timings]
-                reads = dashboard.model_reads[reads_before:]
-                render = [t.render for t in timings]
-                row = {
-                    "trials": count,
-                    "latency_s": latency,
-                    "refresh_s": refresh,
-                    "fetch_s": [t.fetch for t in timings],
-                    "render_s": render,
-                    "model_read_s": reads,
-                }
+                row = _measure_page(url, http, stored, repeats, rng)
+                stored += repeats
                 rows.append(row)
                 print(
-                    f"{count:5d} trials: tell → page median {np.median(latency):.3f} s, "
-                    f"max {max(latency):.3f} s; poll refresh median {np.median(refresh):.3f} s "
-                    f"(render {np.median(render):.3f} s); model read (study + "
-                    f"predict, its own thread) median "
-                    f"{np.median(reads) if reads else math.nan:.3f} s",
+                    f"{count:5d} trials: tell → page median {np.median(row['latency_s']):.3f} s, "
+                    f"max {max(row['latency_s']):.3f} s; poll refresh median "
+                    f"{np.median(row['refresh_s']):.3f} s (render "
+                    f"{np.median(row['render_s']):.3f} s); model read (study + predict, "
+                    f"its own thread) median {_median(row['model_read_s']):.3f} s",
                     flush=True,
                 )
         finally:
-            dashboard.stop()
-            source.close()
             http.close()
             server.terminate()
             try:
@@ -143,7 +176,6 @@ def measure(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
                 # uvicorn waits for a model refit in flight; the numbers are already taken.
                 server.kill()
                 server.wait()
-            viser_server.stop()
     return rows
 
 

@@ -1,7 +1,7 @@
 """The dashboard's only way to the data: the REST API over HTTP (docs/INTERFACES.md).
 
-Short timeouts and no retries: the page polls about once a second, so a server that does not
-answer is reported as unreachable at once and simply asked again on the next poll.
+A fast-failing connect and a single immediate retry: the page polls about once a second, so a server
+that does not answer is reported as unreachable at once and simply asked again on the next poll.
 """
 
 from __future__ import annotations
@@ -27,10 +27,13 @@ class ServerError(Exception):
 class Source:
     """Reads studies, trials and predictions from one Merit server."""
 
-    def __init__(self, url: str, token: str | None = None, timeout: float = 5.0) -> None:
+    def __init__(self, url: str, token: str | None = None, timeout: float = 30.0) -> None:
         self.url = url.rstrip("/")
         headers = {"Authorization": f"Bearer {token}"} if token else {}
-        self._http = httpx.Client(base_url=self.url + "/v1", headers=headers, timeout=timeout)
+        # Connecting fails fast when the server is down; an answer may take long on a big
+        # study (the model's refit), and that is slow, not unreachable.
+        limits = httpx.Timeout(timeout, connect=2.0)
+        self._http = httpx.Client(base_url=self.url + "/v1", headers=headers, timeout=limits)
 
     def close(self) -> None:
         """Close the connection pool."""
@@ -40,8 +43,17 @@ class Source:
         """Give the decoded JSON answer, raising ServerUnreachableError or ServerError."""
         try:
             response = self._http.request(method, path, json=body)
-        except httpx.TransportError as error:
-            raise ServerUnreachableError(f"{self.url} did not answer: {error}") from error
+        except httpx.ReadTimeout as error:
+            raise ServerError(
+                504, f"no answer to {method} {path} in time (busy or stuck)"
+            ) from error
+        except httpx.TransportError:
+            # Once more at once: uvicorn closes connections idle for 5 s and the pool only
+            # learns it on the next use. A server that is really down fails again at once.
+            try:
+                response = self._http.request(method, path, json=body)
+            except httpx.TransportError as error:
+                raise ServerUnreachableError(f"{self.url} did not answer: {error}") from error
         if response.status_code >= 400:
             try:
                 detail = response.json().get("detail", response.text)
