@@ -21,6 +21,7 @@ import argparse
 import json
 import math
 import os
+import subprocess
 import time
 import traceback
 from collections.abc import Sequence
@@ -386,6 +387,18 @@ def collect(out: Path, problems: list[str], peers: list[str], seeds: int, trials
     return summary
 
 
+def _code_state() -> dict[str, str]:
+    """Gives the git commit the benchmark ran at and whether Merit's source differed from it."""
+    root = Path(__file__).resolve().parent.parent
+
+    def git(*args: str) -> str:
+        done = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True)
+        return done.stdout.strip() if done.returncode == 0 else "unknown"
+
+    dirty = git("status", "--porcelain", "--", "app/optimizer")
+    return {"commit": git("rev-parse", "HEAD"), "optimizer_uncommitted": str(bool(dirty))}
+
+
 def _priority(spec: RunSpec) -> float:
     """Gives a run's place in the queue: seed by seed, the slow peers' seeds at a third of the
     pace."""
@@ -491,7 +504,8 @@ def main(argv: list[str]) -> int:
         "time_per_suggestion": "wall time of ask + tell, episode excluded, with "
         f"{args.jobs} run(s) side by side on a shared machine",
     }
-    summary["environment"] = environment()
+    summary["environment"] = {**environment(), **_code_state()}
+    summary["peer_versions"] = {peer: peer_version(peer) for peer in peers}
     write_json(args.out / "peers.json", summary)
     for problem, result in summary["problems"].items():
         if result["peers"]:
