@@ -6,6 +6,7 @@ P pending points ``P`` (P, d) in the unit box; widths ℓ (d,) so whitened point
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -30,6 +31,30 @@ SAME_POINT = 1e-9
 BELIEVER_NOISE = 0.05
 # Up to this many told trials a fit runs after every tell; beyond, on the refit_growth schedule.
 _DENSE_FIT_UNTIL = 32
+
+
+_controller: Any = None
+
+
+def _blas_threads(threads: int | None) -> contextlib.AbstractContextManager[Any]:
+    """Gives a context capping the BLAS threads (a no-op for None or without threadpoolctl).
+
+    The matrices here are small: on a busy machine BLAS threads mostly spin, and a 200 × 200
+    Cholesky measured 0.4 ms with one thread against 8-90 ms with two under load.
+    """
+    global _controller
+    if threads is None:
+        return contextlib.nullcontext()
+    if _controller is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:
+            return contextlib.nullcontext()
+        _controller = ThreadpoolController()  # after scipy.linalg loaded its BLAS (imports)
+    limited: contextlib.AbstractContextManager[Any] = _controller.limit(
+        limits=threads, user_api="blas"
+    )
+    return limited
 
 
 @dataclass(frozen=True)
@@ -145,7 +170,8 @@ class Optimizer:
     @property
     def hyperparameters(self) -> dict[str, Any]:
         """Gives the model's σa, σs (reward units), widths (unit box), m, κ and M at infinity."""
-        model = self._model()
+        with _blas_threads(self.settings.blas_threads):
+            model = self._model()
         a = model.hyper.amplitude * model.scale
         return {
             "amplitude": a,
@@ -159,14 +185,20 @@ class Optimizer:
     def predict(self, X: ArrayLike) -> Posterior:
         """Gives μ, σ and the merit (reward units) at points X (n, d), pending ones included."""
         U = self.space.validate(X, "X")
-        model = self._model()
-        mean, var = model.gp.mean_var(U / model.hyper.widths)
+        with _blas_threads(self.settings.blas_threads):
+            model = self._model()
+            mean, var = model.gp.mean_var(U / model.hyper.widths)
         return posterior(
             model.offset + model.scale * mean, model.scale * np.sqrt(var), self.settings.kappa
         )
 
     def suggest(self) -> Suggestion:
         """Gives the next trial: an initial point, else the best mode of the merit (Alg. 1)."""
+        with _blas_threads(self.settings.blas_threads):
+            return self._suggest()
+
+    def _suggest(self) -> Suggestion:
+        """Gives the next trial (the work of suggest)."""
         initial = self._next_initial()
         if initial is not None:
             return self._explain(initial, initial=True)

@@ -38,6 +38,7 @@ class Settings:
     refit_growth: float | None = 0.1  # refit when N grew by this fraction (None: fit once)
     fit_max_points: int = 256  # a fit uses at most this many trials (a seeded subset)
     fit_restarts: int = 2  # random restarts of L-BFGS-B beside the default start
+    blas_threads: int | None = 1  # BLAS threads while computing (None: leave BLAS alone)
 
     def __post_init__(self) -> None:
         _check(self)
@@ -132,6 +133,7 @@ def _check(s: Settings) -> None:
     _number("refit_growth", s.refit_growth, allow_none=True)
     _integer("fit_max_points", s.fit_max_points, 2)
     _integer("fit_restarts", s.fit_restarts, 0)
+    _integer("blas_threads", s.blas_threads, 1, allow_none=True)
 
 
 PRESETS: dict[str, Settings] = {

@@ -1,0 +1,384 @@
+"""`merit bench latency`: how long one suggestion takes as trials accumulate.
+
+For each number of stored trials N and dimension d, an optimizer is told N seeded trials of a
+smooth reward, then asked and told `--repeats` more times; the median ask + tell time is the
+figure (wall clock and process CPU time, since other programs share this machine). The first
+ask after loading is reported apart: it also fits the hyperparameters, which later asks reuse
+until the trial count grows by the refit fraction. Peak memory is the tracemalloc peak of one
+extra ask + tell (numpy buffers included) and the process's maximum resident set.
+
+`--peers` also times Optuna's GPSampler and TPE, scikit-optimize's GP and
+bayesian-optimization on the same stored trials at d = 8, skipping a peer at an N where its
+previous time, scaled as N³, predicts more than `--peer-timeout` seconds (said so in the JSON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import os
+import resource
+import shlex
+import statistics
+import time
+import tracemalloc
+import warnings
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from benchmarks._common import environment, say, stream, write_json
+
+PEER_NAMES = ("optuna-gp", "optuna-tpe", "skopt-gp", "bayes-opt")
+GOALS = {"200x8": 0.05, "1000x8": 0.5, "2000x8": 1.0}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Gives the command line of `merit bench latency`."""
+    parser = argparse.ArgumentParser(
+        prog="merit bench latency",
+        description=(
+            "Median ask + tell time of Merit's optimizer after N stored trials in d dimensions "
+            "(seeded data, default settings), with peak memory; optionally the same for peer "
+            "optimizers. Writes OUT/latency.json and OUT/latency.png."
+        ),
+    )
+    parser.add_argument("--out", type=Path, default=Path("results"), help="folder for results")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the stored trials")
+    parser.add_argument(
+        "--sizes", default="50,200,1000", help="numbers of stored trials N (default: %(default)s)"
+    )
+    parser.add_argument("--dims", default="1,6,8", help="dimensions d (default: %(default)s)")
+    parser.add_argument(
+        "--repeats", type=int, default=5, help="timed ask + tell rounds per case (median)"
+    )
+    parser.add_argument(
+        "--blas-threads",
+        type=int,
+        default=1,
+        help="BLAS threads (default 1: at these sizes threads cost more than they give on a "
+        "small shared machine)",
+    )
+    parser.add_argument(
+        "--peers", action="store_true", help="also time the peers at d = 8 on --peer-sizes"
+    )
+    parser.add_argument(
+        "--peer-sizes", default="50,200,1000,2000", help="N for --peers (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--peer-timeout",
+        type=float,
+        default=60.0,
+        help="skip a peer where one ask is predicted to take longer (s, default %(default)s)",
+    )
+    return parser
+
+
+def stored_trials(n: int, d: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gives n seeded trials (unit box (n, d), rewards (n,)) of a smooth multimodal reward."""
+    rng = stream(seed, n, d)
+    X = rng.random((n, d))
+    return X, reward(X, seed)
+
+
+def reward(X: np.ndarray, seed: int) -> np.ndarray:
+    """Gives a smooth reward with a few bumps, fixed by the seed, at points X (n, d)."""
+    rng = stream(seed, 999, X.shape[1])
+    centres = rng.random((4, X.shape[1]))
+    heights = rng.uniform(0.3, 1.0, 4)
+    sq = ((X[:, None, :] - centres[None]) ** 2).sum(-1)
+    return (heights * np.exp(-sq / (2 * 0.2**2 * X.shape[1]))).sum(1)
+
+
+def _timed(step: Callable[[], None]) -> tuple[float, float]:
+    """Gives the (wall, cpu) seconds one call of step takes."""
+    w, c = time.perf_counter(), time.process_time()
+    step()
+    return time.perf_counter() - w, time.process_time() - c
+
+
+def _measure(make_step: Callable[[], Callable[[], None]], repeats: int) -> dict[str, Any]:
+    """Gives the first, median wall/cpu times and the tracemalloc peak of ask + tell rounds."""
+    step = make_step()
+    first_wall, first_cpu = _timed(step)
+    walls, cpus = [], []
+    for _ in range(repeats):
+        w, c = _timed(step)
+        walls.append(w)
+        cpus.append(c)
+    tracemalloc.start()
+    step()
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return {
+        "first_ask_tell_s": first_wall,
+        "first_ask_tell_cpu_s": first_cpu,
+        "median_ask_tell_s": statistics.median(walls),
+        "median_ask_tell_cpu_s": statistics.median(cpus),
+        "times_s": walls,
+        "peak_traced_mib": peak / 2**20,
+        "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+
+
+def merit_case(n: int, d: int, seed: int, repeats: int) -> dict[str, Any]:
+    """Gives Merit's timings after n stored trials in d dimensions."""
+    from app.optimizer import Optimizer
+
+    def make() -> Callable[[], None]:
+        X, y = stored_trials(n, d, seed)
+        opt = Optimizer([(0.0, 1.0)] * d, seed=seed)
+        for x, r in zip(X, y, strict=True):
+            opt.tell(x, float(r))
+
+        def step() -> None:
+            x = opt.ask()
+            opt.tell(x, float(reward(x[None], seed)[0]))
+
+        return step
+
+    return _measure(make, repeats)
+
+
+def _peer_step(name: str, n: int, d: int, seed: int) -> Callable[[], None]:
+    """Gives an ask + tell step of the named peer, loaded with n stored trials (untimed)."""
+    X, y = stored_trials(n, d, seed)
+    names = [f"x{i}" for i in range(d)]
+    if name.startswith("optuna"):
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        sampler = (
+            optuna.samplers.GPSampler(seed=seed)
+            if name == "optuna-gp"
+            else optuna.samplers.TPESampler(seed=seed)
+        )
+        study = optuna.create_study(direction="maximize", sampler=sampler)
+        space: dict[str, optuna.distributions.BaseDistribution] = {
+            k: optuna.distributions.FloatDistribution(0.0, 1.0) for k in names
+        }
+        study.add_trials(
+            [
+                optuna.trial.create_trial(
+                    params=dict(zip(names, map(float, x), strict=True)),
+                    distributions=space,
+                    value=float(r),
+                )
+                for x, r in zip(X, y, strict=True)
+            ]
+        )
+
+        def optuna_step() -> None:
+            trial = study.ask(space)
+            x = np.array([trial.params[k] for k in names])
+            study.tell(trial, float(reward(x[None], seed)[0]))
+
+        return optuna_step
+    if name == "skopt-gp":
+        from skopt import Optimizer as SkoptOptimizer
+
+        opt = SkoptOptimizer(
+            [(0.0, 1.0)] * d, base_estimator="GP", n_initial_points=0, random_state=seed
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            opt.tell([list(map(float, x)) for x in X], [-float(r) for r in y])
+
+        def skopt_step() -> None:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                x = np.asarray(opt.ask(), dtype=float)
+                opt.tell(list(map(float, x)), -float(reward(x[None], seed)[0]))
+
+        return skopt_step
+    if name == "bayes-opt":
+        from bayes_opt import BayesianOptimization
+
+        bo = BayesianOptimization(
+            f=None,
+            pbounds={k: (0.0, 1.0) for k in names},
+            random_state=seed,
+            verbose=0,
+            allow_duplicate_points=True,
+        )
+        for x, r in zip(X, y, strict=True):
+            bo.register(params=dict(zip(names, map(float, x), strict=True)), target=float(r))
+
+        def bayes_step() -> None:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                params = bo.suggest()
+            x = np.array([params[k] for k in names])
+            bo.register(params=params, target=float(reward(x[None], seed)[0]))
+
+        return bayes_step
+    raise ValueError(f"unknown peer {name!r}: choose from {', '.join(PEER_NAMES)}")
+
+
+def _sizes(text: str, what: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise SystemExit(f"{what} must be comma-separated integers, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise SystemExit(f"{what} must be positive integers, got {text!r}")
+    return values
+
+
+def _plot(result: dict[str, Any], path: Path) -> None:
+    """Writes the time-against-N figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    cases = result["merit"]
+    for d in sorted({c["d"] for c in cases}):
+        rows = sorted((c["n"], c["median_ask_tell_s"]) for c in cases if c["d"] == d)
+        ax.plot(*zip(*rows, strict=True), "o-", label=f"Merit, d = {d}")
+    for name, rows in result.get("peers", {}).items():
+        done = sorted((r["n"], r["median_ask_tell_s"]) for r in rows if "median_ask_tell_s" in r)
+        if done:
+            ax.plot(*zip(*done, strict=True), "s--", label=f"{name}, d = 8")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("stored trials N")
+    ax.set_ylabel("median ask + tell (s, wall)")
+    ax.set_title(f"one suggestion, seed {result['settings']['seed']}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str]) -> int:
+    """Runs the latency benchmark; gives the exit status."""
+    args = build_parser().parse_args(argv)
+    sizes = _sizes(args.sizes, "--sizes")
+    dims = _sizes(args.dims, "--dims")
+    peer_sizes = _sizes(args.peer_sizes, "--peer-sizes")
+    if args.repeats < 1:
+        raise SystemExit("--repeats must be at least 1")
+    # Load every BLAS first: threadpoolctl only caps the libraries already loaded.
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
+    import app.optimizer  # noqa: F401
+
+    if args.peers:
+        for module in ("optuna", "skopt", "bayes_opt", "sklearn.gaussian_process"):
+            with contextlib.suppress(ImportError):
+                importlib.import_module(module)
+
+    merit_cases = [(n, d) for d in dims for n in sizes]
+    if args.peers:
+        merit_cases += [(n, 8) for n in peer_sizes if (n, 8) not in merit_cases]
+    result: dict[str, Any] = {
+        "benchmark": "latency",
+        "command": "merit bench latency " + shlex.join(argv),
+        "settings": {
+            "seed": args.seed,
+            "sizes": sizes,
+            "dims": dims,
+            "repeats": args.repeats,
+            "blas_threads": args.blas_threads,
+            "optimizer_settings": "defaults",
+        },
+        "environment": {**environment(), "load_average_at_start": os.getloadavg()},
+        "goals_s": GOALS,
+        "merit": [],
+    }
+    say(f"latency: Merit at N in {sizes} x d in {dims}, seed {args.seed}, {args.repeats} repeats")
+    with threadpool_limits(args.blas_threads):
+        for n, d in tqdm(merit_cases, desc="merit", unit="case"):
+            result["merit"].append({"n": n, "d": d, **merit_case(n, d, args.seed, args.repeats)})
+        if args.peers:
+            result["peers"] = _run_peers(args, peer_sizes)
+    result["environment"]["load_average_at_end"] = os.getloadavg()
+    _summarise(result)
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = write_json(args.out / "latency.json", result)
+    _plot(result, args.out / "latency.png")
+    _print_table(result)
+    say(f"wrote {path} and {args.out / 'latency.png'}")
+    return 0
+
+
+def _run_peers(args: argparse.Namespace, sizes: list[int]) -> dict[str, list[dict[str, Any]]]:
+    """Gives each peer's timings at d = 8, or why a size was skipped."""
+    out: dict[str, list[dict[str, Any]]] = {}
+    for name in PEER_NAMES:
+        rows: list[dict[str, Any]] = []
+        last: tuple[int, float] | None = None
+        for n in tqdm(sizes, desc=name, unit="N"):
+            if last is not None:
+                predicted = last[1] * (n / last[0]) ** 3
+                if predicted > args.peer_timeout:
+                    rows.append(
+                        {
+                            "n": n,
+                            "skipped": f"predicted {predicted:.0f} s per ask (from N = {last[0]} "
+                            f"scaled as N³) > --peer-timeout {args.peer_timeout:g} s",
+                        }
+                    )
+                    continue
+            repeats = args.repeats if last is None or last[1] < 2.0 else 1
+            try:
+                row = _measure(partial(_peer_step, name, n, 8, args.seed), repeats)
+            except ImportError as exc:
+                rows.append({"n": n, "skipped": f"not installed: {exc}"})
+                break
+            rows.append({"n": n, **row})
+            last = (n, max(row["median_ask_tell_s"], row["first_ask_tell_s"]))
+        out[name] = rows
+    return out
+
+
+def _summarise(result: dict[str, Any]) -> None:
+    """Adds the goals' verdicts and the peers' ratios to Merit."""
+    merit = {(c["n"], c["d"]): c for c in result["merit"]}
+    verdicts = {}
+    for key, goal in GOALS.items():
+        n, d = (int(v) for v in key.split("x"))
+        if (n, d) in merit:
+            t = merit[(n, d)]["median_ask_tell_s"]
+            verdicts[key] = {"median_s": t, "goal_s": goal, "met": t <= goal}
+    result["goals_met"] = verdicts
+    for rows in result.get("peers", {}).values():
+        for row in rows:
+            if "median_ask_tell_s" in row and (row["n"], 8) in merit:
+                row["ratio_to_merit"] = (
+                    row["median_ask_tell_s"] / merit[(row["n"], 8)]["median_ask_tell_s"]
+                )
+
+
+def _print_table(result: dict[str, Any]) -> None:
+    """Prints what was measured, one line per case."""
+    s = result["settings"]
+    print(f"latency, seed {s['seed']}, {s['repeats']} repeats, BLAS threads {s['blas_threads']}")
+    print(f"{'who':>11} {'N':>6} {'d':>3} {'median s':>9} {'cpu s':>8} {'first s':>8} {'MiB':>7}")
+    for c in result["merit"]:
+        print(
+            f"{'merit':>11} {c['n']:>6} {c['d']:>3} {c['median_ask_tell_s']:>9.4f} "
+            f"{c['median_ask_tell_cpu_s']:>8.4f} {c['first_ask_tell_s']:>8.3f} "
+            f"{c['peak_traced_mib']:>7.1f}"
+        )
+    for name, rows in result.get("peers", {}).items():
+        for r in rows:
+            if "skipped" in r:
+                print(f"{name:>11} {r['n']:>6} {8:>3}  skipped: {r['skipped']}")
+            else:
+                print(
+                    f"{name:>11} {r['n']:>6} {8:>3} {r['median_ask_tell_s']:>9.4f} "
+                    f"{r['median_ask_tell_cpu_s']:>8.4f} {r['first_ask_tell_s']:>8.3f} "
+                    f"{r['peak_traced_mib']:>7.1f}  x{r.get('ratio_to_merit', float('nan')):.1f}"
+                )
+    for key, v in result["goals_met"].items():
+        print(f"goal {key}: median {v['median_s']:.4f} s <= {v['goal_s']} s: {v['met']}")
