@@ -15,6 +15,7 @@ from fastapi import Depends, FastAPI, Request, status
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import OperationalError
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app import __version__
 from app.db import Database, require_head
@@ -22,11 +23,20 @@ from app.deps import require_token
 from app.errors import MeritError
 from app.limits import BodyLimit
 from app.routes import studies, trials
-from app.schemas import Health
+from app.schemas import ErrorAnswer, Health
 from app.service import Service
 from app.settings import ServerSettings
 
 log = logging.getLogger("merit.server")
+_UNREADABLE_BODY = "There was an error parsing the body"
+# Documented on every guarded operation, so the OpenAPI document says what clients really get:
+# FastAPI's default 422 schema (a list of errors in `detail`) is not what the handler sends.
+ERRORS: dict[int | str, dict[str, Any]] = {
+    400: {"model": ErrorAnswer, "description": "a body that cannot be read as JSON"},
+    401: {"model": ErrorAnswer, "description": "a missing or wrong token"},
+    413: {"model": ErrorAnswer, "description": "a body over the size limit"},
+    422: {"model": ErrorAnswer, "description": "invalid input, said in `detail`"},
+}
 
 
 def _where(loc: Sequence[Any]) -> str:
@@ -64,6 +74,18 @@ def _install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(MeritError)
     async def _domain(_request: Request, error: MeritError) -> JSONResponse:
         return JSONResponse({"detail": error.message}, status_code=error.status_code)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_request: Request, error: StarletteHTTPException) -> JSONResponse:
+        detail = error.detail
+        if error.status_code == status.HTTP_400_BAD_REQUEST and detail == _UNREADABLE_BODY:
+            # FastAPI's words for a body that is not UTF-8 or too deep to parse say no remedy.
+            detail = (
+                "the body could not be read as JSON (it is not UTF-8 text, or it is nested too "
+                "deeply to parse); send a JSON object"
+            )
+        headers = error.headers
+        return JSONResponse({"detail": detail}, status_code=error.status_code, headers=headers)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(_request: Request, error: RequestValidationError) -> JSONResponse:
@@ -129,5 +151,5 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         return Health()
 
     for router in (studies.router, trials.router):
-        app.include_router(router, dependencies=[Depends(require_token)])
+        app.include_router(router, dependencies=[Depends(require_token)], responses=ERRORS)
     return app
