@@ -185,6 +185,8 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
     threads = [threading.Thread(target=client_loop, args=(i,)) for i in range(args.clients)]
     for t in threads:
         t.start()
+    # Other work on the machine shares its cores: the load average says how much there was.
+    load_before = os.getloadavg()
     start.wait()
     began = time.perf_counter()
     for t in threads:
@@ -225,7 +227,11 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
         },
         "ask_latencies_ms": [1000 * s for s in ask_s],
         "tell_latencies_ms": [1000 * s for s in tell_s],
-        "environment": environment(),
+        "environment": {
+            **environment(),
+            "cpus": os.cpu_count(),
+            "load_average_1min_before_after": [load_before[0], os.getloadavg()[0]],
+        },
     }
 
 
@@ -244,7 +250,12 @@ def _table(result: dict[str, Any]) -> str:
             f"{stats['p50_ms'] or float('nan'):>9.1f} {stats['p99_ms'] or float('nan'):>9.1f} "
             f"{stats['max_ms'] or float('nan'):>9.1f}"
         )
+    load = result["environment"]["load_average_1min_before_after"]
     lines.append(f"errors {result['errors']}; goals: {result['goals']}")
+    lines.append(
+        f"machine: {result['environment']['cpus']} CPUs, 1-min load average {load[0]:.1f} "
+        f"before, {load[1]:.1f} after"
+    )
     return "\n".join(lines)
 
 
