@@ -112,7 +112,10 @@ def _measure_page(
     dashboard = Dashboard(viser_server, source, study=STUDY)
     dashboard.start()
     try:
-        _latency(dashboard, stored, timeout=300)  # the first sight: reads the model at once
+        # The first sight reads the model in the poll itself (there is none to show yet).
+        first_sight = _latency(dashboard, stored, timeout=300)
+        while not dashboard.timings:
+            time.sleep(0.01)  # the refresh records its timing just after drawing
         before, reads_before = len(dashboard.timings), len(dashboard.model_reads)
         latency = []
         for _ in range(repeats):
@@ -123,6 +126,7 @@ def _measure_page(
         timings = [t for t in dashboard.timings[before:] if t.changed]
         return {
             "trials": stored - repeats,
+            "first_sight_s": first_sight,
             "latency_s": latency,
             "refresh_s": [t.fetch + t.render for t in timings],
             "fetch_s": [t.fetch for t in timings],
@@ -164,7 +168,8 @@ def measure(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
                     f"max {max(row['latency_s']):.3f} s; poll refresh median "
                     f"{np.median(row['refresh_s']):.3f} s (render "
                     f"{np.median(row['render_s']):.3f} s); model read (study + predict, "
-                    f"its own thread) median {_median(row['model_read_s']):.3f} s",
+                    f"its own thread) median {_median(row['model_read_s']):.3f} s; a new page "
+                    f"shows the study after {row['first_sight_s']:.3f} s",
                     flush=True,
                 )
         finally:
