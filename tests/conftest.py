@@ -16,6 +16,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -118,7 +119,9 @@ class ServerProcess:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.process: subprocess.Popen[bytes] | None = None
-        self.log_path = (cwd or REPO) / f"merit-serve-{self.port}.log"
+        # Beside the database's folder by default, never in the repository.
+        folder = cwd or Path(tempfile.mkdtemp(prefix="merit-serve-"))
+        self.log_path = folder / f"merit-serve-{self.port}.log"
 
     def start(self) -> ServerProcess:
         """Starts the server and gives it once /v1/health answers; fails with its log if not."""

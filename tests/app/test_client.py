@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable
+from pathlib import Path
 
 import httpx
 import pytest
@@ -60,9 +60,9 @@ def test_error_answers_become_exceptions_with_the_servers_message(
 
 
 def test_connection_errors_are_retried_until_the_server_is_up(
-    start_server: Callable[..., ServerProcess], sqlite_url: str
+    sqlite_url: str, tmp_path: Path
 ) -> None:
-    server = ServerProcess(sqlite_url)
+    server = ServerProcess(sqlite_url, cwd=tmp_path)
     starter = threading.Timer(1.0, server.start)
     started = time.monotonic()
     starter.start()
