@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Path, Query, status
+from fastapi import APIRouter, Body, Path, Query, Request, status
 from fastapi.responses import Response
 
 from app.deps import ServiceDep
+from app.errors import InvalidError
 from app.schemas import (
     MAX_INT,
     ErrorAnswer,
@@ -67,10 +68,18 @@ def add_trial(name: StudyName, body: TrialCreate, service: ServiceDep) -> TrialP
 def list_trials(
     name: StudyName,
     service: ServiceDep,
+    request: Request,
     format: Annotated[Literal["json", "csv"], Query(description="answer format")] = "json",
     state: Annotated[State | None, Query(description="only trials in this state")] = None,
 ) -> list[TrialPublic] | Response:
     """Lists the study's trials in id order, as JSON or (`?format=csv`) as CSV."""
+    # A misspelt filter (`?stat=pending`) would otherwise quietly give every trial.
+    unknown = sorted(set(request.query_params) - {"format", "state"})
+    if unknown:
+        raise InvalidError(
+            f"unknown query parameters {', '.join(map(repr, unknown))}; this list takes "
+            "'format' (json or csv) and 'state'"
+        )
     if format == "csv":
         return Response(
             service.trials_csv(name, state),
