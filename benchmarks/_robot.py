@@ -34,6 +34,7 @@ class Run:
     seed: int
     run: int
     n_initial: int
+    params: list[dict[str, float]] = field(default_factory=list)
     rewards: list[float] = field(default_factory=list)
     means: list[float] = field(default_factory=list)
     stds: list[float] = field(default_factory=list)
@@ -85,9 +86,11 @@ def run_task(
         at_infinity = optimizer.hyperparameters["merit_at_infinity"] if k > 0 else float("nan")
         result.seconds_optimizer += time.process_time() - start
         start = time.process_time()
-        episode = task.run_episode(task.as_params(suggestion.x), episodes)
+        params = task.as_params(suggestion.x)
+        episode = task.run_episode(params, episodes)
         result.seconds_episodes += time.process_time() - start
         optimizer.tell(suggestion.x, episode.reward)
+        result.params.append(params)
         result.rewards.append(episode.reward)
         result.means.append(suggestion.mean)
         result.stds.append(suggestion.std)

@@ -27,7 +27,7 @@ import numpy as np
 
 from benchmarks._common import environment, say, write_json
 from benchmarks._robot import Run, load_checkpoints, mean_std, run_many
-from sim_worker.tasks.grasp import GraspTask
+from sim_worker.tasks.grasp import GraspTask, grasp_region
 
 PAPER = {"success_rate": 0.764, "mean_return": 0.701, "trials": 55, "runs": 5}
 THIRD = 18  # trials compared at the start and the end for the exploration trend
@@ -63,6 +63,12 @@ def summarise(runs: list[Run]) -> dict[str, Any]:
     shares = np.array([r.confidence_shares[n0:] for r in runs], dtype=float)
     successes = np.array([[bool(i["success"]) for i in r.infos[n0:]] for r in runs])
     demo_rewards = np.array([r.rewards[:n0] for r in runs])
+    regions: dict[str, dict[str, int]] = {}
+    for r in runs:
+        for params, info in zip(r.params[n0:], r.infos[n0:], strict=True):
+            counts = regions.setdefault(grasp_region(params), {"trials": 0, "successes": 0})
+            counts["trials"] += 1
+            counts["successes"] += int(bool(info["success"]))
     reasons = Counter(str(i["reason"]) for r in runs for i in r.infos[n0:] if not i["success"])
     early = float(np.nanmean(shares[:, :THIRD]))
     late = float(np.nanmean(shares[:, -THIRD:]))
@@ -88,6 +94,7 @@ def summarise(runs: list[Run]) -> dict[str, Any]:
         "confidence_share_last": late,
         "exploration_falls": late < early,
         "failure_reasons": dict(reasons.most_common()),
+        "regions": regions,
         "goal": "success rate >= 0.764 and mean return >= 0.701 over the trials; "
         "the confidence share falling",
         "goal_met": success_rate >= PAPER["success_rate"]
@@ -187,6 +194,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"confidence share: first {THIRD} trials {summary['confidence_share_first']:.1%}, "
         f"last {THIRD} {summary['confidence_share_last']:.1%}; goal "
         f"{'met' if summary['goal_met'] else 'MISSED'}"
+    )
+    print(
+        "trials by region (successes/trials): "
+        + ", ".join(f"{k} {v['successes']}/{v['trials']}" for k, v in summary["regions"].items())
     )
     print(f"wrote {out / 'grasp.json'} and {out / 'grasp.png'}")
     return 0

@@ -262,6 +262,20 @@ class Pose:
         return Pose(self.position + self.rotation @ other.position, self.rotation @ other.rotation)
 
 
+def grasp_region(point: Mapping[str, float]) -> str:
+    """Give the region of a grasp from its geometry: handle, edge, orthogonal or other."""
+    approach = hand_rotation(point["azimuth"], point["elevation"], point["roll"])[:, 2]
+    on_handle = point["z"] < -BLADE_RADIUS and math.hypot(point["x"], point["y"]) < HANDLE_RADIUS
+    if on_handle and abs(approach[2]) < 0.5:
+        return "handle"  # around the handle, coming more from the side than from above
+    if abs(approach[1]) > 0.9:
+        return "orthogonal"  # coming along the blade's normal, at its face
+    radial = math.hypot(point["x"], point["z"])
+    if abs(approach[1]) < 0.3 and BLADE_RADIUS - 0.04 < radial < BLADE_RADIUS:
+        return "edge"  # in the blade's plane, the grasp centre within 4 cm of its rim
+    return "other"
+
+
 def demonstration_widths(task: Task, seed: int = 0) -> list[float]:
     """Give kernel widths (unit box) fitted on the demonstrated poses, one per parameter.
 

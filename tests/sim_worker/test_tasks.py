@@ -9,11 +9,10 @@ import pytest
 
 from sim_worker.tasks import Episode, get_task
 from sim_worker.tasks.grasp import (
-    BLADE_RADIUS,
     DEMONSTRATIONS,
     HANDLE_BOTTOM,
-    HANDLE_RADIUS,
     GraspTask,
+    grasp_region,
     hand_rotation,
 )
 from sim_worker.tasks.pd import PARAMETERS as PD_PARAMETERS
@@ -142,23 +141,9 @@ def test_hand_rotation_matches_its_documented_axes() -> None:
     np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-12)
 
 
-def _region(point: dict[str, float]) -> str:
-    """Give the region of a demonstrated grasp from its geometry alone."""
-    approach = hand_rotation(point["azimuth"], point["elevation"], point["roll"])[:, 2]
-    on_handle = point["z"] < -BLADE_RADIUS and math.hypot(point["x"], point["y"]) < HANDLE_RADIUS
-    if on_handle and abs(approach[2]) < 0.5:
-        return "handle"
-    if abs(approach[1]) > 0.9:
-        return "orthogonal"  # coming along the blade's normal, at its face
-    radial = math.hypot(point["x"], point["z"])
-    if abs(approach[1]) < 0.3 and BLADE_RADIUS - 0.04 < radial < BLADE_RADIUS:
-        return "edge"
-    return "other"
-
-
 def test_grasp_demonstrations_hit_their_three_regions(grasp: GraspTask) -> None:
     for seed in (0, 1):
-        regions = [_region(p) for p in grasp.initial_points(np.random.default_rng(seed))]
+        regions = [grasp_region(p) for p in grasp.initial_points(np.random.default_rng(seed))]
         assert {r: regions.count(r) for r in set(regions)} == DEMONSTRATIONS
         assert regions == [k for k, n in DEMONSTRATIONS.items() for _ in range(n)]
 
