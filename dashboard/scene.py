@@ -102,7 +102,7 @@ class Scene:
             visible=False,
         )
         self.note = scene.add_label(
-            "/pd/note", "", position=(0.0, 0.0, 0.0), anchor="bottom-left", visible=False
+            "/pd/note", "", position=(0.0, 0.0, 0.0), anchor="bottom-center", visible=False
         )
         # Anything else: trials over the first three parameters.
         self.cube = scene.add_box(
@@ -228,7 +228,8 @@ class Scene:
         if path is not None:
             self.tracking.points = geometry.path_segments(path)
         self.tracking.visible = path is not None
-        self.note.position = points[-1] + np.array([0.05, 0.0, 0.05])
+        # Centred above the arm, so the panel on the right does not cover it.
+        self.note.position = np.array([0.0, 0.0, float(points[:, 2].max()) + 0.3])
         self.note.text = geometry.tracking_note(best, path is not None)
 
     def _update_cloud(
