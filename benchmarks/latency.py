@@ -8,8 +8,9 @@ until the trial count grows by the refit fraction. Peak memory is the tracemallo
 extra ask + tell (numpy buffers included) and the process's maximum resident set.
 
 `--peers` also times Optuna's GPSampler and TPE, scikit-optimize's GP and
-bayesian-optimization on the same stored trials at d = 8, skipping a peer at an N where its
-previous time, scaled as N³, predicts more than `--peer-timeout` seconds (said so in the JSON).
+bayesian-optimization on the same stored trials at d = 8; past N = 200 a peer is skipped at an
+N where its previous time, scaled as N², predicts more than `--peer-timeout` seconds (said so
+in the JSON).
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ from benchmarks._common import environment, say, stream, write_json
 
 PEER_NAMES = ("optuna-gp", "optuna-tpe", "skopt-gp", "bayes-opt")
 GOALS = {"200x8": 0.05, "1000x8": 0.5, "2000x8": 1.0}
+# Peers always run up to this N (the comparison at N = 200 is a goal); beyond, a peer is
+# skipped where its last time scaled as N² (its GP fit's per-iteration cost) passes the timeout.
+ALWAYS_RUN_UP_TO = 200
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -318,14 +322,14 @@ def _run_peers(args: argparse.Namespace, sizes: list[int]) -> dict[str, list[dic
         rows: list[dict[str, Any]] = []
         last: tuple[int, float] | None = None
         for n in tqdm(sizes, desc=name, unit="N"):
-            if last is not None:
-                predicted = last[1] * (n / last[0]) ** 3
+            if last is not None and n > ALWAYS_RUN_UP_TO:
+                predicted = last[1] * (n / last[0]) ** 2
                 if predicted > args.peer_timeout:
                     rows.append(
                         {
                             "n": n,
                             "skipped": f"predicted {predicted:.0f} s per ask (from N = {last[0]} "
-                            f"scaled as N³) > --peer-timeout {args.peer_timeout:g} s",
+                            f"scaled as N²) > --peer-timeout {args.peer_timeout:g} s",
                         }
                     )
                     continue
@@ -349,7 +353,14 @@ def _summarise(result: dict[str, Any]) -> None:
         n, d = (int(v) for v in key.split("x"))
         if (n, d) in merit:
             t = merit[(n, d)]["median_ask_tell_s"]
-            verdicts[key] = {"median_s": t, "goal_s": goal, "met": t <= goal}
+            cpu = merit[(n, d)]["median_ask_tell_cpu_s"]
+            verdicts[key] = {
+                "median_s": t,
+                "median_cpu_s": cpu,
+                "goal_s": goal,
+                "met": t <= goal,
+                "met_in_cpu_time": cpu <= goal,
+            }
     result["goals_met"] = verdicts
     for rows in result.get("peers", {}).values():
         for row in rows:
@@ -381,4 +392,11 @@ def _print_table(result: dict[str, Any]) -> None:
                     f"{r['peak_traced_mib']:>7.1f}  x{r.get('ratio_to_merit', float('nan')):.1f}"
                 )
     for key, v in result["goals_met"].items():
-        print(f"goal {key}: median {v['median_s']:.4f} s <= {v['goal_s']} s: {v['met']}")
+        print(
+            f"goal {key}: median {v['median_s']:.4f} s wall, {v['median_cpu_s']:.4f} s cpu "
+            f"<= {v['goal_s']} s: wall {v['met']}, cpu {v['met_in_cpu_time']}"
+        )
+    load = result["environment"]
+    print(
+        f"load average at start {load['load_average_at_start']}, end {load['load_average_at_end']}"
+    )

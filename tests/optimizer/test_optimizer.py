@@ -25,11 +25,17 @@ def run(opt: Optimizer, f, n: int) -> list[float]:  # type: ignore[no-untyped-de
     return rewards
 
 
-def test_search_reaches_the_global_maximum_of_a_known_1d_function() -> None:
-    for preset in ("default", "paper-1d"):
-        opt = Optimizer([(0.0, 1.0)], seed=0, settings={"preset": preset})
-        rewards = run(opt, bump, 25)
-        assert max(rewards) > 0.99, preset
+def wavy(x: np.ndarray) -> float:
+    """A 1-D reward with three local maxima, the global one 0.77314 at x = 0.36931."""
+    return float(np.sin(6 * x[0]) * np.exp(-x[0]) + 0.3 * np.cos(15 * x[0]))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_search_reaches_the_global_maximum_of_known_1d_functions(seed: int) -> None:
+    paper = Optimizer([(0.0, 1.0)], seed=seed, settings={"preset": "paper-1d"})
+    assert max(run(paper, bump, 25)) > 0.99
+    default = Optimizer([(0.0, 1.0)], seed=seed)
+    assert max(run(default, wavy, 25)) > 0.7731442 - 1e-3
 
 
 def test_asks_stay_inside_the_bounds_and_a_seed_reproduces_a_run() -> None:
