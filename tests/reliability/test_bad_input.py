@@ -127,6 +127,7 @@ CASES = [
     Case("unicode study in path", "GET", "/v1/studies/ünï", status=404, words="no study"),
     Case("trials as xml", "GET", f"{T}?format=xml", words="format"),
     Case("trials in a bogus state", "GET", f"{T}?state=bogus", words="state"),
+    Case("trials: a misspelt filter", "GET", f"{T}?stat=pending", words="unknown query"),
     # --- ask ----------------------------------------------------------------------------
     Case("ask: worker a number", "POST", "/v1/studies/s/ask", {"worker": 5}, words="worker"),
     Case(
