@@ -210,18 +210,28 @@ def uncovered_intervals(
     centres: NDArray[np.float64], radii: NDArray[np.float64]
 ) -> list[tuple[float, float]]:
     """Give the parts of [0, 1] outside every interval [c - r, c + r], as (low, high) pairs."""
-    gaps: list[tuple[float, float]] = []
-    reach = 0.0  # everything in [0, reach] is covered
-    for c, r in sorted(zip(centres.tolist(), radii.tolist(), strict=True)):
-        lo, hi = c - r, c + r
-        if lo > reach:
-            gaps.append((reach, min(lo, 1.0)))
-        reach = max(reach, hi)
-        if reach >= 1.0:
-            break
-    if reach < 1.0:
-        gaps.append((reach, 1.0))
-    return [(a, b) for a, b in gaps if b > a]
+    if centres.size == 0:
+        return [(0.0, 1.0)]
+    order = np.argsort(centres - radii)
+    lo = (centres - radii)[order]  # (n,) sorted left ends
+    hi = (centres + radii)[order]  # (n,)
+    # reach[k]: everything in [0, reach[k]] is covered by the balls before the k-th.
+    reach = np.maximum(0.0, np.concatenate([[0.0], np.maximum.accumulate(hi)[:-1]]))
+    starts = np.append(reach[lo > reach], max(0.0, float(hi.max())))
+    ends = np.append(lo[lo > reach], 1.0)
+    starts, ends = np.minimum(starts, 1.0), np.minimum(ends, 1.0)
+    return [(float(a), float(b)) for a, b in zip(starts, ends, strict=True) if b > a]
+
+
+def _subtract(gaps: list[tuple[float, float]], lo: float, hi: float) -> list[tuple[float, float]]:
+    """Give the intervals `gaps` minus the interval [lo, hi]."""
+    out = []
+    for a, b in gaps:
+        if lo > a:
+            out.append((a, min(b, lo)))
+        if hi < b:
+            out.append((max(a, hi), b))
+    return [(a, b) for a, b in out if b > a]
 
 
 class Zooming(_AskTell):
@@ -259,17 +269,18 @@ class Zooming(_AskTell):
         return self.radius * np.sqrt(self.phase / (2.0 + n)) / self.lipschitz
 
     def _activate_until_covered(self) -> None:
-        # Activation rule: no point of [0, 1] may stay outside every confidence ball.
-        while True:
-            gaps = uncovered_intervals(np.asarray(self.arms.x), self.radii())
-            if not gaps:
-                return
+        # Activation rule: no point of [0, 1] may stay outside every confidence ball. A new arm
+        # only adds its own ball, so the uncovered set is updated, not recomputed.
+        gaps = uncovered_intervals(np.asarray(self.arms.x), self.radii())
+        new_radius = self.radius * math.sqrt(self.phase / 2.0) / self.lipschitz  # n(v) = 0
+        while gaps:
             lengths = np.array([b - a for a, b in gaps])
             g = int(self.rng.choice(len(gaps), p=lengths / lengths.sum()))
-            a, b = gaps[g]
-            self.arms.x.append(float(self.rng.uniform(a, b)))
+            x = float(self.rng.uniform(*gaps[g]))
+            self.arms.x.append(x)
             self.arms.counts.append(0)
             self.arms.sums.append(0.0)
+            gaps = _subtract(gaps, x - new_radius, x + new_radius)
 
     def _propose(self) -> _Asked:
         if self.t >= self.phase_end:

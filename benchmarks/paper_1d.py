@@ -17,12 +17,14 @@ Seeds: function i is rng([seed, i]); the noise of function i is one stream share
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import math
+import multiprocessing
 import shlex
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -44,8 +46,6 @@ from benchmarks.splines import (
 TABLE_TRIALS = 50
 _NOISE_KEY = 7001  # stream keys after [seed, function]: the noise, then each method's choices
 _POLICY_KEY = 7002
-
-PolicyFactory = Callable[[np.random.Generator], Policy]
 
 
 @dataclass(frozen=True)
@@ -80,13 +80,14 @@ _BY_KEY = {m.key: m for m in METHODS}
 _SQRT8 = math.sqrt(8.0)
 _FACTORS = [1 / 128, 1 / 64, 1 / 32, 1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0]
 # Grids around each paper's published constants; the exploration constant (UCB1's c, Zooming's
-# radius constant) sits last so the grids read "discretization first".
+# radius constant) sits last so the grids read "discretization first". UCB1 may go down to
+# c = 0 (greedy after one sweep); Zooming's radius must stay positive or no ball ever covers.
 TUNING_GRIDS: dict[str, dict[str, list[Any]]] = {
-    "UCBC": {"intervals": [3, 5, 7, 10, 14, 20], "exploration": _FACTORS},
+    "UCBC": {"intervals": [3, 5, 7, 10, 14, 20], "exploration": [0.0, *_FACTORS]},
     "CAB1": {
         "first_phase": [8, 32, 128, 512],
         "scale": [0.5, 1.0, 2.0, 4.0],
-        "exploration": _FACTORS,
+        "exploration": [0.0, *_FACTORS],
     },
     "Zooming": {
         "lipschitz": [1.0, 3.0, 10.0, 30.0],
@@ -103,13 +104,34 @@ PUBLISHED: dict[str, dict[str, float]] = {
 
 
 @dataclass(frozen=True)
+class PolicySpec:
+    """How to build a method's policy from a generator; plain data, so it can go to a worker."""
+
+    kind: str  # "baseline" or "merit"
+    name: str  # a BASELINES name, or a Merit method key
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def build(self, rng: np.random.Generator) -> Policy:
+        """Give a fresh policy whose random choices come from rng."""
+        if self.kind == "baseline":
+            return make_baseline(self.name, rng, self.params)
+        from app.optimizer import Optimizer
+
+        if self.name == "merit-paper-1d":
+            # Paper III-A: 4 equispaced initial points (the preset's cell midpoints), W^-1 = 0.01.
+            return Optimizer([(0.0, 1.0)], seed=rng, settings={"preset": "paper-1d"})
+        return Optimizer([(0.0, 1.0)], seed=rng)
+
+
+@dataclass(frozen=True)
 class Runs:
     """What one method did on every function: chosen points and their expected rewards."""
 
     x: NDArray[np.float64]  # (n_functions, trials)
     expected: NDArray[np.float64]  # (n_functions, trials)
-    seconds: float
-    last: Policy  # the policy of the last function, to read its final state
+    seconds: float  # wall time of the whole method
+    episode_seconds: NDArray[np.float64]  # (n_functions,) wall time of each episode
+    hyperparameters: list[Any]  # per function, the policy's `hyperparameters` at the end
 
 
 def run_episode(
@@ -124,24 +146,48 @@ def run_episode(
     return xs, f.expected(xs)
 
 
+_Episode = tuple[PolicySpec, SplineReward, int, int, int, int]
+
+
+def _episode(task: _Episode) -> tuple[int, NDArray[np.float64], float, Any]:
+    """Give (function index, points, seconds, final hyperparameters) of one seeded episode."""
+    spec, f, seed, i, method_stream, trials = task
+    start = time.perf_counter()
+    policy = spec.build(stream(seed, i, _POLICY_KEY, method_stream))
+    xs, _ = run_episode(policy, f, trials, stream(seed, i, _NOISE_KEY))
+    return i, xs, time.perf_counter() - start, getattr(policy, "hyperparameters", None)
+
+
 def evaluate(
-    factory: PolicyFactory,
+    spec: PolicySpec,
     functions: Sequence[SplineReward],
     seed: int,
     method_stream: int,
     trials: int,
     progress: tqdm | None = None,
+    jobs: int = 1,
 ) -> Runs:
-    """Give the runs of one method on every function, each with its seeded streams."""
+    """Give the runs of one method on every function, each with its own seeded streams, so
+    the numbers do not depend on `jobs` (worker processes) or on the order episodes finish."""
     start = time.perf_counter()
-    xs = np.empty((len(functions), trials))
-    ev = np.empty((len(functions), trials))
-    for i, f in enumerate(functions):
-        policy = factory(stream(seed, i, _POLICY_KEY, method_stream))
-        xs[i], ev[i] = run_episode(policy, f, trials, stream(seed, i, _NOISE_KEY))
-        if progress is not None:
-            progress.update(1)
-    return Runs(x=xs, expected=ev, seconds=time.perf_counter() - start, last=policy)
+    n = len(functions)
+    xs = np.empty((n, trials))
+    seconds = np.empty(n)
+    hyper: list[Any] = [None] * n
+    tasks = [(spec, f, seed, i, method_stream, trials) for i, f in enumerate(functions)]
+    with contextlib.ExitStack() as stack:
+        if jobs > 1:
+            pool = stack.enter_context(multiprocessing.get_context("spawn").Pool(jobs))
+            results: Iterable[tuple[int, NDArray[np.float64], float, Any]]
+            results = pool.imap_unordered(_episode, tasks)
+        else:
+            results = map(_episode, tasks)
+        for i, x, sec, hp in results:
+            xs[i], seconds[i], hyper[i] = x, sec, hp
+            if progress is not None:
+                progress.update(1)
+    expected = np.stack([f.expected(x) for f, x in zip(functions, xs, strict=True)])
+    return Runs(xs, expected, time.perf_counter() - start, seconds, hyper)
 
 
 def grid_points(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
@@ -150,23 +196,18 @@ def grid_points(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(names, values, strict=True)) for values in itertools.product(*grid.values())]
 
 
-def baseline_factory(name: str, params: dict[str, Any]) -> PolicyFactory:
-    """Give a builder of one baseline with fixed parameters."""
-
-    def build(rng: np.random.Generator) -> Policy:
-        return make_baseline(name, rng, params)
-
-    return build
-
-
 def tune_baseline(
-    name: str, functions: Sequence[SplineReward], seed: int, progress: tqdm | None = None
+    name: str,
+    functions: Sequence[SplineReward],
+    seed: int,
+    progress: tqdm | None = None,
 ) -> dict[str, Any]:
     """Give the grid search of a baseline: every setting's 50-trial mean and two choices, the
     best of the whole grid and the best with the published exploration constant."""
     scores: list[dict[str, Any]] = []
     for params in grid_points(TUNING_GRIDS[name]):
-        runs = evaluate(baseline_factory(name, params), functions, seed, 0, TABLE_TRIALS)
+        spec = PolicySpec("baseline", name, params)
+        runs = evaluate(spec, functions, seed, 0, TABLE_TRIALS)
         scores.append({"params": params, "mean_50": float(runs.expected.mean())})
         if progress is not None:
             progress.update(1)
@@ -187,23 +228,15 @@ def _score(entry: dict[str, Any]) -> float:
     return float(entry["mean_50"])
 
 
-def merit_factory(key: str) -> PolicyFactory:
-    """Give a builder of Merit's optimizer on [0, 1] in the paper's setting or its defaults."""
+def require_optimizer() -> None:
+    """Stop with a message a person can act on when Merit's optimizer cannot be imported."""
     try:
-        from app.optimizer import Optimizer
+        from app.optimizer import Optimizer  # noqa: F401
     except ImportError as err:
         raise SystemExit(
             f"cannot import app.optimizer ({err}); run only the baselines with "
             "--methods ucbc,cab1,zooming until the optimizer is installed"
         ) from err
-
-    if key == "merit-paper-1d":
-        # Paper III-A: "initialized with 4 equispaced points", W^-1 = 0.01 (the preset).
-        initial = np.linspace(0.0, 1.0, 4)[:, None]  # (4, 1)
-        return lambda rng: Optimizer(
-            [(0.0, 1.0)], seed=rng, settings={"preset": "paper-1d"}, initial_points=initial
-        )
-    return lambda rng: Optimizer([(0.0, 1.0)], seed=rng)
 
 
 def summarize(runs: Runs) -> dict[str, Any]:
@@ -223,7 +256,7 @@ def summarize(runs: Runs) -> dict[str, Any]:
         },
         "per_function_mean_50": per_function,
         "seconds": runs.seconds,
-        "seconds_per_trial": runs.seconds / runs.expected.size,
+        "seconds_per_trial": float(runs.episode_seconds.sum() / runs.expected.size),
     }
 
 
@@ -232,36 +265,55 @@ def merit_diagnostics(runs: Runs, functions: Sequence[SplineReward]) -> dict[str
     argmax = np.array([f.argmax for f in functions])[:, None]  # (n, 1)
     distance = np.abs(runs.x - argmax)  # (n, trials)
     return {
-        "hyperparameters_of_last_run": getattr(runs.last, "hyperparameters", None),
+        "hyperparameters": runs.hyperparameters,
         "choices": runs.x,
         "share_of_last_5_within_0.05_of_argmax": float((distance[:, -5:] < 0.05).mean()),
         "median_distance_to_argmax_per_trial": np.median(distance, axis=0),
     }
 
 
+def smooth(curve: NDArray[np.float64], share: float = 0.05) -> NDArray[np.float64]:
+    """Give the curve averaged over a window of ±share·t around each trial t (t counted from
+    1), so the first ~20 trials stay raw and the log-scaled tail is readable."""
+    cumulative = np.concatenate([[0.0], np.cumsum(curve)])
+    k = np.arange(curve.size)
+    half = np.floor(share * (k + 1)).astype(int)
+    lo = np.maximum(k - half, 0)
+    hi = np.minimum(k + half + 1, curve.size)
+    return (cumulative[hi] - cumulative[lo]) / (hi - lo)
+
+
 def plot(result: dict[str, Any], path: Path) -> Path:
-    """Give the path of Fig. 2 redrawn: mean expected reward per trial, log x, ±1 s.d. bars."""
+    """Give the path of Fig. 2 redrawn: mean expected reward per trial (smoothed over ±5 % of
+    the trial number, as the paper's was filtered), log x, ±1 s.d. bars across functions."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, ax = plt.subplots(figsize=(10, 5))
     for offset, m in enumerate(m for m in METHODS if m.key in result["methods"]):
         entry = result["methods"][m.key]
         mean = np.asarray(entry["curve"]["mean"], dtype=float)
         std = np.asarray(entry["curve"]["std"], dtype=float)
         t = np.arange(1, mean.size + 1)
-        ax.plot(t, mean, m.style, color=m.color, lw=1.4, label=f"{m.label}: {entry['mean_50']:.3f}")
+        ax.plot(
+            t,
+            smooth(mean),
+            m.style,
+            color=m.color,
+            lw=1.4,
+            label=f"{m.label}: {entry['mean_50']:.3f}",
+        )
         # Bars at log-spaced trials, nudged per method so they do not hide each other.
-        marks = np.unique(np.round(np.logspace(0, np.log10(mean.size), 14)).astype(int)) - 1
+        marks = np.unique(np.round(np.logspace(0, np.log10(mean.size), 10)).astype(int)) - 1
         ax.errorbar(
             t[marks] * (1.0 + 0.03 * (offset - 2)),
             mean[marks],
             yerr=np.nan_to_num(std[marks]),
             fmt="none",
             ecolor=m.color,
-            alpha=0.45,
+            alpha=0.35,
             capsize=2,
         )
     ax.axhline(result["max_expected_reward"], color="magenta", lw=1.2, label="max expected reward")
@@ -271,10 +323,16 @@ def plot(result: dict[str, Any], path: Path) -> Path:
     ax.set_ylim(0.0, 1.05)
     ax.set_title(
         f"paper-1d: {result['settings']['functions']} random degree-7 splines, "
-        f"seed {result['settings']['seed']} (bars: ±1 s.d. across functions)",
+        f"seed {result['settings']['seed']}; smoothed over ±5 % of t, "
+        "bars ±1 s.d. across functions",
         fontsize=10,
     )
-    ax.legend(loc="lower right", fontsize=8, title=f"mean of trials 1–{TABLE_TRIALS}")
+    ax.legend(
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        fontsize=8,
+        title=f"mean of trials 1–{TABLE_TRIALS}",
+    )
     ax.grid(True, which="both", alpha=0.25)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -323,12 +381,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--tuning-functions", type=int, default=20, help="functions of the baselines' grid search"
     )
     parser.add_argument("--tuning-seed", type=int, default=1, help="seed of the tuning functions")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="worker processes for the episodes (results do not depend on it)",
+    )
     return parser
 
 
 def _check(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
-    if args.functions < 1 or args.tuning_functions < 1:
-        parser.error("--functions and --tuning-functions must be at least 1")
+    if args.functions < 1 or args.tuning_functions < 1 or args.jobs < 1:
+        parser.error("--functions, --tuning-functions and --jobs must be at least 1")
     if min(args.baseline_trials, args.merit_trials) < TABLE_TRIALS:
         parser.error(f"every method needs at least {TABLE_TRIALS} trials: the table's length")
     if args.seed < 0 or args.tuning_seed < 0:
@@ -359,9 +423,9 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     _check(args, parser)
     methods: list[Method] = args.methods
-    factories: dict[str, PolicyFactory] = {
-        m.key: merit_factory(m.key) for m in methods if m.kind == "merit"
-    }
+    specs = {m.key: PolicySpec("merit", m.key) for m in methods if m.kind == "merit"}
+    if specs:
+        require_optimizer()
     say(
         f"paper-1d: {args.functions} functions (seed {args.seed}); baselines {args.baseline_trials}"
         f" trials, Merit {args.merit_trials}; tuning on {args.tuning_functions} functions "
@@ -379,6 +443,7 @@ def main(argv: list[str]) -> int:
             "table_trials": TABLE_TRIALS,
             "tuning_functions": args.tuning_functions,
             "tuning_seed": args.tuning_seed,
+            "jobs": args.jobs,
             "generator": {
                 "kind": "B-spline, uniform knots extended past [0, 1], min-max scaled",
                 "degree": DEGREE,
@@ -408,12 +473,12 @@ def main(argv: list[str]) -> int:
         choice = "choice_published" if m.published_exploration else "choice"
         params[m.key] = tuned[m.baseline][choice]
         say(f"{m.label}: tuned to {params[m.key]}")
-        factories[m.key] = baseline_factory(m.baseline, params[m.key])
+        specs[m.key] = PolicySpec("baseline", m.baseline, params[m.key])
 
     for m in methods:
         trials = args.baseline_trials if m.kind == "baseline" else args.merit_trials
         with tqdm(total=len(functions), desc=m.label, unit="function") as bar:
-            runs = evaluate(factories[m.key], functions, args.seed, m.stream, trials, bar)
+            runs = evaluate(specs[m.key], functions, args.seed, m.stream, trials, bar, args.jobs)
         entry: dict[str, Any] = {"label": m.label, "kind": m.kind, "paper": m.paper}
         entry.update(summarize(runs))
         if m.kind == "baseline":
