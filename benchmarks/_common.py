@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import platform
+import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -51,4 +52,17 @@ def environment() -> dict[str, str]:
         "numpy": np.__version__,
         "machine": platform.machine(),
         "system": platform.system(),
+    }
+
+
+def git_revision(*paths: str) -> dict[str, Any]:
+    """Give the commit the code was run at and whether the given paths had local changes."""
+
+    def git(*args: str) -> str:
+        done = subprocess.run(["git", *args], capture_output=True, text=True, check=False)
+        return done.stdout.strip() if done.returncode == 0 else ""
+
+    return {
+        "commit": git("rev-parse", "HEAD") or None,
+        "local_changes": bool(git("status", "--porcelain", "--", *paths)),
     }

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from benchmarks._common import environment, say, stream, write_json
+from benchmarks._common import environment, git_revision, say, stream, write_json
 from benchmarks.bandits import Policy, make_baseline
 from benchmarks.splines import (
     DEGREE,
@@ -457,6 +457,7 @@ def main(argv: list[str]) -> int:
         "argmax": [f.argmax for f in functions],
         "paper": {m.key: m.paper for m in METHODS if m.paper is not None},
         "environment": environment(),
+        "code": git_revision("app/optimizer", "benchmarks"),
         "methods": {},
     }
 
