@@ -31,6 +31,8 @@ SAME_POINT = 1e-9
 BELIEVER_NOISE = 0.05
 # Up to this many told trials a fit runs after every tell; beyond, on the refit_growth schedule.
 _DENSE_FIT_UNTIL = 32
+# Beyond this |reward| the standardisation rescales before summing (see _targets).
+_HUGE_REWARD = 1e150
 
 
 _controller: Any = None
@@ -265,8 +267,12 @@ class Optimizer:
         """Gives (offset, scale) mapping rewards to model units: zero mean or standardised."""
         if not self.settings.standardize or r.size == 0:
             return 0.0, 1.0
-        offset = float(np.mean(r))
-        spread = float(np.std(r))
+        # Rewards near the largest float overflow the sums of mean and std: work in units of
+        # the largest |reward| then (ordinary rewards take the plain, bit-identical path).
+        peak = float(np.max(np.abs(r)))
+        unit = peak if peak > _HUGE_REWARD else 1.0
+        offset = float(np.mean(r / unit)) * unit
+        spread = float(np.std(r / unit)) * unit
         return offset, spread if spread > 1e-12 * (1.0 + abs(offset)) else 1.0
 
     def _fit_size(self) -> int | None:
