@@ -113,8 +113,10 @@ class ServerProcess:
         lease_seconds: float | None = None,
         workers: int = 1,
         cwd: Path | None = None,
+        model_process: bool = True,
     ) -> None:
         self.db_url, self.token, self.workers = db_url, token, workers
+        self.model_process = model_process
         self.lease_seconds, self.cwd = lease_seconds, cwd
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -133,6 +135,8 @@ class ServerProcess:
         if self.lease_seconds is not None:
             command += ["--lease-seconds", str(self.lease_seconds)]
         env = {k: v for k, v in os.environ.items() if not k.startswith("MERIT_")}
+        # False: the GP work in the request threads, sparing a child process start per server.
+        env["MERIT_MODEL_PROCESS"] = "1" if self.model_process else "0"
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
         with open(self.log_path, "ab") as log:
             self.process = subprocess.Popen(
@@ -181,7 +185,8 @@ class ServerProcess:
 
 @pytest.fixture
 def start_server(tmp_path: Path) -> Iterator[Callable[..., ServerProcess]]:
-    """Gives a function that starts `merit serve` (db_url, token=, lease_seconds=, workers=)."""
+    """Gives a function that starts `merit serve` (db_url, token=, lease_seconds=, workers=,
+    model_process=)."""
     started: list[ServerProcess] = []
 
     def start(db_url: str, **options: object) -> ServerProcess:

@@ -16,7 +16,7 @@ THREADS, ROUNDS = 16, 2
 def test_sixteen_threads_get_distinct_trials_and_lose_none(
     start_server: Callable[..., ServerProcess], db_url: str
 ) -> None:
-    server = start_server(db_url)
+    server = start_server(db_url, model_process=False)
     with MeritClient(server.url) as client:
         client.create_study("busy", PARAMETERS, settings={**FAST, "n_initial": 16})
     asked: list[dict[str, Any]] = []

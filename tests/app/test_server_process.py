@@ -56,7 +56,7 @@ def test_two_server_processes_on_one_database_never_hand_out_a_trial_twice(
     start_server: StartServer, db_url: str
 ) -> None:
     """Asks serialised across processes: each one commits only what it computed knowing all."""
-    servers = [start_server(db_url), start_server(db_url)]
+    servers = [start_server(db_url, model_process=False) for _ in range(2)]
     with MeritClient(servers[0].url) as client:
         client.create_study("shared", PARAMETERS, settings={**FAST, "n_initial": 8})
     answers: list[dict[str, Any]] = []
