@@ -271,8 +271,8 @@ def grasp_region(point: Mapping[str, float]) -> str:
     if abs(approach[1]) > 0.9:
         return "orthogonal"  # coming along the blade's normal, at its face
     radial = math.hypot(point["x"], point["z"])
-    if abs(approach[1]) < 0.3 and BLADE_RADIUS - 0.04 < radial < BLADE_RADIUS:
-        return "edge"  # in the blade's plane, the grasp centre within 4 cm of its rim
+    if point["z"] > -BLADE_RADIUS and BLADE_RADIUS - 0.04 < radial < BLADE_RADIUS + 0.03:
+        return "edge"  # the grasp centre within a few cm of the blade's rim, not at its face
     return "other"
 
 
