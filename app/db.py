@@ -12,7 +12,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
@@ -27,6 +27,8 @@ POOL_SIZE = 5
 POOL_MAX_OVERFLOW = 35
 MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
 _WRITE_OPTION = "merit_write"
+# Key of the PostgreSQL advisory lock that serialises schema upgrades ("merit" in ASCII).
+_UPGRADE_LOCK = 0x6D65726974
 
 
 def normalize_url(url: str) -> str:
@@ -140,7 +142,13 @@ def upgrade_database(url: str, revision: str = "head") -> None:
     config = _alembic_config(url)
     engine = make_engine(url)
     try:
-        with engine.begin() as connection:
+        # Several servers starting at once on a new database raced to create the tables and
+        # all but one failed: the upgrade runs under a lock (SQLite: the write lock).
+        with engine.execution_options(**{_WRITE_OPTION: True}).begin() as connection:
+            if engine.dialect.name == "postgresql":
+                connection.execute(
+                    text("SELECT pg_advisory_xact_lock(:key)"), {"key": _UPGRADE_LOCK}
+                )
             config.attributes["connection"] = connection
             command.upgrade(config, revision)
     finally:
