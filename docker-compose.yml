@@ -1,11 +1,17 @@
 # Merit at scale: PostgreSQL, two server processes, the dashboard and two MuJoCo workers.
-# `docker compose up` starts it all; the dashboard is then at http://localhost:8080 and the
-# API docs at http://localhost:8000/docs. Set MERIT_TOKEN in the environment (or an .env
-# file) to require a bearer token on every endpoint but /v1/health.
+# `docker compose up --build` starts it all; the dashboard is then at http://localhost:8080 and
+# the API docs at http://localhost:8000/docs. Set MERIT_TOKEN in the environment (or an .env
+# file) to require a bearer token on every endpoint but /v1/health; unset, it reaches the
+# containers as "" which every Merit command reads as "no token".
 name: merit
 
-x-merit-env: &merit-env
-  MERIT_TOKEN: ${MERIT_TOKEN:-}
+# Every Merit service names the same image and can build it, so none has to be pulled from a
+# registry (it is not in one); the build cache makes the second and later builds free.
+x-merit: &merit
+  image: merit:latest
+  build: .
+  environment:
+    MERIT_TOKEN: ${MERIT_TOKEN:-}
 
 services:
   db:
@@ -24,12 +30,12 @@ services:
     restart: unless-stopped
 
   server:
-    build: .
-    image: merit:latest
+    <<: *merit
+    # Two uvicorn worker processes on one PostgreSQL: asks are serialised per study across
+    # processes, so no trial is handed out twice.
     command: >
       merit serve --host 0.0.0.0 --port 8000 --workers 2
       --db postgresql+psycopg://merit:merit@db:5432/merit
-    environment: *merit-env
     ports:
       - "8000:8000"
     depends_on:
@@ -43,29 +49,31 @@ services:
     restart: unless-stopped
 
   dashboard:
-    image: merit:latest
+    <<: *merit
     command: merit dashboard --host 0.0.0.0 --port 8080 --server http://server:8000 --study pd
-    environment: *merit-env
     ports:
       - "8080:8080"
     depends_on:
       server:
         condition: service_healthy
+    healthcheck:
+      test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8080/"]
+      interval: 10s
+      timeout: 3s
+      retries: 10
     restart: unless-stopped
 
   worker-1:
-    image: merit:latest
+    <<: *merit
     command: merit worker pd --server http://server:8000 --study pd --episodes 130 --seed 1 --name worker-1
-    environment: *merit-env
     depends_on:
       server:
         condition: service_healthy
     restart: on-failure
 
   worker-2:
-    image: merit:latest
+    <<: *merit
     command: merit worker pd --server http://server:8000 --study pd --episodes 130 --seed 2 --name worker-2
-    environment: *merit-env
     depends_on:
       server:
         condition: service_healthy
