@@ -9,7 +9,9 @@ process: they serialise its asks, and the child runs one request at a time anywa
 from __future__ import annotations
 
 import multiprocessing
+import os
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -20,6 +22,23 @@ from app.model_cache import ModelCache, StudyView, Suggested, TrialData
 
 T = TypeVar("T")
 _child_cache: ModelCache | None = None
+# How often the model process checks that its server still runs (seconds).
+PARENT_CHECK_S = 1.0
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """Starts a thread that ends this (child) process once its server process is gone.
+
+    A server killed with SIGKILL cannot stop its pool, and the pool's child keeps the queue's
+    pipe open itself, so without this it would live on as an orphan.
+    """
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="merit-parent-watch", daemon=True).start()
 
 
 def _in_child(method: str, *args: Any) -> Any:
@@ -57,7 +76,10 @@ class ModelRunner:
                 if self._pool is None:
                     # spawn: forking a process that runs threads (uvicorn's pool) is unsafe.
                     self._pool = ProcessPoolExecutor(
-                        max_workers=1, mp_context=multiprocessing.get_context("spawn")
+                        max_workers=1,
+                        mp_context=multiprocessing.get_context("spawn"),
+                        initializer=_watch_parent,
+                        initargs=(os.getpid(),),
                     )
                 pool = self._pool
             try:

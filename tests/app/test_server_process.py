@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
 import threading
+import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -80,3 +84,39 @@ def test_two_server_processes_on_one_database_never_hand_out_a_trial_twice(
     assert len(points) == 16
     with MeritClient(servers[1].url) as client:
         assert client.get_study("shared")["counts"]["pending"] == 16
+
+
+def _children(pid: int) -> set[int]:
+    found = subprocess.run(
+        ["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True, check=False
+    )
+    return {int(p) for p in found.stdout.split()}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    return state != "Z"  # a zombie is dead, only not yet reaped by init
+
+
+def test_the_model_process_ends_with_a_killed_server(
+    start_server: StartServer, sqlite_url: str
+) -> None:
+    server = start_server(sqlite_url)
+    with MeritClient(server.url, retries=0) as client:
+        client.create_study("m", PARAMETERS, settings={**FAST, "n_initial": 1})
+        client.add_trial("m", {"x": 0.3, "y": 0.0}, 0.2)
+        client.ask("m")  # starts the model process
+    assert server.process is not None
+    children = _children(server.process.pid)
+    assert children, "the server started no model process"
+    # Only the server itself, as when an operator or the OOM killer kills one process.
+    server.process.kill()
+    server.process.wait(timeout=10)
+    deadline = time.monotonic() + 15
+    while any(_alive(c) for c in children) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(c) for c in children)
