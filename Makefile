@@ -23,5 +23,9 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest
 
+# The long schemathesis run (make test runs a small one): about 11 operations x 2 modes x 500.
+fuzz: $(STAMP)
+	$(BIN)/merit bench fuzz --examples 500
+
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
