@@ -241,7 +241,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser(
         "bench",
         help="run a benchmark and write results/",
-        description="Benchmarks: " + ", ".join(BENCHMARKS) + ". `merit bench NAME --help` for each.",
+        description=(
+            "Benchmarks: " + ", ".join(BENCHMARKS) + ". `merit bench NAME --help` for each."
+        ),
     )
     bench.add_argument("name", choices=sorted(BENCHMARKS))
     bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="the benchmark's own options")
