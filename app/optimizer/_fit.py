@@ -29,9 +29,12 @@ AMPLITUDE_BOUNDS = (0.05, 20.0)
 NOISE_BOUNDS = (1e-3, 2.0)
 # Weak log-normal priors (the fit is a maximum a posteriori, which is the marginal likelihood
 # plus these terms): with few trials in several dimensions the likelihood alone favours tiny
-# widths that explain everything as noise. Widths follow Hvarfner et al. (2024)'s
-# dimension-scaled prior log ℓ ~ N(√2 + ½ log d, 3); log σs² ~ N(-4, 1) as in BoTorch; the
-# amplitude log σa ~ N(log rms, 1).
+# widths that explain everything as noise. Widths follow the dimension-scaled prior of
+# Hvarfner et al. (2024), log ℓ ~ N(μ0 + ½ log d, 3), with μ0 = √2 - log 5 (median 0.82 √d
+# instead of their 4.1 √d: measured better on Hartmann-6 and no worse on Branin and 1-D and 2-D
+# test functions, where their longer widths made the model overconfident); log σs² ~ N(-4, 1)
+# relative to the signal, as in BoTorch; the amplitude log σa ~ N(log rms, 1).
+_WIDTH_PRIOR_LOCATION = float(np.sqrt(2.0) - np.log(5.0))
 _WIDTH_PRIOR_VARIANCE = 3.0
 _NOISE_PRIOR = (-4.0, 1.0)
 _AMPLITUDE_PRIOR_VARIANCE = 1.0
@@ -91,7 +94,7 @@ def negative_log_likelihood(
     grad[d] = -0.5 * 2.0 * BK.sum()  # ∂K/∂log σa = 2 Kf
     grad[d + 1] = -0.5 * 2.0 * noise**2 * np.trace(B)  # ∂K/∂log σs = 2 σs² I
     # Priors (negative log densities up to constants) in the same log-parameters.
-    width_mean = np.sqrt(2.0) + 0.5 * np.log(d)
+    width_mean = _WIDTH_PRIOR_LOCATION + 0.5 * np.log(d)
     nll += 0.5 * float(np.sum((full[:d] - width_mean) ** 2)) / _WIDTH_PRIOR_VARIANCE
     grad[:d] += (full[:d] - width_mean) / _WIDTH_PRIOR_VARIANCE
     log_rms = 0.5 * np.log(np.mean(t**2)) if np.any(t) else 0.0

@@ -233,7 +233,7 @@ class Optimizer:
         """Gives the initial design (n_initial, d) in the unit box."""
         d = self.dim
         s = self.settings
-        n = s.n_initial if s.n_initial is not None else max(4, min(10, 2 * d))
+        n = s.n_initial if s.n_initial is not None else (4 if d == 1 else min(10, 2 * d + 2))
         if n == 0:
             return np.empty((0, d))
         if s.initial_design == "equispaced":

@@ -26,7 +26,7 @@ class Settings:
     widths: float | tuple[float, ...] | None = None
     max_step: float = 0.5
     kappa: float = 1.0
-    n_initial: int | None = None  # None: max(4, min(10, 2d)) scrambled-Sobol points
+    n_initial: int | None = None  # None: 4 in 1-D, else min(10, 2d + 2) Sobol points
     initial_design: str = "sobol"
     standardize: bool = True
     expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
