@@ -9,6 +9,7 @@ so that no peer spends extra trials on random points the others do not get.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import warnings
 from collections.abc import Callable
@@ -52,6 +53,7 @@ class MeritPeer:
     def __init__(self, bounds: np.ndarray, seed: int, initial_points: np.ndarray) -> None:
         from app.optimizer import Optimizer
 
+        peer_version("merit")  # the digest of the source just imported
         # Given initial points replace Merit's own Sobol design (docs/INTERFACES.md), so Merit
         # starts from exactly the points every other peer is told.
         self._opt = Optimizer(bounds.tolist(), seed=seed, initial_points=initial_points)
@@ -204,9 +206,13 @@ _DISTRIBUTIONS = {
 }
 
 
+@functools.cache
 def peer_version(name: str) -> str:
     """Gives what a peer's results depend on: its package's version, or for Merit a digest of
-    app/optimizer's source (it changes while Merit is developed, its version does not)."""
+    app/optimizer's source (it changes while Merit is developed, its version does not).
+
+    Cached, so that it describes the code this process imported, not a later edit on disk.
+    """
     if name == "merit":
         import app.optimizer
 

@@ -142,11 +142,13 @@ def sobol_design(bounds: np.ndarray, n: int, rng: np.random.Generator) -> np.nda
 
 
 def n_initial_for(dim: int) -> int:
-    """Gives the size of the shared initial design of an analytic problem: max(4, min(10, 2d))."""
-    # Merit's own default design size (app.optimizer's Settings.n_initial), close to Optuna's
-    # and scikit-optimize's default of 10 random start-up trials: so Merit runs at its
-    # defaults and no peer gets fewer start-up points than it would by itself in 6-D and up.
-    return max(4, min(10, 2 * dim))
+    """Gives the size of the shared initial design of an analytic problem: Merit's default,
+    4 in 1-D, else min(10, 2d + 2)."""
+    # Merit's own default design size (app.optimizer's Settings.n_initial; a test checks the
+    # two agree), close to Optuna's and scikit-optimize's default of 10 random start-up
+    # trials: so Merit runs at its defaults and no peer gets far fewer start-up points than
+    # it would by itself.
+    return 4 if dim == 1 else min(10, 2 * dim + 2)
 
 
 def _noise_free(

@@ -111,6 +111,18 @@ def test_the_splines_are_the_paper_1d_functions_with_the_papers_design() -> None
     assert instance.best == pytest.approx(1.0 - 0.1 / 8)
 
 
+@pytest.mark.parametrize("dim", [1, 2, 4, 6, 8, 10])
+def test_the_shared_design_has_the_size_of_merits_own_default_design(dim: int) -> None:
+    optimizer = pytest.importorskip("app.optimizer")
+    opt = optimizer.Optimizer([(0.0, 1.0)] * dim, seed=0)
+    served = 0
+    # Merit serves its design first; count its points by telling each one.
+    while served <= 12 and opt.suggest().initial:
+        opt.tell(opt.ask(), float(served))
+        served += 1
+    assert problems.n_initial_for(dim) == served
+
+
 def _available_peers() -> list[str]:
     names = []
     for name in peer_adapters.PEERS:
@@ -211,11 +223,11 @@ def test_a_small_run_writes_json_and_figure_and_resumes_from_its_checkpoints(
     assert (tmp_path / "peers-branin.png").stat().st_size > 10_000
     checkpoint = peers.checkpoint_path(tmp_path, "branin", "random", 1)
     run = json.loads(checkpoint.read_text())
-    # The first 4 trials are the shared design, the same for every peer of a seed.
+    # The first 6 trials are the shared design, the same for every peer of a seed.
     other = json.loads(peers.checkpoint_path(tmp_path, "branin", "optuna-tpe", 1).read_text())
-    assert run["n_initial"] == 4
-    assert run["x"][:4] == other["x"][:4] and run["x"][4:] != other["x"][4:]
-    assert len(run["scored"]) == 12 and len(run["suggestion_seconds"]) == 8
+    assert run["n_initial"] == 6
+    assert run["x"][:6] == other["x"][:6] and run["x"][6:] != other["x"][6:]
+    assert len(run["scored"]) == 12 and len(run["suggestion_seconds"]) == 6
     branin = problems.branin(np.array(run["x"]))
     np.testing.assert_allclose(run["scored"], -branin)
     random_at = summary["problems"]["branin"]["peers"]["random"]["at"]["12"]
