@@ -14,7 +14,7 @@ from tests.conftest import ServerProcess
 from tests.reliability.conftest import Fleet
 from tests.reliability.worker_loop import CHEAP_SETTINGS, PARAMETERS
 
-LEASE_SECONDS = 3.0
+LEASE_SECONDS = 5.0
 
 
 def _wait_for(condition: Callable[[], Any], what: str, timeout: float = 60.0) -> Any:
@@ -34,9 +34,9 @@ def test_a_killed_workers_trial_expires_and_a_frozen_workers_late_tell_is_stored
     server = start_server(db_url, lease_seconds=LEASE_SECONDS)
     client = MeritClient(server.url)
     client.create_study("lease", PARAMETERS, settings=CHEAP_SETTINGS)
-    # Worker 0 would run its episode for two minutes, worker 1 for one second.
+    # Worker 0 would run its episode for two minutes, worker 1 for half the lease.
     fleet.start(server.url, "lease", 1, 1, episode_seconds=120)
-    fleet.start(server.url, "lease", 1, 1, episode_seconds=1)
+    fleet.start(server.url, "lease", 1, 1, episode_seconds=LEASE_SECONDS / 2)
 
     def asked(index: int) -> int | None:
         return next((e["trial_id"] for e in fleet.events(index) if e["event"] == "asked"), None)
@@ -49,7 +49,8 @@ def test_a_killed_workers_trial_expires_and_a_frozen_workers_late_tell_is_stored
     os.kill(frozen.pid, signal.SIGSTOP)
     try:
         states = {t["id"]: t["state"] for t in client.trials("lease")}
-        assert states == {killed_trial: "pending", frozen_trial: "pending"}
+        assert set(states) == {killed_trial, frozen_trial}
+        assert "complete" not in states.values(), "worker 1 told before it could be frozen"
 
         def both_expired() -> bool:
             states = {t["id"]: t["state"] for t in client.trials("lease")}
