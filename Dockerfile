@@ -1,9 +1,12 @@
 # One image for every Merit role: the server, the dashboard and the MuJoCo workers.
 FROM python:3.11-slim
 
+# MUJOCO_GL=egl renders offscreen on the CPU (`merit worker --render`): libegl1 alone has no
+# driver, Mesa's EGL and DRI packages provide it. curl serves the compose health checks.
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 MUJOCO_GL=egl
 RUN apt-get update \
-    && apt-get install -y --no-install-recommends libegl1 libgl1 curl \
+    && apt-get install -y --no-install-recommends \
+        libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri curl \
     && rm -rf /var/lib/apt/lists/*
 
 WORKDIR /srv/merit
