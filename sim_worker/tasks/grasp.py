@@ -4,7 +4,10 @@ Scene. A table-tennis paddle (blade: a disc of radius 0.075 m and thickness 0.01
 handle: a cylinder of radius 0.014 m and length 0.10 m, 0.05 kg) stands upright, handle down,
 in a socket on a table. A Barrett-like hand — a palm and three two-link fingers, fingers 1 and
 2 side by side and finger 3 opposing them — hangs from a mocap body through a weld, so the
-worker moves it like an arm would.
+worker moves it like an arm would. As on the Barrett BH8, each finger's motor closes it until
+its torque stalls (about 15 N at the fingertip) and a non-backdrivable worm gear then holds
+it; the fingers have rubber pads (μ = 1, torsional and rolling friction of a 1 cm contact
+patch) and MuJoCo's noslip pass stops soft friction from creeping (see the constants).
 
 Object frame (the paddle's, as the vision system reports it): origin at the blade's centre,
 x in the blade's plane (horizontal), y along the blade's normal, z up the paddle from the handle
@@ -74,8 +77,29 @@ GRASP_CENTRE = 0.06  # distance of the hand frame's origin in front of the palm
 FINGER_OPEN = -0.2  # rad, proximal joints open slightly outwards
 FINGER_CLOSED = 1.8  # rad, the target; contact stops the fingers before
 
+# Finger drive, like the Barrett BH8's: a motor behind a non-backdrivable worm gear per finger.
+# The motor closes a joint at FINGER_SPEED until its torque reaches the stall torque (about
+# 15 N at the fingertip: 1.5 N m over the proximal's ~0.1 m lever, 0.8 N m over the distal's
+# 0.055 m), then stops; the worm gear then holds the joint where it is, so a load on the finger
+# meets the drive train's stiffness (about 10 kN/m at the fingertip, a geared drive; our
+# estimate, not a datasheet figure) up to the gear's holding torque, instead of a torque source
+# that gives way.
+FINGER_SPEED = (FINGER_CLOSED - FINGER_OPEN) / 0.4  # rad/s
+STALL_TORQUE = (1.5, 0.8)  # N m, proximal and distal
+DRIVE_STIFFNESS = (100.0, 40.0)  # N m/rad, proximal and distal
+HOLDING_TORQUE = 5.0  # N m, what the worm gear holds before the model lets it slip
+
+# Finger pads: rubber, μ = 1.0 against the bat's rubber and wood. A pad pressed flat makes a
+# patch about 1 cm long, not a point: it resists twisting about the contact normal (torsional
+# friction ≈ (2/3) μ a with a = 5 mm) and pivoting of the blade between the fingers (rolling
+# friction, up to the patch's half-length), so the contacts have condim 6.
+PAD_FRICTION = "1.0 0.0035 0.003"  # sliding (1), torsional (m), rolling (m)
+
 # Episode timing (s) and motion (m).
 TIMESTEP = 0.002
+# MuJoCo's soft friction lets a held object creep under a steady load (no static friction);
+# the noslip pass after the main solver removes that creep, as dry friction has none.
+NOSLIP_ITERATIONS = 5
 PRE_GRASP = 0.10
 APPROACH_TIME = 0.3
 CLOSE_TIME = 0.4
@@ -121,12 +145,12 @@ def _finger(index: int, x: float, y: float) -> str:
         <joint name="finger{index}_proximal" axis="{axis}" range="-0.5 2.2" damping="0.05"
                armature="0.001"/>
         <geom type="capsule" fromto="0 0 0 0 0 {PROXIMAL_LENGTH}" size="{r}" mass="0.08"
-              friction="1.0 0.02 0.001" condim="4" rgba="0.25 0.25 0.28 1"/>
+              friction="{PAD_FRICTION}" condim="6" rgba="0.25 0.25 0.28 1"/>
         <body name="finger{index}_distal" pos="0 0 {PROXIMAL_LENGTH}">
           <joint name="finger{index}_distal" axis="{axis}" range="0 1.6" damping="0.05"
                  armature="0.001"/>
           <geom type="capsule" fromto="0 0 0 0 0 {DISTAL_LENGTH}" size="{r}" mass="0.05"
-                friction="1.0 0.02 0.001" condim="4" rgba="0.25 0.25 0.28 1"/>
+                friction="{PAD_FRICTION}" condim="6" rgba="0.25 0.25 0.28 1"/>
         </body>
       </body>"""
 
@@ -151,16 +175,19 @@ def _mjcf() -> str:
     paddle_z = TABLE_HEIGHT + plate - HANDLE_BOTTOM
     handle_centre = -(BLADE_RADIUS + HANDLE_LENGTH / 2)
     px, py, pz = PALM_HALF
-    # The opposing finger pushes against two: twice their force keeps the object centred.
+    # Every finger has the same motor; the opposing one ends up carrying twice the load of
+    # each of the other two because its worm gear holds while they push the object against it.
+    h = HOLDING_TORQUE
     actuators = "".join(
-        f'<position joint="finger{i}_proximal" kp="{5 * k}" forcerange="-{1.2 * k} {1.2 * k}"/>'
-        f'<position joint="finger{i}_distal" kp="{3 * k}" forcerange="-{0.8 * k} {0.8 * k}"/>'
-        for i, k in ((1, 1), (2, 1), (3, 2))
+        f'<position joint="finger{i}_{link}" kp="{k}" dampratio="1" forcerange="-{h} {h}"/>'
+        for i in (1, 2, 3)
+        for link, k in zip(("proximal", "distal"), DRIVE_STIFFNESS, strict=True)
     )
     return f"""
 <mujoco model="paddle_grasp">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{TIMESTEP}" integrator="implicitfast" cone="elliptic"/>
+  <option timestep="{TIMESTEP}" integrator="implicitfast" cone="elliptic"
+          noslip_iterations="{NOSLIP_ITERATIONS}"/>
   <visual><global offwidth="640" offheight="480"/></visual>
   <default><geom solref="0.004 1" solimp="0.95 0.99 0.001"/></default>
   <worldbody>
@@ -179,10 +206,10 @@ def _mjcf() -> str:
     <body name="paddle" pos="{STAND_POSITION[0]} {STAND_POSITION[1]} {paddle_z}">
       <freejoint name="paddle"/>
       <geom name="blade" type="cylinder" size="{BLADE_RADIUS} {BLADE_THICKNESS / 2}"
-            quat="0.7071068 0.7071068 0 0" mass="{BLADE_MASS}" friction="1.0 0.02 0.001"
+            quat="0.7071068 0.7071068 0 0" mass="{BLADE_MASS}" friction="1.0 0.001 0.0001"
             condim="4" rgba="0.8 0.1 0.1 1"/>
       <geom name="handle" type="cylinder" size="{HANDLE_RADIUS} {HANDLE_LENGTH / 2}"
-            pos="0 0 {handle_centre}" mass="{HANDLE_MASS}" friction="0.7 0.02 0.001"
+            pos="0 0 {handle_centre}" mass="{HANDLE_MASS}" friction="0.7 0.001 0.0001"
             condim="4" rgba="0.75 0.6 0.4 1"/>
     </body>
     <body name="hand_target" mocap="true" pos="0 0.6 1.4"/>
@@ -553,10 +580,17 @@ class GraspTask(Task):
                 result["reason"] = reason
                 return result
 
-        def close(s: float) -> None:
-            target = FINGER_OPEN + s * (FINGER_CLOSED - FINGER_OPEN)
-            data.ctrl[0::2] = target
-            data.ctrl[1::2] = 0.5 * max(0.0, target)
+        # Each motor advances its joint's set point at its speed (the distal at half the
+        # proximal's, as the Barrett's coupling) while the joint's torque is below the stall
+        # torque, and never backs off: the worm gear is not backdrivable.
+        stiffness = np.tile(DRIVE_STIFFNESS, 3)
+        stall = np.tile(STALL_TORQUE, 3)
+        speed = np.tile([FINGER_SPEED, 0.5 * FINGER_SPEED], 3) * TIMESTEP
+        limit = np.tile([FINGER_CLOSED, 0.5 * FINGER_CLOSED], 3)
+
+        def close(_: float) -> None:
+            headroom = data.qpos[self._finger_q] + stall / stiffness - data.ctrl
+            data.ctrl[:] = np.minimum(data.ctrl + np.clip(headroom, 0.0, speed), limit)
 
         reason = advance(CLOSE_TIME, close) or advance(SETTLE_TIME)
         if reason is not None:
