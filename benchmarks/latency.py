@@ -72,6 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--peers", action="store_true", help="also time the peers at d = 8 on --peer-sizes"
     )
     parser.add_argument(
+        "--compare-starts",
+        action="store_true",
+        help="also measure what starting the mode search from the top-32 stored points by "
+        "merit (plus the random ones) costs against starting from every stored point",
+    )
+    parser.add_argument(
         "--peer-sizes", default="50,200,1000,2000", help="N for --peers (default: %(default)s)"
     )
     parser.add_argument(
@@ -147,6 +153,53 @@ def merit_case(n: int, d: int, seed: int, repeats: int) -> dict[str, Any]:
         return step
 
     return _measure(make, repeats)
+
+
+def compare_starts(n: int, d: int, seed: int, seeds: int = 3) -> dict[str, Any]:
+    """Gives the merit lost and CPU time saved by the subset of starts, over a few data sets.
+
+    Both searches get the same posterior and the same random extra starts; the figure is the
+    best merit from every stored point minus the best from the optimizer's subset.
+    """
+    from app.optimizer import Optimizer
+    from app.optimizer._mode_search import mode_search
+
+    gaps, cpu_all, cpu_subset = [], [], []
+    for k in range(seeds):
+        X, y = stored_trials(n, d, seed + k)
+        opt = Optimizer([(0.0, 1.0)] * d, seed=seed + k)
+        for x, r in zip(X, y, strict=True):
+            opt.tell(x, float(r))
+        model = opt._model()
+        s = opt.settings
+        w = model.hyper.widths
+        options: dict[str, Any] = {
+            "kappa": s.kappa,
+            "max_step": s.max_step,
+            "tolerance": s.tolerance,
+            "max_iterations": s.max_iterations,
+            "expansions": s.expansions,
+        }
+        subset = opt._starts(model, opt._rng())
+        every = np.vstack([X, subset[-s.extra_starts :]])
+        c = time.process_time()
+        best_subset = mode_search(model.gp, subset / w, 1.0 / w, **options).merit.max()
+        cpu_subset.append(time.process_time() - c)
+        c = time.process_time()
+        best_every = mode_search(model.gp, every / w, 1.0 / w, **options).merit.max()
+        cpu_all.append(time.process_time() - c)
+        gaps.append(float((best_every - best_subset) * model.scale))
+    return {
+        "n": n,
+        "d": d,
+        "seeds": seeds,
+        "max_starts": s.max_starts,
+        "extra_starts": s.extra_starts,
+        "merit_gap_max": max(gaps),
+        "merit_gap_mean": float(np.mean(gaps)),
+        "cpu_every_start_s": float(np.mean(cpu_all)),
+        "cpu_subset_s": float(np.mean(cpu_subset)),
+    }
 
 
 def _peer_step(name: str, n: int, d: int, seed: int) -> Callable[[], None]:
@@ -305,6 +358,11 @@ def main(argv: list[str]) -> int:
             result["merit"].append({"n": n, "d": d, **merit_case(n, d, args.seed, args.repeats)})
         if args.peers:
             result["peers"] = _run_peers(args, peer_sizes)
+        if args.compare_starts:
+            result["starts"] = [
+                compare_starts(n, d, args.seed)
+                for n, d in tqdm([(200, 8), (1000, 8), (200, 2)], desc="starts", unit="case")
+            ]
     result["environment"]["load_average_at_end"] = os.getloadavg()
     _summarise(result)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -391,6 +449,12 @@ def _print_table(result: dict[str, Any]) -> None:
                     f"{r['median_ask_tell_cpu_s']:>8.4f} {r['first_ask_tell_s']:>8.3f} "
                     f"{r['peak_traced_mib']:>7.1f}  x{r.get('ratio_to_merit', float('nan')):.1f}"
                 )
+    for c in result.get("starts", []):
+        print(
+            f"starts N={c['n']} d={c['d']}: merit lost by the top-{c['max_starts']} subset "
+            f"max {c['merit_gap_max']:.2e} (mean {c['merit_gap_mean']:.2e}); cpu "
+            f"{c['cpu_subset_s']:.3f} s instead of {c['cpu_every_start_s']:.3f} s"
+        )
     for key, v in result["goals_met"].items():
         print(
             f"goal {key}: median {v['median_s']:.4f} s wall, {v['median_cpu_s']:.4f} s cpu "

@@ -375,7 +375,8 @@ class Optimizer:
         told = self._U
         if n > s.max_starts:
             told = told[self._best_stored(model, s.max_starts)]
-        extra = rng.random((s.extra_starts, self.dim))
+        # With no told point and no extra start requested, one random start still answers.
+        extra = rng.random((max(s.extra_starts, 1 if told.shape[0] == 0 else 0), self.dim))
         return np.vstack([told, extra])
 
     def _best_stored(self, model: _Model, k: int) -> NDArray[np.intp]:

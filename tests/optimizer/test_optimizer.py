@@ -232,3 +232,10 @@ def test_hyperparameters_report_the_model() -> None:
     assert set(h) == {"amplitude", "noise", "widths", "max_step", "kappa", "merit_at_infinity"}
     assert len(h["widths"]) == 2 and h["kappa"] == 1.0
     assert h["merit_at_infinity"] > 100  # standardised: the prior mean is the rewards' mean
+
+
+def test_no_design_and_no_extra_starts_still_gives_a_point() -> None:
+    opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings={"n_initial": 0, "extra_starts": 0})
+    x = opt.ask()
+    assert x.shape == (2,) and np.all((x >= 0.0) & (x <= 1.0))
+    assert not opt.suggest().initial
