@@ -372,8 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--methods",
         type=parse_methods,
-        default=list(METHODS),
-        help="comma-separated subset of: " + ", ".join(_BY_KEY),
+        default=",".join(_BY_KEY),
+        help='comma-separated subset of the methods ("c tuned": the exploration constant '
+        "tuned too; the others keep each paper's constant and tune only the discretization)",
     )
     parser.add_argument("--baseline-trials", type=int, default=1000, help="trials per baseline")
     parser.add_argument("--merit-trials", type=int, default=55, help="trials per Merit run")
@@ -490,7 +491,7 @@ def main(argv: list[str]) -> int:
             entry.update(merit_diagnostics(runs, functions))
         result["methods"][m.key] = entry
         se = entry["se_50"]
-        say(f"{m.label}: {entry['mean_50']:.4f} ± {se if se is None else round(se, 4)}")
+        say(f"{m.label}: {entry['mean_50']:.4f} ± {'-' if se is None else f'{se:.4f}'}")
 
     out = Path(args.out)
     json_path = write_json(out / "paper-1d.json", result)
