@@ -3,10 +3,11 @@
 For each operation and each generation mode (positive: bodies the schema allows; negative: bodies
 it forbids) hypothesis draws `--examples` requests, twice: once with generated path parameters
 (mostly unknown studies and trials) and once aimed at a study that exists, with told, failed and
-pending trials, so the requests reach the deep code. Each answer goes through schemathesis'
-checks (no 5xx, status code, content type and body conforming to the schema, negative data
-rejected). The app runs in this process over a fresh SQLite file (or `--db URL`), the same app
-`merit serve` runs. Writes results/fuzz.json and results/fuzz.png.
+pending trials (fixed hyperparameters, so hundreds of asks stay quick), so the requests reach the
+deep code. Each answer goes through schemathesis' checks (no 5xx, status code, content type and
+body conforming to the schema, negative data rejected). The app runs in this process over a
+fresh SQLite file (or `--db URL`), the same app `merit serve` runs, with a token. Writes
+results/fuzz.json and results/fuzz.png.
 """
 
 from __future__ import annotations
@@ -30,6 +31,17 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 # is rightly a 404 and a point outside a study's bounds a 422; the schema cannot say which
 # names and values exist.
 EXCLUDED_CHECKS = ("positive_data_acceptance",)
+# Fixed hyperparameters and a short mode search for the study the requests aim at: hundreds of
+# asks pile up pending trials there, and with fitted ones each ask took seconds on 2 cores.
+FAST_SETTINGS = {
+    "amplitude": 0.5,
+    "noise": 0.05,
+    "widths": 0.2,
+    "max_starts": 4,
+    "extra_starts": 2,
+    "max_iterations": 20,
+    "expansions": 0,
+}
 
 
 @dataclass
@@ -84,7 +96,7 @@ class FuzzReport:
 def seed_study(client: Any) -> None:
     """Creates study `fz` with trial 1 complete, 2 failed and 3 pending (through the API)."""
     parameters = [{"name": "x", "low": 0.0, "high": 1.0}, {"name": "y", "low": -2.0, "high": 2.0}]
-    body = {"name": STUDY, "parameters": parameters}
+    body = {"name": STUDY, "parameters": parameters, "settings": FAST_SETTINGS}
     client.post("/v1/studies", json=body, headers=AUTH).raise_for_status()
     for _ in range(3):
         client.post(f"/v1/studies/{STUDY}/ask", json={}, headers=AUTH).raise_for_status()
