@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -11,6 +12,7 @@ from sim_worker.tasks import Episode, get_task
 from sim_worker.tasks.grasp import (
     DEMONSTRATIONS,
     HANDLE_BOTTOM,
+    STALL_TORQUE,
     GraspTask,
     grasp_region,
     hand_rotation,
@@ -36,6 +38,7 @@ PD_SOFT = [200.0, 200.0, 200.0, 100.0, 10.0, 10.0, 10.0, 5.0]
 PD_CHATTER = [p.high for p in PD_PARAMETERS]
 
 SIDE_EDGE = {"x": 0.055, "y": 0.0, "z": 0.0, "azimuth": 0.0, "elevation": 0.0, "roll": 0.0}
+TOP_EDGE = {"x": 0.0, "y": 0.0, "z": 0.055, "azimuth": 0.0, "elevation": math.pi / 2, "roll": 0.0}
 FACE = {"x": 0.0, "y": 0.02, "z": 0.0, "azimuth": math.pi / 2, "elevation": 0.0, "roll": 0.0}
 
 
@@ -158,12 +161,66 @@ def test_grasp_good_pose_lifts_and_face_pose_fails(grasp: GraspTask) -> None:
     rng = np.random.default_rng(0)
     edge = [grasp.run_episode(SIDE_EDGE, rng) for _ in range(4)]
     assert all(e.info["success"] for e in edge)
-    assert np.mean([e.reward for e in edge]) > 0.4
+    assert np.mean([e.reward for e in edge]) > 0.8
     assert all(e.info["lift_height"] > 0.07 for e in edge)
     # Against the blade's face the fingers cannot reach round: a collision on the approach.
     face = grasp.run_episode(FACE, rng)
     assert face.reward == 0.0 and not face.info["success"]
     assert "approach" in face.info["reason"]
+
+
+@pytest.mark.parametrize("pose", [SIDE_EDGE, TOP_EDGE], ids=["side edge", "top edge"])
+def test_grasp_edge_pinch_holds_the_paddle_without_slipping(grasp: GraspTask, pose: dict) -> None:
+    # A Barrett hand pinching an 0.17 kg bat's blade does not let it slip: under the pose noise
+    # the paddle moves less than 1 mm and 1 degree in the hand while lifted 10 cm and held. The
+    # soft grip this replaced (torque-source fingers, point contacts, creeping friction) let it
+    # move 3.7 mm and 3.2 degrees on the side edge.
+    rng = np.random.default_rng(1)
+    for e in [grasp.run_episode(pose, rng) for _ in range(4)]:
+        assert e.info["success"], e.info["reason"]
+        assert e.info["slip"] < 0.001
+        assert e.info["rotation"] < math.radians(1.0)
+        assert e.info["finger_motion"] < 0.05
+        assert e.reward > 0.85
+
+
+def test_grasp_fingers_stall_at_a_barrett_force_and_hold(grasp: GraspTask) -> None:
+    data = mujoco.MjData(grasp.model)
+    result = grasp.simulate(grasp.vector(SIDE_EDGE), np.random.default_rng(0), data=data)
+    assert result["success"]
+    m = grasp.model
+    force = np.zeros(6)
+    normal = {1: 0.0, 2: 0.0, 3: 0.0}
+    for i, c in enumerate(data.contact[: data.ncon]):
+        bodies = {
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g])
+            for g in (c.geom1, c.geom2)
+        }
+        if "paddle" in bodies:
+            mujoco.mj_contactForce(m, data, i, force)
+            for k in normal:
+                if any(b.startswith(f"finger{k}_") for b in bodies if b):
+                    normal[k] += force[0]
+    # Fingers 1 and 2 each press with about the Barrett's 15 N; the opposing finger, held by its
+    # worm gear, carries both (the motors stall, the gear holds beyond the stall torque).
+    assert 8.0 < normal[1] < 25.0 and 8.0 < normal[2] < 25.0
+    assert normal[3] == pytest.approx(normal[1] + normal[2], rel=0.2)
+    proximal = data.actuator_force[0::2]
+    assert proximal[0] == pytest.approx(STALL_TORQUE[0], rel=0.2)
+    assert proximal[2] > 1.5 * STALL_TORQUE[0]
+
+
+def test_grasp_at_the_middle_of_the_handle_scores_low(grasp: GraspTask) -> None:
+    # The hand spans more than the 7 cm of handle above the stand (the paper: handle grasps
+    # succeed a few times, with low reward, because of the hand's size).
+    rng = np.random.default_rng(0)
+    rewards = [
+        grasp.run_episode(
+            {"x": 0.0, "y": 0.0, "z": -0.125, "azimuth": a, "elevation": 0.0, "roll": 0.0}, rng
+        ).reward
+        for a in np.linspace(-math.pi, math.pi, 6, endpoint=False)
+    ]
+    assert np.mean(rewards) < 0.3
 
 
 def test_grasp_misses_and_collisions_return_zero(grasp: GraspTask) -> None:
