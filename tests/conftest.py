@@ -4,7 +4,8 @@
 - `postgres_url`: a PostgreSQL database of this test's own, dropped afterwards; skips when no
   server answers on 127.0.0.1:5432, fails instead when MERIT_REQUIRE_POSTGRES=1.
 - `db_url`: each of the two, by parametrisation (`db_url` tests run once per backend).
-- `api`: an httpx `TestClient` on the app over a fresh, upgraded `db_url`.
+- `migrated_db_url`: like `db_url`, already at the newest schema (a copy of a template).
+- `api`: an httpx `TestClient` on the app over a fresh `migrated_db_url`.
 - `start_server`: starts the real `merit serve` (uvicorn, own process, free port) and waits for
   /v1/health; `merit_server` is one on a fresh SQLite file.
 """
@@ -12,6 +13,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -20,6 +22,7 @@ import tempfile
 import time
 import uuid
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
@@ -50,25 +53,72 @@ def sqlite_url(tmp_path: Path) -> str:
     return f"sqlite:///{tmp_path / 'merit.db'}"
 
 
-@pytest.fixture
-def postgres_url() -> Iterator[str]:
-    """Gives the URL of a new, empty PostgreSQL database, dropped after the test."""
+def _require_postgres() -> None:
+    """Skips the test (fails it under MERIT_REQUIRE_POSTGRES=1) when PostgreSQL is unusable."""
     problem = _postgres_problem()
     if problem is not None:
         if os.environ.get("MERIT_REQUIRE_POSTGRES") == "1":
             pytest.fail(f"MERIT_REQUIRE_POSTGRES=1 but {problem}")
         pytest.skip(problem)
+
+
+@contextmanager
+def _postgres_database(template: str | None = None) -> Iterator[str]:
+    """Gives the URL of a new PostgreSQL database (a copy of `template`), dropped afterwards."""
     import psycopg
 
     name = f"merit_test_{uuid.uuid4().hex[:12]}"
+    copy = f' TEMPLATE "{template}"' if template else ""
     with psycopg.connect(PG_ADMIN_URL, autocommit=True) as admin:
-        admin.execute(f'CREATE DATABASE "{name}"')
+        admin.execute(f'CREATE DATABASE "{name}"{copy}')
     base = PG_ADMIN_URL.rsplit("/", 1)[0].replace("postgresql://", "postgresql+psycopg://", 1)
     try:
         yield f"{base}/{name}"
     finally:
         with psycopg.connect(PG_ADMIN_URL, autocommit=True) as admin:
             admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture
+def postgres_url() -> Iterator[str]:
+    """Gives the URL of a new, empty PostgreSQL database, dropped after the test."""
+    _require_postgres()
+    with _postgres_database() as url:
+        yield url
+
+
+@pytest.fixture(scope="session")
+def _migrated_postgres_template() -> Iterator[str]:
+    """Gives the name of a PostgreSQL database at the newest schema, to copy per test."""
+    _require_postgres()
+    from app.db import upgrade_database
+
+    with _postgres_database() as url:
+        upgrade_database(url)  # disposes its engine: a template must have no connections
+        yield url.rsplit("/", 1)[1]
+
+
+@pytest.fixture(scope="session")
+def _migrated_sqlite_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Gives a SQLite file at the newest schema, to copy per test."""
+    from app.db import upgrade_database
+
+    path = tmp_path_factory.mktemp("template") / "merit.db"
+    upgrade_database(f"sqlite:///{path}")
+    return path
+
+
+@pytest.fixture
+def migrated_db_url(request: pytest.FixtureRequest, db_url: str) -> Iterator[str]:
+    """Gives a fresh database already at the newest schema (a copy of a migrated template)."""
+    if db_url.startswith("sqlite"):
+        template: Path = request.getfixturevalue("_migrated_sqlite_template")
+        target = Path(db_url.removeprefix("sqlite:///"))
+        shutil.copyfile(template, target)
+        yield db_url
+        return
+    with _postgres_database(request.getfixturevalue("_migrated_postgres_template")) as url:
+        yield url
 
 
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
@@ -80,17 +130,15 @@ def db_url(request: pytest.FixtureRequest) -> str:
 
 
 @pytest.fixture
-def api(db_url: str) -> Iterator[httpx.Client]:
+def api(migrated_db_url: str) -> Iterator[httpx.Client]:
     """Gives an httpx client on the real app over a fresh, upgraded database."""
     from fastapi.testclient import TestClient
 
-    from app.db import upgrade_database
     from app.main import create_app
     from app.settings import ServerSettings
 
-    upgrade_database(db_url)
     # The GP work in the request's thread: one child process per test would cost seconds.
-    settings = ServerSettings(db=db_url, token=None, model_process=False)
+    settings = ServerSettings(db=migrated_db_url, token=None, model_process=False)
     with TestClient(create_app(settings)) as client:
         yield client
 

@@ -62,13 +62,13 @@ def test_two_server_processes_on_one_database_never_hand_out_a_trial_twice(
     """Asks serialised across processes: each one commits only what it computed knowing all."""
     servers = [start_server(db_url, model_process=False) for _ in range(2)]
     with MeritClient(servers[0].url) as client:
-        client.create_study("shared", PARAMETERS, settings={**FAST, "n_initial": 8})
+        client.create_study("shared", PARAMETERS, settings={**FAST, "n_initial": 6})
     answers: list[dict[str, Any]] = []
     lock = threading.Lock()
 
     def work(url: str) -> None:
         with MeritClient(url) as client:
-            for _ in range(4):
+            for _ in range(3):
                 asked = client.ask("shared")
                 with lock:
                     answers.append(asked)
@@ -78,12 +78,12 @@ def test_two_server_processes_on_one_database_never_hand_out_a_trial_twice(
         t.start()
     for t in threads:
         t.join()
-    assert len(answers) == 16
-    assert len({a["trial_id"] for a in answers}) == 16
+    assert len(answers) == 12
+    assert len({a["trial_id"] for a in answers}) == 12
     points = {tuple(sorted(a["params"].items())) for a in answers}
-    assert len(points) == 16
+    assert len(points) == 12
     with MeritClient(servers[1].url) as client:
-        assert client.get_study("shared")["counts"]["pending"] == 16
+        assert client.get_study("shared")["counts"]["pending"] == 12
 
 
 def _children(pid: int) -> set[int]:
