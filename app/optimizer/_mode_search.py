@@ -46,8 +46,8 @@ merit's σ part can never curve down faster than √3 a, whatever the data; the 
 argument needs only this one-sided bound. For μ, which lies in the kernel's RKHS with norm²
 αᵀKα, Cauchy-Schwarz gives |μ''| ≤ √3 a ‖μ‖_H. The superposition bounds sum |α_j| and |γ_ij|,
 and with clustered data and little noise the signed coefficients cancel in μ and v but not in
-the bounds, which then exceed the true curvature a hundredfold (measured): the data-free
-bounds keep the steps usable there.
+the bounds (measured: q(v) = 1410 for 10 points in 1-D with σs = 0.1, against 1.7 for the
+data-free σ bound), and Eq. 2's steps shrink to 1e-4 widths: the data-free bounds keep them usable.
 
 Step (Eq. 2): s = ∂M / (q(μ) + κ q(v) / √p(v)), each term the smaller of the superposition and
 the data-free bound, truncated to ‖s‖ ≤ r. The ball shrinks to about
