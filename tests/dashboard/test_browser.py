@@ -35,7 +35,8 @@ CHROMIUM_FLAGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-PAGE_TIMEOUT_MS = 30_000
+# Generous: on a loaded 2-core machine the page's first connection took over 30 s once.
+PAGE_TIMEOUT_MS = 120_000
 
 pytestmark = [
     pytest.mark.browser,
