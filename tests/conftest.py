@@ -1,10 +1,11 @@
 """Shared fixtures: fresh databases (SQLite file, PostgreSQL database) and real servers.
 
 - `sqlite_url`: a SQLite file of this test's own.
-- `postgres_url`: a PostgreSQL database of this test's own, dropped afterwards; skips when no
-  server answers on 127.0.0.1:5432, fails instead when MERIT_REQUIRE_POSTGRES=1.
+- `postgres_url`: a PostgreSQL schema of this test's own (in the database `test`), dropped
+  afterwards; skips when no server answers on 127.0.0.1:5432, fails instead when
+  MERIT_REQUIRE_POSTGRES=1.
 - `db_url`: each of the two, by parametrisation (`db_url` tests run once per backend).
-- `migrated_db_url`: like `db_url`, already at the newest schema (a copy of a template).
+- `migrated_db_url`: like `db_url`, already at the newest schema revision.
 - `api`: an httpx `TestClient` on the app over a fresh `migrated_db_url`.
 - `start_server`: starts the real `merit serve` (uvicorn, own process, free port) and waits for
   /v1/health; `merit_server` is one on a fresh SQLite file.
@@ -63,39 +64,34 @@ def _require_postgres() -> None:
 
 
 @contextmanager
-def _postgres_database(template: str | None = None) -> Iterator[str]:
-    """Gives the URL of a new PostgreSQL database (a copy of `template`), dropped afterwards."""
+def _postgres_schema() -> Iterator[str]:
+    """Gives the URL of a new, empty schema in the PostgreSQL database, dropped afterwards.
+
+    A schema, not a database: dropping a database waits for a checkpoint (seconds on a busy
+    server), dropping a schema is an ordinary transaction. The URL's search_path points every
+    connection, Alembic's included, at the schema.
+    """
     import psycopg
 
     name = f"merit_test_{uuid.uuid4().hex[:12]}"
-    copy = f' TEMPLATE "{template}"' if template else ""
     with psycopg.connect(PG_ADMIN_URL, autocommit=True) as admin:
-        admin.execute(f'CREATE DATABASE "{name}"{copy}')
-    base = PG_ADMIN_URL.rsplit("/", 1)[0].replace("postgresql://", "postgresql+psycopg://", 1)
+        admin.execute(f'CREATE SCHEMA "{name}"')
+    url = PG_ADMIN_URL.replace("postgresql://", "postgresql+psycopg://", 1)
     try:
-        yield f"{base}/{name}"
+        yield f"{url}?options=-csearch_path%3D{name}"
     finally:
         with psycopg.connect(PG_ADMIN_URL, autocommit=True) as admin:
-            admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+            # A server still stopping may hold a lock for a moment; wait for it, not forever.
+            admin.execute("SET lock_timeout = '30s'")
+            admin.execute(f'DROP SCHEMA IF EXISTS "{name}" CASCADE')
 
 
 @pytest.fixture
 def postgres_url() -> Iterator[str]:
-    """Gives the URL of a new, empty PostgreSQL database, dropped after the test."""
+    """Gives the URL of a new, empty PostgreSQL schema of this test's own, dropped after it."""
     _require_postgres()
-    with _postgres_database() as url:
+    with _postgres_schema() as url:
         yield url
-
-
-@pytest.fixture(scope="session")
-def _migrated_postgres_template() -> Iterator[str]:
-    """Gives the name of a PostgreSQL database at the newest schema, to copy per test."""
-    _require_postgres()
-    from app.db import upgrade_database
-
-    with _postgres_database() as url:
-        upgrade_database(url)  # disposes its engine: a template must have no connections
-        yield url.rsplit("/", 1)[1]
 
 
 @pytest.fixture(scope="session")
@@ -110,15 +106,17 @@ def _migrated_sqlite_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture
 def migrated_db_url(request: pytest.FixtureRequest, db_url: str) -> Iterator[str]:
-    """Gives a fresh database already at the newest schema (a copy of a migrated template)."""
+    """Gives a fresh database at the newest schema revision (SQLite: a copy of a template)."""
     if db_url.startswith("sqlite"):
         template: Path = request.getfixturevalue("_migrated_sqlite_template")
         target = Path(db_url.removeprefix("sqlite:///"))
         shutil.copyfile(template, target)
         yield db_url
         return
-    with _postgres_database(request.getfixturevalue("_migrated_postgres_template")) as url:
-        yield url
+    from app.db import upgrade_database
+
+    upgrade_database(db_url)
+    yield db_url
 
 
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
