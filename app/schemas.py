@@ -30,18 +30,36 @@ MAX_INT = 2**31 - 1
 MAX_JSON_DEPTH = 32
 
 
+def _utf8(text: str, where: str) -> None:
+    """Raises ValueError when the text holds a lone surrogate (JSON's `\\ud800` escapes).
+
+    Such text is stored, then every answer that carries it fails to encode (a 500 on each
+    later read of the study's trials).
+    """
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as error:
+        raise ValueError(
+            f"{where or 'the value'} is not valid Unicode text ({error.reason}: "
+            f"{text[error.start : error.end]!a}); send UTF-8 text"
+        ) from None
+
+
 def _finite_json(value: Any, where: str = "", depth: int = 0) -> Any:
     """Gives the JSON value back, or raises ValueError naming a NaN, an infinity or deep nesting."""
     if isinstance(value, float) and not math.isfinite(value):
         raise ValueError(
             f"{where or 'the value'} is {value}; JSON numbers must be finite (send null instead)"
         )
+    if isinstance(value, str):
+        _utf8(value, where)
     if isinstance(value, dict | list) and depth >= MAX_JSON_DEPTH:
         raise ValueError(
             f"{where or 'the value'} is nested more than {MAX_JSON_DEPTH} levels deep; flatten it"
         )
     if isinstance(value, dict):
         for key, item in value.items():
+            _utf8(key, f"a key in {where or 'the object'}")
             _finite_json(item, f"{where}.{key}" if where else str(key), depth + 1)
     elif isinstance(value, list):
         for index, item in enumerate(value):
@@ -51,7 +69,8 @@ def _finite_json(value: Any, where: str = "", depth: int = 0) -> Any:
 
 JSONObject = Annotated[dict[str, Any], AfterValidator(_finite_json)]
 Name = Annotated[str, StringConstraints(min_length=1, max_length=100, pattern=NAME_PATTERN)]
-Point = dict[str, FiniteFloat]
+# Keys checked too: a lone surrogate in a parameter name made the 422 naming it a 500.
+Point = Annotated[dict[str, FiniteFloat], AfterValidator(_finite_json)]
 # Free text stored in a column; PostgreSQL text cannot hold a NUL character.
 Text = Annotated[str, StringConstraints(max_length=2000, pattern=r"^[^\x00]*$")]
 Worker = Annotated[str, StringConstraints(max_length=200, pattern=r"^[^\x00]*$")]
