@@ -241,6 +241,36 @@ CASES = [
         words="finite",
     ),
     Case("add: params a list", "POST", T, {"params": [0.5, 0.0], "reward": 0.1}, words="params"),
+    # --- lone surrogates (`\udfff` escapes): stored, they made every later read a 500 ---------
+    Case(
+        "tell: surrogate in info",
+        "POST",
+        f"{T}/3/tell",
+        rb'{"reward":0.1,"info":{"a":"\udfff"}}',
+        words="unicode",
+    ),
+    Case(
+        "add: surrogate info key",
+        "POST",
+        T,
+        rb'{"params":{"x":0.5,"y":0},"reward":0.1,"info":{"\ud800":1}}',
+        words="unicode",
+    ),
+    Case("add: surrogate parameter", "POST", T, rb'{"params":{"x":0.5,"\ud800":0},"reward":0.1}'),
+    Case(
+        "predict: surrogate parameter",
+        "POST",
+        "/v1/studies/s/predict",
+        rb'{"points":[{"\ud800":0}]}',
+    ),
+    Case(
+        "surrogate in metadata",
+        "POST",
+        S,
+        rb'{"name":"n","parameters":[{"name":"x","low":0,"high":1}],"metadata":{"k":["\udc00"]}}',
+        words="unicode",
+    ),
+    Case("surrogate in a study path", "GET", "/v1/studies/%ED%A0%80", status=404),
 ]
 
 
