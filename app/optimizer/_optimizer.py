@@ -22,6 +22,7 @@ from ._merit import Posterior, posterior
 from ._mode_search import BoundTerms, mode_search
 from ._settings import Settings
 from ._space import ParameterSpace
+from ._subset import select_subset
 
 # Two unit-box points closer than this (max-norm) are the same point (a pending trial told).
 SAME_POINT = 1e-9
@@ -80,6 +81,7 @@ class _Model:
     hyper: Hyperparameters
     offset: float
     scale: float
+    stored: NDArray[np.intp]  # (K,) told trials conditioned on: all, up to max_exact
 
 
 class Optimizer:
@@ -345,6 +347,12 @@ class Optimizer:
         offset, scale = self._targets(self._r)
         t = (self._r - offset) / scale
         Y = self._U / hyper.widths  # (N, d) whitened
+        stored = np.arange(self.n_told)
+        if self.n_told > self.settings.max_exact:
+            # Past max_exact trials, a subset of data (offset and scale still use them all).
+            rng = np.random.default_rng([self._seed, 3, self.n_told])
+            stored = select_subset(self._U, self._r, hyper.widths, self.settings.max_exact, rng)
+            Y, t = Y[stored], t[stored]
         gp = GaussianProcess.condition(Y, t, hyper.amplitude, hyper.noise)
         if self._P.shape[0]:
             Yp = self._P / hyper.widths  # (P, d)
@@ -362,7 +370,7 @@ class Optimizer:
                 hyper.noise,
                 noise_var,
             )
-        return _Model(gp=gp, hyper=hyper, offset=offset, scale=scale)
+        return _Model(gp=gp, hyper=hyper, offset=offset, scale=scale, stored=stored)
 
     def _starts(self, model: _Model, rng: np.random.Generator) -> NDArray[np.float64]:
         """Gives the mode-search starts (S, d) in the unit box.
@@ -371,8 +379,8 @@ class Optimizer:
         plus ``extra_starts`` uniform random points.
         """
         s = self.settings
-        n = self.n_told
-        told = self._U
+        n = model.stored.shape[0]
+        told = self._U if n == self.n_told else self._U[model.stored]
         if n > s.max_starts:
             told = told[self._best_stored(model, s.max_starts)]
         # With no told point and no extra start requested, one random start still answers.
@@ -380,14 +388,14 @@ class Optimizer:
         return np.vstack([told, extra])
 
     def _best_stored(self, model: _Model, k: int) -> NDArray[np.intp]:
-        """Gives the indices of the k told points of highest merit, best first.
+        """Gives the indices (into model.stored) of the k stored points of highest merit.
 
         At a stored point μ_i = t_i - σs² α_i exactly, and 0 ≤ σ_i ≤ σs a / √(a² + σs²)
         (since (K + σs² I)⁻¹_ii ≥ 1 / (a² + σs²)): only the points whose upper bound reaches
         the k-th best lower bound can be in the top k, and only those need their σ computed.
         """
         gp = model.gp
-        n = self.n_told
+        n = model.stored.shape[0]
         kappa = self.settings.kappa
         s2 = gp.noise_var[:n]
         a2 = gp.amplitude**2

@@ -39,6 +39,7 @@ class Settings:
     fit_max_points: int = 256  # a fit uses at most this many trials (a seeded subset)
     fit_restarts: int = 2  # random restarts of L-BFGS-B beside the default start
     blas_threads: int | None = 1  # BLAS threads while computing (None: leave BLAS alone)
+    max_exact: int = 2000  # the GP conditions on every told trial up to this many (_subset.py)
 
     def __post_init__(self) -> None:
         _check(self)
@@ -134,6 +135,7 @@ def _check(s: Settings) -> None:
     _integer("fit_max_points", s.fit_max_points, 2)
     _integer("fit_restarts", s.fit_restarts, 0)
     _integer("blas_threads", s.blas_threads, 1, allow_none=True)
+    _integer("max_exact", s.max_exact, 4)
 
 
 PRESETS: dict[str, Settings] = {
