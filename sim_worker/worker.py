@@ -95,7 +95,7 @@ class _Heartbeat:
         try:
             self.client.heartbeat(self.study, self.trial_id)
             self.sent += 1
-        except (MeritAPIError, OSError) as error:
+        except (MeritAPIError, httpx.TransportError, OSError) as error:
             # A missed heartbeat only risks the lease; the episode's result is still worth telling.
             print(f"heartbeat for trial {self.trial_id} failed: {error}", file=sys.stderr)
 
