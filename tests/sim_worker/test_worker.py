@@ -199,3 +199,17 @@ def test_the_worker_imports_neither_sqlalchemy_nor_app() -> None:
     done = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+def test_a_heartbeat_to_an_unreachable_server_does_not_abort_the_episode(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from sim_worker.worker import HEARTBEAT_SECONDS, _Heartbeat
+
+    # Port 9 (discard) on loopback: nothing listens, the connection is refused at once.
+    client = MeritClient("http://127.0.0.1:9", retries=0, timeout=2.0)
+    heartbeat = _Heartbeat(client, "pd", 1)
+    heartbeat.last -= 2 * HEARTBEAT_SECONDS
+    heartbeat()
+    assert heartbeat.sent == 0
+    assert "heartbeat for trial 1 failed" in capsys.readouterr().err
