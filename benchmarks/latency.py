@@ -11,6 +11,12 @@ extra ask + tell (numpy buffers included) and the process's maximum resident set
 bayesian-optimization on the same stored trials at d = 8; past N = 200 a peer is skipped at an
 N where its previous time, scaled as N², predicts more than `--peer-timeout` seconds (said so
 in the JSON).
+
+`--large` instead measures the subset-of-data GP past `max_exact` told trials (default 2000):
+ask + tell wall and CPU time and the process's peak resident set at N = `--large-n` (10,000),
+d = 8, and the quality it costs at N = `--quality-n` (3,000), where the exact GP is still
+affordable: μ and σ of both models near the incumbent, and the exact model's merit and the true
+reward of both suggestions. Writes OUT/latency-large.json.
 """
 
 from __future__ import annotations
@@ -76,6 +82,22 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also measure what starting the mode search from the top-32 stored points by "
         "merit (plus the random ones) costs against starting from every stored point",
+    )
+    parser.add_argument(
+        "--large",
+        action="store_true",
+        help="measure the subset-of-data GP instead (see --large-n, --quality-n); writes "
+        "OUT/latency-large.json",
+    )
+    parser.add_argument("--large-n", type=int, default=10_000, help="N for --large timings")
+    parser.add_argument(
+        "--quality-n", type=int, default=3000, help="N for --large exact-vs-subset quality"
+    )
+    parser.add_argument(
+        "--max-exact",
+        type=int,
+        default=None,
+        help="the optimizer's max_exact for --large (default: the setting's default)",
     )
     parser.add_argument(
         "--peer-sizes", default="50,200,1000,2000", help="N for --peers (default: %(default)s)"
@@ -200,6 +222,156 @@ def compare_starts(n: int, d: int, seed: int, seeds: int = 3) -> dict[str, Any]:
         "cpu_every_start_s": float(np.mean(cpu_all)),
         "cpu_subset_s": float(np.mean(cpu_subset)),
     }
+
+
+def _told_optimizer(n: int, d: int, seed: int, settings: dict[str, Any]) -> Any:
+    """Gives a default optimizer told the n seeded stored trials."""
+    from app.optimizer import Optimizer
+
+    X, y = stored_trials(n, d, seed)
+    opt = Optimizer([(0.0, 1.0)] * d, seed=seed, settings=settings)
+    for x, r in zip(X, y, strict=True):
+        opt.tell(x, float(r))
+    return opt
+
+
+def large_case(n: int, d: int, seed: int, repeats: int, max_exact: int) -> dict[str, Any]:
+    """Gives ask + tell wall/CPU times and the process's peak RSS after n stored trials."""
+
+    def make() -> Callable[[], None]:
+        opt = _told_optimizer(n, d, seed, {"max_exact": max_exact})
+
+        def step() -> None:
+            x = opt.ask()
+            opt.tell(x, float(reward(x[None], seed)[0]))
+
+        return step
+
+    row = _measure(make, repeats)
+    row["max_exact"] = max_exact
+    return row
+
+
+def subset_quality(n: int, d: int, seed: int, max_exact: int, probes: int = 500) -> dict[str, Any]:
+    """Gives what the subset GP costs against the exact GP on the same n stored trials.
+
+    Probes are the incumbent (best stored reward) plus Gaussian offsets of a quarter width
+    (clipped to the box): where the mode search ends up. Errors are in units of the stored
+    rewards' standard deviation; the merit loss is the exact model's merit at the exact
+    suggestion minus its merit at the subset's suggestion.
+    """
+    X, y = stored_trials(n, d, seed)
+    exact = _told_optimizer(n, d, seed, {"max_exact": n})
+    subset = _told_optimizer(n, d, seed, {"max_exact": max_exact})
+    widths = exact._model().hyper.widths
+    rng = stream(seed, 7, n)
+    Q = np.clip(X[np.argmax(y)] + 0.25 * widths * rng.standard_normal((probes, d)), 0.0, 1.0)
+    pe, ps = exact.predict(Q), subset.predict(Q)
+    spread = float(np.std(y))
+    dmu = (pe.mean - ps.mean) / spread
+    dsd = (pe.std - ps.std) / spread
+    truth = reward(Q, seed)
+    c = time.process_time()
+    se = exact.suggest()
+    cpu_exact = time.process_time() - c
+    c = time.process_time()
+    ss = subset.suggest()
+    cpu_subset = time.process_time() - c
+    merit_at_subset = float(exact.predict(ss.x[None]).merit[0])
+    return {
+        "n": n,
+        "d": d,
+        "max_exact": max_exact,
+        "probes": probes,
+        "reward_std": spread,
+        "mean_diff_max": float(np.max(np.abs(dmu))),
+        "mean_diff_rms": float(np.sqrt(np.mean(dmu**2))),
+        "std_diff_max": float(np.max(np.abs(dsd))),
+        "std_diff_rms": float(np.sqrt(np.mean(dsd**2))),
+        "true_error_rms_exact": float(np.sqrt(np.mean(((pe.mean - truth) / spread) ** 2))),
+        "true_error_rms_subset": float(np.sqrt(np.mean(((ps.mean - truth) / spread) ** 2))),
+        "exact_merit_of_exact_suggestion": se.merit,
+        "exact_merit_of_subset_suggestion": merit_at_subset,
+        "merit_loss": se.merit - merit_at_subset,
+        "true_reward_of_exact_suggestion": float(reward(se.x[None], seed)[0]),
+        "true_reward_of_subset_suggestion": float(reward(ss.x[None], seed)[0]),
+        "suggest_cpu_exact_s": cpu_exact,
+        "suggest_cpu_subset_s": cpu_subset,
+    }
+
+
+def run_large(args: argparse.Namespace, argv: list[str]) -> int:
+    """Runs `--large`: subset-GP timings at --large-n and its quality at --quality-n."""
+    from app.optimizer import Settings
+
+    max_exact = args.max_exact if args.max_exact is not None else Settings().max_exact
+    result: dict[str, Any] = {
+        "benchmark": "latency-large",
+        "command": "merit bench latency " + shlex.join(argv),
+        "settings": {
+            "seed": args.seed,
+            "d": 8,
+            "large_n": args.large_n,
+            "quality_n": args.quality_n,
+            "max_exact": max_exact,
+            "repeats": args.repeats,
+            "blas_threads": args.blas_threads,
+            "optimizer_settings": f"defaults, max_exact = {max_exact}",
+        },
+        "environment": {**environment(), "load_average_at_start": os.getloadavg()},
+    }
+    say(
+        f"latency --large: N = {args.large_n} and quality at N = {args.quality_n}, d = 8, "
+        f"max_exact {max_exact}, seed {args.seed}, {args.repeats} repeats"
+    )
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(args.blas_threads):
+        steps = tqdm(total=2, desc="large", unit="part")
+        # Quality first: the timing's peak RSS is then at least that of the whole process.
+        result["quality"] = subset_quality(args.quality_n, 8, args.seed, max_exact)
+        steps.update()
+        result["large"] = {
+            "n": args.large_n,
+            "d": 8,
+            **large_case(args.large_n, 8, args.seed, args.repeats, max_exact),
+        }
+        steps.update()
+        steps.close()
+    result["environment"]["load_average_at_end"] = os.getloadavg()
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    result["process_peak_rss_mib"] = rss
+    big = result["large"]
+    result["goals"] = {
+        "ask_tell_under_2_s_wall": big["median_ask_tell_s"] < 2.0,
+        "ask_tell_under_2_s_cpu": big["median_ask_tell_cpu_s"] < 2.0,
+        "process_under_1_gib": rss < 1024.0,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = write_json(args.out / "latency-large.json", result)
+    q = result["quality"]
+    print(
+        f"N = {big['n']}, d = 8, max_exact {max_exact}: ask + tell median "
+        f"{big['median_ask_tell_s']:.3f} s wall, {big['median_ask_tell_cpu_s']:.3f} s cpu "
+        f"(first {big['first_ask_tell_s']:.3f} s wall, {big['first_ask_tell_cpu_s']:.3f} s cpu); "
+        f"process peak RSS {rss:.0f} MiB"
+    )
+    print(
+        f"quality at N = {q['n']}: near the incumbent |Δμ| max {q['mean_diff_max']:.3g} "
+        f"(rms {q['mean_diff_rms']:.3g}), |Δσ| max {q['std_diff_max']:.3g} reward std; "
+        f"true-error rms exact {q['true_error_rms_exact']:.3g}, subset "
+        f"{q['true_error_rms_subset']:.3g}; merit loss {q['merit_loss']:.3g} "
+        f"(of {q['exact_merit_of_exact_suggestion']:.4g}); true reward of the suggestion exact "
+        f"{q['true_reward_of_exact_suggestion']:.4g}, subset "
+        f"{q['true_reward_of_subset_suggestion']:.4g}; suggest cpu exact "
+        f"{q['suggest_cpu_exact_s']:.2f} s, subset {q['suggest_cpu_subset_s']:.2f} s"
+    )
+    load = result["environment"]
+    print(
+        f"load average at start {load['load_average_at_start']}, end {load['load_average_at_end']}"
+    )
+    say(f"wrote {path}")
+    return 0
 
 
 def _peer_step(name: str, n: int, d: int, seed: int) -> Callable[[], None]:
@@ -329,6 +501,10 @@ def main(argv: list[str]) -> int:
 
     import app.optimizer  # noqa: F401
 
+    if args.large:
+        if min(args.large_n, args.quality_n) < 2:
+            raise SystemExit("--large-n and --quality-n must be at least 2")
+        return run_large(args, argv)
     if args.peers:
         for module in ("optuna", "skopt", "bayes_opt", "sklearn.gaussian_process"):
             with contextlib.suppress(ImportError):
