@@ -296,9 +296,10 @@ def plot_problem(problem: str, result: dict[str, Any], path: Path) -> Path:
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("reward (higher is better)")
     axes[2].legend(fontsize=8, loc="lower right")
+    optimum = "; dashed: optimum" if known else ""
     fig.suptitle(
         f"{problem}: {result['description']} — mean ± s.e. over seeds; dotted: end of the "
-        f"{result['n_initial']} shared initial points; dashed: optimum",
+        f"{result['n_initial']} shared initial points{optimum}",
         fontsize=10,
     )
     fig.tight_layout()
