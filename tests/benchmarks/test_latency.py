@@ -45,3 +45,21 @@ def test_a_peer_step_runs_when_optuna_is_installed() -> None:
 def test_bad_sizes_are_refused_with_a_message() -> None:
     with pytest.raises(SystemExit, match="comma-separated integers"):
         latency.main(["--sizes", "many"])
+
+
+def test_a_tiny_large_run_measures_the_subset_against_the_exact_gp(tmp_path: Path) -> None:
+    argv = ["--large", "--large-n", "300", "--quality-n", "200", "--max-exact", "100"]
+    status = latency.main([*argv, "--repeats", "2", "--out", str(tmp_path)])
+    assert status == 0
+    result = json.loads((tmp_path / "latency-large.json").read_text())
+    large, quality = result["large"], result["quality"]
+    assert large["n"] == 300 and large["max_exact"] == 100 and len(large["times_s"]) == 2
+    assert large["median_ask_tell_s"] > 0 and result["process_peak_rss_mib"] > 0
+    # The subset's suggestion cannot beat the exact one under the exact model it maximises.
+    assert quality["merit_loss"] >= -1e-9
+    assert quality["mean_diff_max"] >= quality["mean_diff_rms"] >= 0
+    assert set(result["goals"]) == {
+        "ask_tell_under_2_s_wall",
+        "ask_tell_under_2_s_cpu",
+        "process_under_1_gib",
+    }
