@@ -7,9 +7,12 @@ shift recorded with its return and info.
 
 from __future__ import annotations
 
+import argparse
 import json
+import shlex
 import time
 import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,7 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from app.optimizer import Optimizer
-from benchmarks._common import stream, write_json
+from benchmarks._common import environment, say, stream, write_json
 from sim_worker.tasks import Task
 
 INITIAL_KEY = 1  # stream keys after [seed, run]
@@ -177,6 +180,46 @@ def run_many(
             pool.submit(_run_named, name, seed, r, trials, progress, out) for r in range(runs)
         ]
         return [f.result() for f in futures]
+
+
+def run_and_record(
+    task: Task,
+    args: argparse.Namespace,
+    argv: Sequence[str] | None,
+    trials: int,
+    settings: dict[str, Any],
+    summarise: Callable[[list[Run]], dict[str, Any]],
+    plot: Callable[[list[Run], Path], Path],
+    paper: dict[str, Any],
+) -> dict[str, Any]:
+    """Give the summary of a robot benchmark's runs, written with them to OUT/NAME.json and .png.
+
+    The runs come from `run_many`, or from the saved checkpoints with --from-checkpoints.
+    """
+    command = f"merit bench {task.name} " + shlex.join(argv or [])
+    say(f"{command}: {settings}")
+    out = Path(args.out)
+    if args.from_checkpoints:
+        runs = load_checkpoints(out, task.name, args.runs)
+        settings["from_checkpoints"] = f"{len(runs[0].rewards)} trials per run saved so far"
+    else:
+        runs = run_many(task.name, args.seed, args.runs, trials, out, args.jobs, not args.quiet)
+    summary = summarise(runs)
+    write_json(
+        out / f"{task.name}.json",
+        {
+            "benchmark": task.name,
+            "command": command,
+            "settings": settings,
+            "task": task.metadata,
+            "paper": paper,
+            "summary": summary,
+            "environment": environment(),
+            "runs": [r.to_dict() for r in runs],
+        },
+    )
+    plot(runs, out / f"{task.name}.png")
+    return summary
 
 
 def mean_std(rows: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:

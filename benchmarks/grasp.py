@@ -16,7 +16,6 @@ rng([seed, r, 2]) and the episodes' noise (pose estimate, placement) from rng([s
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 from collections import Counter
 from collections.abc import Sequence
@@ -25,8 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._common import environment, say, write_json
-from benchmarks._robot import Run, load_checkpoints, mean_std, run_many
+from benchmarks._robot import Run, mean_std, run_and_record
 from sim_worker.tasks.grasp import GraspTask, grasp_region
 
 PAPER = {"success_rate": 0.764, "mean_return": 0.701, "trials": 55, "runs": 5}
@@ -153,30 +151,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "optimizer": task.settings,
         "jobs": args.jobs,
     }
-    say(f"merit bench grasp {shlex.join(argv or [])}: {settings}")
-    out = Path(args.out)
-    if args.from_checkpoints:
-        runs = load_checkpoints(out, task.name, args.runs)
-        settings["from_checkpoints"] = f"{len(runs[0].rewards)} trials per run saved so far"
-    else:
-        runs = run_many(
-            task.name, args.seed, args.runs, args.trials, out, args.jobs, not args.quiet
-        )
-    summary = summarise(runs)
-    write_json(
-        out / "grasp.json",
-        {
-            "benchmark": "grasp",
-            "command": "merit bench grasp " + shlex.join(argv or []),
-            "settings": settings,
-            "task": task.metadata,
-            "paper": PAPER,
-            "summary": summary,
-            "environment": environment(),
-            "runs": [r.to_dict() for r in runs],
-        },
-    )
-    plot(runs, out / "grasp.png")
+    summary = run_and_record(task, args, argv, args.trials, settings, summarise, plot, PAPER)
     print(
         f"grasp: {args.runs} runs x (25 demonstrations + {args.trials}) trials, "
         f"seed {args.seed}, settings {task.settings}"
@@ -199,6 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "trials by region (successes/trials): "
         + ", ".join(f"{k} {v['successes']}/{v['trials']}" for k, v in summary["regions"].items())
     )
+    out = Path(args.out)
     print(f"wrote {out / 'grasp.json'} and {out / 'grasp.png'}")
     return 0
 

@@ -14,7 +14,6 @@ rng([seed, r, 2]) and the episodes' noise from rng([seed, r, 3]).
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._common import environment, say, write_json
-from benchmarks._robot import Run, load_checkpoints, mean_std, run_many
+from benchmarks._common import write_json
+from benchmarks._robot import Run, mean_std, run_and_record
 from sim_worker.tasks.pd import PDTask
 
 PAPER = {"best_initial": [0.393, 0.367, 0.379], "final": 0.8}
@@ -173,30 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "optimizer": task.settings,
         "jobs": args.jobs,
     }
-    say(f"merit bench pd {shlex.join(argv or [])}: {settings}")
-    out = Path(args.out)
-    if args.from_checkpoints:
-        runs = load_checkpoints(out, task.name, args.runs)
-        settings["from_checkpoints"] = f"{len(runs[0].rewards)} trials per run saved so far"
-    else:
-        runs = run_many(
-            task.name, args.seed, args.runs, args.episodes, out, args.jobs, not args.quiet
-        )
-    summary = summarise(runs)
-    write_json(
-        out / "pd.json",
-        {
-            "benchmark": "pd",
-            "command": "merit bench pd " + shlex.join(argv or []),
-            "settings": settings,
-            "task": task.metadata,
-            "paper": PAPER,
-            "summary": summary,
-            "environment": environment(),
-            "runs": [r.to_dict() for r in runs],
-        },
-    )
-    plot(runs, out / "pd.png")
+    summary = run_and_record(task, args, argv, args.episodes, settings, summarise, plot, PAPER)
     print(
         f"pd: {args.runs} runs x ({settings['initial']} initial + {args.episodes}) episodes, "
         f"seed {args.seed}, settings {task.settings}"
@@ -208,6 +184,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{p['ratio']:>6.2f} {p['best']:>6.3f} {'met' if p['goal_met'] else 'MISSED'}"
         )
     print(f"paper: best initial {PAPER['best_initial']}, final about {PAPER['final']}")
+    out = Path(args.out)
     print(f"wrote {out / 'pd.json'} and {out / 'pd.png'}")
     return 0
 
