@@ -115,6 +115,10 @@ def optuna_gp(bounds: np.ndarray, seed: int, n_initial: int) -> OptunaPeer:
     """Gives Optuna's GPSampler (GP with log-EI), modelling from the shared design on."""
     import optuna
 
+    # GPSampler imports torch only at its first GP ask; fail here, where the runner and the
+    # tests can leave the peer out with a message (`pip install -e '.[peers-gp]'`).
+    import torch  # noqa: F401
+
     sampler = optuna.samplers.GPSampler(seed=seed, n_startup_trials=n_initial)
     return OptunaPeer(bounds, sampler)
 
