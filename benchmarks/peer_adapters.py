@@ -116,7 +116,7 @@ def optuna_gp(bounds: np.ndarray, seed: int, n_initial: int) -> OptunaPeer:
     import optuna
 
     # GPSampler imports torch only at its first GP ask; fail here, where the runner and the
-    # tests can leave the peer out with a message (`pip install -e '.[peers-gp]'`).
+    # tests can leave the peer out with a message (`pip install -e '.[peers]'` pins the CPU build).
     import torch  # noqa: F401
 
     sampler = optuna.samplers.GPSampler(seed=seed, n_startup_trials=n_initial)
