@@ -33,15 +33,7 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 EXCLUDED_CHECKS = ("positive_data_acceptance",)
 # Fixed hyperparameters and a short mode search for the study the requests aim at: hundreds of
 # asks pile up pending trials there, and with fitted ones each ask took seconds on 2 cores.
-FAST_SETTINGS = {
-    "amplitude": 0.5,
-    "noise": 0.05,
-    "widths": 0.2,
-    "max_starts": 4,
-    "extra_starts": 2,
-    "max_iterations": 20,
-    "expansions": 0,
-}
+FAST_SETTINGS = {"preset": "quick"}
 
 
 @dataclass

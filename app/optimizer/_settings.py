@@ -164,4 +164,16 @@ PRESETS: dict[str, Settings] = {
         fit_start=25,
         refit_growth=None,
     ),
+    # For load tests and service benchmarks, which measure the service, not the model: fixed
+    # hyperparameters and a short mode search, so an ask costs milliseconds, not a fit.
+    "quick": Settings(
+        preset="quick",
+        amplitude=0.5,
+        noise=0.05,
+        widths=0.2,
+        max_starts=4,
+        extra_starts=2,
+        max_iterations=20,
+        expansions=0,
+    ),
 }

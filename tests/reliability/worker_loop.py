@@ -32,16 +32,7 @@ from sim_worker.client import MeritClient
 PARAMETERS = [{"name": "x", "low": 0.0, "high": 1.0}, {"name": "y", "low": -2.0, "high": 2.0}]
 # Fixed hyperparameters and a short mode search: these tests measure the service, and an ask
 # with fitted hyperparameters costs seconds on a busy 2-core machine (about 0.1 s with these).
-CHEAP_SETTINGS = {
-    "n_initial": 8,
-    "amplitude": 0.5,
-    "noise": 0.05,
-    "widths": 0.2,
-    "max_starts": 4,
-    "extra_starts": 2,
-    "max_iterations": 20,
-    "expansions": 0,
-}
+CHEAP_SETTINGS = {"preset": "quick", "n_initial": 8}
 
 
 def reward_of(params: dict[str, float], rng: np.random.Generator) -> float:
