@@ -182,6 +182,27 @@ def run_many(
         return [f.result() for f in futures]
 
 
+def robot_parser(
+    name: str, description: str, runs: int, count_flag: str, count: int, count_help: str
+) -> argparse.ArgumentParser:
+    """Give the options every robot benchmark shares: runs, its trial count, seed, output."""
+    parser = argparse.ArgumentParser(prog=f"merit bench {name}", description=description)
+    parser.add_argument("--runs", type=int, default=runs, help="independent runs (%(default)s)")
+    parser.add_argument(count_flag, type=int, default=count, help=f"{count_help} (%(default)s)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed (%(default)s)")
+    parser.add_argument("--out", default="results", help=f"folder for {name}.json and {name}.png")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--from-checkpoints",
+        action="store_true",
+        help="summarise the runs saved under OUT/tmp/ so far instead of running",
+    )
+    parser.add_argument(
+        "--jobs", type=int, default=1, help="runs at a time, in separate processes (%(default)s)"
+    )
+    return parser
+
+
 def run_and_record(
     task: Task,
     args: argparse.Namespace,

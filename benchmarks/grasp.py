@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._robot import Run, mean_std, run_and_record
+from benchmarks._robot import Run, mean_std, robot_parser, run_and_record
 from sim_worker.tasks.grasp import GraspTask, grasp_region
 
 PAPER = {"success_rate": 0.764, "mean_return": 0.701, "trials": 55, "runs": 5}
@@ -32,26 +32,14 @@ THIRD = 18  # trials compared at the start and the end for the exploration trend
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="merit bench grasp",
-        description="The paper's grasp learning (Sec. III-C, Fig. 4) on the MuJoCo paddle task.",
+    return robot_parser(
+        "grasp",
+        "The paper's grasp learning (Sec. III-C, Fig. 4) on the MuJoCo paddle task.",
+        runs=5,
+        count_flag="--trials",
+        count=55,
+        count_help="trials after the 25 demonstrations",
     )
-    parser.add_argument("--runs", type=int, default=5, help="independent runs (%(default)s)")
-    parser.add_argument(
-        "--trials", type=int, default=55, help="trials after the 25 demonstrations (%(default)s)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="base seed (%(default)s)")
-    parser.add_argument("--out", default="results", help="folder for grasp.json and grasp.png")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    parser.add_argument(
-        "--from-checkpoints",
-        action="store_true",
-        help="summarise the runs saved under OUT/tmp/ so far instead of running",
-    )
-    parser.add_argument(
-        "--jobs", type=int, default=1, help="runs at a time, in separate processes (%(default)s)"
-    )
-    return parser
 
 
 def summarise(runs: list[Run]) -> dict[str, Any]:

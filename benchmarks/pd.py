@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks._common import write_json
-from benchmarks._robot import Run, mean_std, run_and_record
+from benchmarks._robot import Run, mean_std, robot_parser, run_and_record
 from sim_worker.tasks.pd import PDTask
 
 PAPER = {"best_initial": [0.393, 0.367, 0.379], "final": 0.8}
@@ -30,24 +30,13 @@ LAST = 20
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="merit bench pd",
-        description="The paper's PD-gain tuning (Sec. III-B, Fig. 3) on the MuJoCo 4-DoF arm.",
-    )
-    parser.add_argument("--runs", type=int, default=3, help="independent runs (%(default)s)")
-    parser.add_argument(
-        "--episodes", type=int, default=100, help="episodes after the 30 initial ones (%(default)s)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="base seed (%(default)s)")
-    parser.add_argument("--out", default="results", help="folder for pd.json and pd.png")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    parser.add_argument(
-        "--from-checkpoints",
-        action="store_true",
-        help="summarise the runs saved under OUT/tmp/ so far instead of running",
-    )
-    parser.add_argument(
-        "--jobs", type=int, default=1, help="runs at a time, in separate processes (%(default)s)"
+    parser = robot_parser(
+        "pd",
+        "The paper's PD-gain tuning (Sec. III-B, Fig. 3) on the MuJoCo 4-DoF arm.",
+        runs=3,
+        count_flag="--episodes",
+        count=100,
+        count_help="episodes after the 30 initial ones",
     )
     parser.add_argument(
         "--landscape",
