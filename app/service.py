@@ -156,15 +156,7 @@ class Service:
                     f"a study named {body.name!r} exists already; pick another name or use it "
                     f"with GET /v1/studies/{body.name}"
                 )
-            study = Study(
-                name=body.name,
-                parameters=[p.model_dump() for p in body.parameters],
-                settings=body.settings,
-                initial_points=body.initial_points,
-                meta=body.metadata,
-                seed=body.seed,
-                created_at=utc_now(),
-            )
+            study = _study_row(body)
             session.add(study)
             try:
                 session.flush()
@@ -183,15 +175,8 @@ class Service:
             or lease <= 0
         ):
             raise InvalidError(f"settings.{LEASE_SETTING} must be a positive number of seconds")
-        probe = Study(
-            name=body.name,
-            parameters=[p.model_dump() for p in body.parameters],
-            settings=body.settings,
-            initial_points=body.initial_points,
-            seed=body.seed,
-            created_at=utc_now(),
-            id=0,
-        )
+        probe = _study_row(body)
+        probe.id = 0
         for index, point in enumerate(body.initial_points or []):
             point_vector(probe, point, f"initial_points[{index}]")
         try:
@@ -539,3 +524,16 @@ class Service:
                 for m, s, u in zip(means, stds, merits, strict=True)
             ]
         )
+
+
+def _study_row(body: StudyCreate) -> Study:
+    """Gives the (unsaved) Study row that a creation request describes."""
+    return Study(
+        name=body.name,
+        parameters=[p.model_dump() for p in body.parameters],
+        settings=body.settings,
+        initial_points=body.initial_points,
+        meta=body.metadata,
+        seed=body.seed,
+        created_at=utc_now(),
+    )
