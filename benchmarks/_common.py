@@ -45,6 +45,17 @@ def write_json(path: Path, data: dict[str, Any]) -> Path:
     return path
 
 
+def save_figure(fig: Any, path: Path, dpi: int = 120) -> Path:
+    """Give the path written: the matplotlib figure laid out, saved as PNG and closed."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def environment() -> dict[str, str]:
     """Give the versions and machine a result was measured with."""
     return {

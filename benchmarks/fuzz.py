@@ -22,6 +22,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from benchmarks._common import save_figure
+
 MODES = ("positive", "negative")
 STUDY = "fz"
 # The server runs with a token, so the auth checks (a wrong token must get a 401) mean something.
@@ -210,9 +212,7 @@ def _plot(report: FuzzReport, path: Path) -> None:
         f"(seed {report.seed})"
     )
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:

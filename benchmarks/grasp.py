@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks._common import save_figure
 from benchmarks._robot import Run, mean_std, robot_parser, run_and_record
 from sim_worker.tasks.grasp import GraspTask, grasp_region
 
@@ -120,11 +121,7 @@ def plot(runs: list[Run], path: Path) -> Path:
     axes[2].axhline(50.0, color="tab:blue", lw=1)
     axes[2].set_xlabel("trial (after the 25 demonstrations)")
     fig.suptitle(f"Grasping a paddle, {len(runs)} runs, mean ± 2 std (cf. paper Fig. 4)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

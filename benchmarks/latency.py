@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from benchmarks._common import environment, say, stream, write_json
+from benchmarks._common import environment, save_figure, say, stream, write_json
 
 PEER_NAMES = ("optuna-gp", "optuna-tpe", "skopt-gp", "bayes-opt")
 GOALS = {"200x8": 0.05, "1000x8": 0.5, "2000x8": 1.0}
@@ -482,9 +482,7 @@ def _plot(result: dict[str, Any], path: Path) -> None:
     ax.set_title(f"one suggestion, seed {result['settings']['seed']}")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv: list[str]) -> int:

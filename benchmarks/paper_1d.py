@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from benchmarks._common import environment, git_revision, say, stream, write_json
+from benchmarks._common import environment, git_revision, save_figure, say, stream, write_json
 from benchmarks.bandits import Policy, make_baseline
 from benchmarks.splines import (
     DEGREE,
@@ -334,11 +334,7 @@ def plot(result: dict[str, Any], path: Path) -> Path:
         title=f"mean of trials 1–{TABLE_TRIALS}",
     )
     ax.grid(True, which="both", alpha=0.25)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def parse_methods(text: str) -> list[Method]:

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._common import write_json
+from benchmarks._common import save_figure, write_json
 from benchmarks._robot import Run, mean_std, robot_parser, run_and_record
 from sim_worker.tasks.pd import PDTask
 
@@ -128,11 +128,7 @@ def plot(runs: list[Run], path: Path) -> Path:
     ax.set(xlabel="episode (after the 30 initial ones)", ylabel="return", ylim=(0, 1))
     ax.set_title(f"PD gains, {len(runs)} runs: mean return ± 1 std (cf. paper Fig. 3)")
     ax.legend(loc="lower right")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._common import environment, say, stream, write_json
+from benchmarks._common import environment, save_figure, say, stream, write_json
 from benchmarks.peer_adapters import PEERS, make_peer, peer_version
 from benchmarks.problems import PROBLEMS, Instance
 
@@ -302,11 +302,7 @@ def plot_problem(problem: str, result: dict[str, Any], path: Path) -> Path:
         f"{result['n_initial']} shared initial points{optimum}",
         fontsize=10,
     )
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def _available(problems: Sequence[str], peers: Sequence[str]) -> tuple[list[str], list[str]]:

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from benchmarks._common import environment, say, stream, write_json
+from benchmarks._common import environment, save_figure, say, stream, write_json
 from sim_worker.client import MeritClient
 
 GOALS = {"tell_p99_ms": 50.0, "ask_p50_ms": 100.0}
@@ -278,9 +278,7 @@ def _plot(result: dict[str, Any], path: Path) -> None:
     axis.set_ylabel("fraction of requests")
     axis.set_title(f"{s['clients']} clients, {s['prefill']} trials in {s['dim']}-D (dotted: goals)")
     axis.legend()
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def main(argv: Sequence[str]) -> int:
