@@ -22,9 +22,9 @@ from numpy.typing import NDArray
 from ._gp import cholesky_with_jitter
 
 # Sane bounds, relative to the targets' root-mean-square (1 when standardised): length scales
-# from a hundredth of the box to far beyond it (a dimension that does not matter), noise from
-# nearly noiseless to twice the signal.
-WIDTH_BOUNDS = (0.01, 20.0)
+# from a hundredth of the box to `max_width` box lengths (Settings; far beyond the box, 20, in
+# the paper's presets), noise from nearly noiseless to twice the signal.
+SHORTEST_WIDTH = 0.01
 AMPLITUDE_BOUNDS = (0.05, 20.0)
 NOISE_BOUNDS = (1e-3, 2.0)
 # Weak log-normal priors (the fit is a maximum a posteriori, which is the marginal likelihood
@@ -119,16 +119,19 @@ def fit_hyperparameters(
     widths: NDArray[np.float64] | None,
     rng: np.random.Generator,
     restarts: int,
+    max_width: float = 20.0,
 ) -> Hyperparameters:
     """Gives the maximum-marginal-likelihood hyperparameters; the given ones stay fixed.
 
     Starts from the defaults and from ``restarts`` random perturbations of them (drawn from
-    ``rng``). Results are cached by their inputs, so rebuilding an optimizer from the same
+    ``rng``); fitted widths stay in [SHORTEST_WIDTH, max_width]. Results are cached by their
+    inputs, so rebuilding an optimizer from the same
     trials (as a server does) costs no second fit and gives the same answer.
     """
     d = U.shape[1]
     scale = float(np.sqrt(np.mean(t**2))) or 1.0
     start = default_hyperparameters(d, scale)
+    start = Hyperparameters(start.amplitude, start.noise, np.minimum(start.widths, max_width))
     fixed = np.log(
         np.concatenate(
             [
@@ -151,18 +154,19 @@ def fit_hyperparameters(
     if not free.any():
         return assemble(fixed)
     draws = rng.standard_normal((restarts, int(free.sum())))
-    key = b"".join([U.tobytes(), t.tobytes(), fixed.tobytes(), free.tobytes(), draws.tobytes()])
+    parts = [U, t, fixed, free, draws, np.float64(max_width)]
+    key = b"".join(part.tobytes() for part in parts)
     with _cache_lock:
         if key in _cache:
             return _cache[key]
     lower = np.log(
         np.concatenate(
-            [np.full(d, WIDTH_BOUNDS[0]), [AMPLITUDE_BOUNDS[0] * scale], [NOISE_BOUNDS[0] * scale]]
+            [np.full(d, SHORTEST_WIDTH), [AMPLITUDE_BOUNDS[0] * scale], [NOISE_BOUNDS[0] * scale]]
         )
     )[free]
     upper = np.log(
         np.concatenate(
-            [np.full(d, WIDTH_BOUNDS[1]), [AMPLITUDE_BOUNDS[1] * scale], [NOISE_BOUNDS[1] * scale]]
+            [np.full(d, max_width), [AMPLITUDE_BOUNDS[1] * scale], [NOISE_BOUNDS[1] * scale]]
         )
     )[free]
     theta0 = np.clip(fixed[free], lower, upper)

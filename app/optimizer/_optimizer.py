@@ -18,7 +18,7 @@ from scipy.stats import qmc
 
 from ._fit import Hyperparameters, default_hyperparameters, fit_hyperparameters
 from ._gp import GaussianProcess
-from ._merit import Posterior, posterior
+from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
 from ._settings import Settings
 from ._space import ParameterSpace
@@ -201,20 +201,76 @@ class Optimizer:
         with _blas_threads(self.settings.blas_threads):
             return self._suggest()
 
-    def _suggest(self) -> Suggestion:
-        """Gives the next trial (the work of suggest)."""
-        initial = self._next_initial()
-        if initial is not None:
-            return self._explain(initial, initial=True)
-        model = self._model()
+    def suggest_batch(self, k: int) -> list[Suggestion]:
+        """Gives the next k trials, each chosen with the ones before it pending (believers).
+
+        The first is what ``suggest`` gives. Later ones are GP-BUCB picks without k searches:
+        the modes one search reached are the candidates, and each pick is the best of them
+        under the GP with the earlier picks as believers (σ has collapsed at those; see
+        ``_pick``); a new search, on the merit with every believer so far, runs only when each
+        candidate has been picked. The state is unchanged afterwards: nothing is marked pending.
+        """
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+            raise ValueError(f"k must be an integer >= 1, got {k!r}")
+        saved = self._P
+        picks: list[Suggestion] = []
+        candidates = np.empty((0, self.dim))  # unit box, modes of the first search
+        try:
+            with _blas_threads(self.settings.blas_threads):
+                for _ in range(int(k)):
+                    initial = self._next_initial()
+                    if initial is not None:
+                        u = initial
+                    else:
+                        model = self._model()
+                        chosen = self._P[saved.shape[0] :]
+                        if candidates.shape[0] == 0:
+                            candidates = self._modes(model, self._starts(model, self._rng()))
+                            chosen = chosen[:0]  # a new search: its best mode is the pick
+                        u, candidates = self._pick(model, candidates, chosen)
+                    picks.append(self._explain(u, initial=initial is not None))
+                    self._P = np.vstack([self._P, u[None, :]])
+        finally:
+            self._P = saved
+        return picks
+
+    def _pick(
+        self, model: _Model, candidates: NDArray[np.float64], chosen: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Gives the next pick of a batch and the candidates left.
+
+        Without earlier picks (`chosen` empty) it is the search's best mode, as suggest gives.
+        Else it is the candidate of highest merit under the model, which has the earlier picks
+        as believers. When even that is below the merit at an earlier pick (its σ collapsed,
+        but a better point than every candidate is known, beside it: as where every start
+        climbed to one mode), the pick is climbed again from the best earlier pick instead.
+        Candidates at the pick itself (within SAME_POINT) are dropped; the others near it are
+        kept, since beside a believer σ grows again (successive asks land there too).
+        """
         widths = model.hyper.widths
-        upper = 1.0 / widths  # the unit box in whitened coordinates
-        starts = self._starts(model, self._rng())
+        if chosen.shape[0] == 0:
+            best, u = 0, candidates[0]
+        else:
+            mean, var = model.gp.mean_var(np.vstack([candidates, chosen]) / widths)
+            values = merit(mean, np.sqrt(var), self.settings.kappa)
+            best = int(np.argmax(values[: candidates.shape[0]]))
+            known = int(np.argmax(values[candidates.shape[0] :]))
+            if values[best] < values[candidates.shape[0] + known]:
+                u = self._modes(model, chosen[known][None, :])[0]
+            else:
+                u = candidates[best]
+        apart = np.max(np.abs(candidates - u), axis=1) > SAME_POINT
+        apart[best] = False
+        return u, candidates[apart]
+
+    def _modes(self, model: _Model, starts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Gives the modes (S, d) reached from the starts (unit box), best merit first."""
+        widths = model.hyper.widths
         s = self.settings
         modes = mode_search(
             model.gp,
             starts / widths,
-            upper,
+            1.0 / widths,  # the unit box in whitened coordinates
             kappa=s.kappa,
             max_step=s.max_step,
             tolerance=s.tolerance,
@@ -222,8 +278,16 @@ class Optimizer:
             expansions=s.expansions,
             terms=BoundTerms(model.gp, s.max_step),
         )
-        best = int(np.argmax(modes.merit))
-        return self._explain(np.clip(modes.z[best] * widths, 0.0, 1.0), initial=False)
+        order = np.argsort(-modes.merit, kind="stable")
+        return np.clip(modes.z[order] * widths, 0.0, 1.0)
+
+    def _suggest(self) -> Suggestion:
+        """Gives the next trial (the work of suggest)."""
+        initial = self._next_initial()
+        if initial is not None:
+            return self._explain(initial, initial=True)
+        model = self._model()
+        return self._explain(self._modes(model, self._starts(model, self._rng()))[0], initial=False)
 
     # ---- Algorithm 1's pieces ----------------------------------------------------------
 
@@ -266,16 +330,18 @@ class Optimizer:
         return int(hits[0]) if hits.size else None
 
     def _targets(self, r: NDArray[np.float64]) -> tuple[float, float]:
-        """Gives (offset, scale) mapping rewards to model units: zero mean or standardised."""
+        """Gives (offset, scale) mapping rewards to model units: unchanged, or shifted by the
+        prior mean (the lowest or the mean told reward) and divided by their spread."""
         if not self.settings.standardize or r.size == 0:
             return 0.0, 1.0
         # Rewards near the largest float overflow the sums of mean and std: work in units of
         # the largest |reward| then (ordinary rewards take the plain, bit-identical path).
         peak = float(np.max(np.abs(r)))
         unit = peak if peak > _HUGE_REWARD else 1.0
-        offset = float(np.mean(r / unit)) * unit
+        mean = float(np.mean(r / unit)) * unit
         spread = float(np.std(r / unit)) * unit
-        return offset, spread if spread > 1e-12 * (1.0 + abs(offset)) else 1.0
+        offset = float(np.min(r)) if self.settings.prior_mean == "worst" else mean
+        return offset, spread if spread > 1e-12 * (1.0 + abs(mean)) else 1.0
 
     def _fit_size(self) -> int | None:
         """Gives how many of the first told trials the current fit uses (None: no fit yet)."""
@@ -311,10 +377,11 @@ class Optimizer:
             t = (self._r - offset) / scale
             rms = float(np.sqrt(np.mean(t**2))) if t.size else 0.0
             guess = default_hyperparameters(d, rms if rms > 0.0 else 1.0)
+            guess_widths = np.minimum(guess.widths, s.max_width)
             return Hyperparameters(
                 amplitude=s.amplitude if s.amplitude is not None else guess.amplitude,
                 noise=s.noise if s.noise is not None else guess.noise,
-                widths=fixed_widths if fixed_widths is not None else guess.widths,
+                widths=fixed_widths if fixed_widths is not None else guess_widths,
             )
         if size not in self._fits:
             U, r = self._U[:size], self._r[:size]
@@ -331,6 +398,7 @@ class Optimizer:
                 widths=fixed_widths,
                 rng=rng,
                 restarts=s.fit_restarts,
+                max_width=s.max_width,
             )
         return self._fits[size]
 

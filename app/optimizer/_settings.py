@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 INITIAL_DESIGNS = ("sobol", "equispaced")
+PRIOR_MEANS = ("worst", "mean")
 
 
 @dataclass(frozen=True)
@@ -16,8 +17,11 @@ class Settings:
 
     Units: ``amplitude`` (σa) and ``noise`` (σs) are in reward units when ``standardize`` is
     false (the paper: prior mean zero, returns in [0, 1]) and in units of the told rewards'
-    standard deviation when it is true (prior mean = mean told reward). ``widths`` are the
-    kernel's length scales ℓ in the unit box (W = diag(ℓ⁻²)); ``max_step`` (m) is in widths.
+    standard deviation when it is true. ``widths`` are the kernel's length scales ℓ in the unit
+    box (W = diag(ℓ⁻²)); fitted ones stay at most ``max_width`` box lengths. ``max_step`` (m)
+    is in widths. ``prior_mean`` says where the standardised GP's prior mean sits: at the
+    lowest told reward ("worst": pessimistic, as the paper's zero is the worst return, so
+    untried regions attract only by σ) or at their mean ("mean").
     """
 
     preset: str | None = None
@@ -29,6 +33,8 @@ class Settings:
     n_initial: int | None = None  # None: 4 in 1-D, else min(10, 2d + 2) Sobol points
     initial_design: str = "sobol"
     standardize: bool = True
+    prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
+    max_width: float = 1.0  # fitted widths ≤ this many box lengths (20 in the paper presets)
     expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
     max_starts: int = 32  # every stored point up to this many, then the best by merit
     extra_starts: int = 8  # random starts added to the stored points
@@ -123,6 +129,11 @@ def _check(s: Settings) -> None:
         raise ValueError(
             f"setting 'initial_design' must be one of {INITIAL_DESIGNS}, got {s.initial_design!r}"
         )
+    if s.prior_mean not in PRIOR_MEANS:
+        raise ValueError(f"setting 'prior_mean' must be one of {PRIOR_MEANS}, got {s.prior_mean!r}")
+    _number("max_width", s.max_width)
+    if s.max_width < 0.05:
+        raise ValueError(f"setting 'max_width' must be >= 0.05 box lengths, got {s.max_width!r}")
     if not isinstance(s.standardize, bool):
         raise ValueError(f"setting 'standardize' must be true or false, got {s.standardize!r}")
     _integer("expansions", s.expansions, 0)
@@ -139,7 +150,8 @@ def _check(s: Settings) -> None:
 
 
 PRESETS: dict[str, Settings] = {
-    # Robust defaults for problems nobody tuned: standardised rewards, everything fitted.
+    # Robust defaults for problems nobody tuned: standardised rewards with a pessimistic prior
+    # mean (the worst told reward), everything fitted, widths at most one box length.
     "default": Settings(preset="default"),
     # Sec. III-A exactly: zero prior mean, W⁻¹ = 0.01 (ℓ = 0.1), fixed σa and σs, 4
     # equispaced initial points, the plain Eq. 2 step.
@@ -154,7 +166,7 @@ PRESETS: dict[str, Settings] = {
         expansions=0,
     ),
     # Sec. III-B: σa² = 0.5 on returns in [0, 1]; widths and noise by marginal likelihood.
-    "pd": Settings(preset="pd", amplitude=math.sqrt(0.5), standardize=False),
+    "pd": Settings(preset="pd", amplitude=math.sqrt(0.5), standardize=False, max_width=20.0),
     # Sec. III-C: widths fitted once on the demonstrations (the first 25 trials); σa, σs fixed.
     "grasp": Settings(
         preset="grasp",
@@ -163,6 +175,7 @@ PRESETS: dict[str, Settings] = {
         standardize=False,
         fit_start=25,
         refit_growth=None,
+        max_width=20.0,
     ),
     # For load tests and service benchmarks, which measure the service, not the model: fixed
     # hyperparameters and a short mode search, so an ask costs milliseconds, not a fit.

@@ -231,7 +231,7 @@ def test_hyperparameters_report_the_model() -> None:
     h = opt.hyperparameters
     assert set(h) == {"amplitude", "noise", "widths", "max_step", "kappa", "merit_at_infinity"}
     assert len(h["widths"]) == 2 and h["kappa"] == 1.0
-    assert h["merit_at_infinity"] > 100  # standardised: the prior mean is the rewards' mean
+    assert h["merit_at_infinity"] > 100  # standardised: the prior mean is the worst reward, 100+
 
 
 def test_no_design_and_no_extra_starts_still_gives_a_point() -> None:

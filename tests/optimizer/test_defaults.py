@@ -1,0 +1,75 @@
+"""The defaults' prior mean (the worst told reward) and their cap on fitted widths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.optimizer import PRESETS, Optimizer, Settings
+
+
+def _told(settings: dict[str, object]) -> tuple[Optimizer, np.ndarray]:
+    rng = np.random.default_rng(0)
+    opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings=settings)
+    rewards = []
+    for x in rng.random((12, 2)) * 0.3:  # data in one corner of the box
+        r = float(5.0 + np.sin(6 * x[0]) + x[1])
+        opt.tell(x, r)
+        rewards.append(r)
+    return opt, np.array(rewards)
+
+
+@pytest.mark.parametrize(("prior", "expected"), [("worst", np.min), ("mean", np.mean)])
+def test_far_from_the_data_the_mean_returns_to_the_prior_mean(prior, expected) -> None:  # type: ignore[no-untyped-def]
+    opt, rewards = _told({"prior_mean": prior, "widths": 0.05})
+    far = opt.predict([[1.0, 1.0]])
+    assert far.mean[0] == pytest.approx(expected(rewards), rel=1e-9)
+    h = opt.hyperparameters
+    assert h["merit_at_infinity"] == pytest.approx(expected(rewards) + h["kappa"] * h["amplitude"])
+    assert far.merit[0] == pytest.approx(h["merit_at_infinity"], rel=1e-9)
+
+
+def test_the_default_prior_mean_is_the_worst_told_reward() -> None:
+    assert Settings().prior_mean == "worst"
+    opt, rewards = _told({"widths": 0.05})
+    assert opt.predict([[1.0, 1.0]]).mean[0] == pytest.approx(np.min(rewards), rel=1e-9)
+
+
+def test_fitted_widths_stop_at_max_width() -> None:
+    # The reward ignores x1 and x2: the likelihood wants their widths unbounded.
+    rng = np.random.default_rng(1)
+
+    def fitted(max_width: float | None) -> np.ndarray:
+        settings = {} if max_width is None else {"max_width": max_width}
+        opt = Optimizer([(0.0, 1.0)] * 3, seed=1, settings=settings)
+        for x in rng.random((30, 3)):
+            opt.tell(x, float(np.sin(4 * x[0])))
+        return np.array(opt.hyperparameters["widths"])
+
+    default = fitted(None)
+    assert np.all(default <= 1.0 + 1e-12)
+    assert np.all(default[1:] >= 0.99)  # the irrelevant dimensions sit at the cap
+    assert np.all(fitted(0.5)[1:] == pytest.approx(0.5))
+    assert np.all(fitted(20.0)[1:] > 1.5)  # the paper presets' bound lets them run on
+
+
+def test_the_paper_presets_keep_their_wide_width_bound() -> None:
+    assert PRESETS["pd"].max_width == 20.0
+    assert PRESETS["grasp"].max_width == 20.0
+    assert PRESETS["default"].max_width == 1.0
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"prior_mean": "best"}, "prior_mean"),
+        ({"prior_mean": None}, "prior_mean"),
+        ({"max_width": 0.01}, "max_width"),
+        ({"max_width": float("nan")}, "max_width"),
+    ],
+)
+def test_bad_prior_mean_or_max_width_raise_a_clear_value_error(
+    settings: dict[str, object], message: str
+) -> None:
+    with pytest.raises(ValueError, match=message):
+        Settings.from_dict(settings)
