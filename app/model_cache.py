@@ -111,16 +111,11 @@ class ModelCache:
 
     def suggest(self, view: StudyView, data: TrialData) -> Suggested:
         """Gives the study's next trial for `data` (the state is not changed)."""
-        s = self.optimizer(view, data).suggest()
-        return Suggested(
-            x=tuple(float(v) for v in np.asarray(s.x, float)),
-            mean=float(s.mean),
-            std=float(s.std),
-            merit=float(s.merit),
-            confidence_share=float(s.confidence_share),
-            shift=float(s.shift),
-            initial=bool(s.initial),
-        )
+        return _plain(self.optimizer(view, data).suggest())
+
+    def suggest_batch(self, view: StudyView, data: TrialData, k: int) -> list[Suggested]:
+        """Gives the study's next k trials for `data`, each pending for the next ones."""
+        return [_plain(s) for s in self.optimizer(view, data).suggest_batch(k)]
 
     def predict(
         self, view: StudyView, data: TrialData, X: list[list[float]]
@@ -140,3 +135,16 @@ class ModelCache:
             k: ([float(w) for w in np.atleast_1d(v)] if k == "widths" else float(v))
             for k, v in hyper.items()
         }
+
+
+def _plain(s: Any) -> Suggested:
+    """Gives an optimizer's Suggestion as plain numbers."""
+    return Suggested(
+        x=tuple(float(v) for v in np.asarray(s.x, float)),
+        mean=float(s.mean),
+        std=float(s.std),
+        merit=float(s.merit),
+        confidence_share=float(s.confidence_share),
+        shift=float(s.shift),
+        initial=bool(s.initial),
+    )

@@ -99,6 +99,13 @@ class ModelRunner:
         suggested: Suggested = self._run("suggest", view, data)
         return suggested
 
+    def suggest_batch(self, view: StudyView, data: TrialData, k: int) -> list[Suggested]:
+        """Gives the study's next k trials for `data`; call it holding `lock(view.id)`."""
+        if k == 1:
+            return [self.suggest(view, data)]
+        suggested: list[Suggested] = self._run("suggest_batch", view, data, k)
+        return suggested
+
     def predict(
         self, view: StudyView, data: TrialData, X: list[list[float]]
     ) -> tuple[list[float], list[float], list[float]]:

@@ -16,7 +16,10 @@ from __future__ import annotations
 import csv
 import io
 import math
+import threading
 from collections.abc import Sequence
+from concurrent.futures import Future
+from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
@@ -47,6 +50,8 @@ LEASE_SETTING = "lease_seconds"
 # Asks that find another process's trial added meanwhile compute again this often, then
 # compute under the write lock, so an ask always finishes.
 OPTIMISTIC_ATTEMPTS = 3
+# The most asks of one study answered by one batch (one mode search and this many believers).
+MAX_ASK_BATCH = 32
 CSV_FIELDS = (
     "id",
     "state",
@@ -137,6 +142,14 @@ def _view(study: Study) -> StudyView:
     )
 
 
+@dataclass
+class _AskQueue:
+    """The asks of one study waiting for its lock: (worker, where its answer goes)."""
+
+    guard: threading.Lock = field(default_factory=threading.Lock)
+    waiting: list[tuple[str | None, Future[AskAnswer]]] = field(default_factory=list)
+
+
 class Service:
     """Gives the answers of the HTTP API, on one database."""
 
@@ -144,6 +157,8 @@ class Service:
         self.db = db
         self.lease_seconds = lease_seconds
         self.models = ModelRunner(in_child_process=model_process)
+        self._queues: dict[int, _AskQueue] = {}
+        self._queues_guard = threading.Lock()
 
     # ---- studies -------------------------------------------------------------------------
 
@@ -294,69 +309,114 @@ class Service:
         return TrialData(told=tuple(told), pending=tuple(pending), max_trial_id=max_id)
 
     def ask(self, name: str, worker: str | None) -> AskAnswer:
-        """Stores and gives the study's next trial: an initial point, else the best mode."""
+        """Stores and gives the study's next trial: an initial point, else the best mode.
+
+        Asks that arrive while the study's lock is held wait in its queue; whichever of them
+        gets the lock next serves every waiting ask in one batch (one snapshot, one mode
+        search, sequential believers: Optimizer.suggest_batch), so k queued asks cost about one.
+        """
         with self.db.session() as session:
             study_id = self._study(session, name).id
+        queue = self._queue(study_id)
+        mine: Future[AskAnswer] = Future()
+        with queue.guard:
+            queue.waiting.append((worker, mine))
         with self.models.lock(study_id):
-            for attempt in range(OPTIMISTIC_ATTEMPTS + 1):
-                answer = self._ask_once(name, worker, hold_lock=attempt == OPTIMISTIC_ATTEMPTS)
-                if answer is not None:
-                    return answer
-        raise AssertionError("an ask under the write lock always stores a trial")
+            if not mine.done():
+                with queue.guard:
+                    batch = queue.waiting[:MAX_ASK_BATCH]
+                    del queue.waiting[:MAX_ASK_BATCH]
+                self._serve(name, batch)
+        return mine.result()
 
-    def _ask_once(self, name: str, worker: str | None, hold_lock: bool) -> AskAnswer | None:
-        """Gives the stored trial, or None when another process added a trial meanwhile."""
+    def _queue(self, study_id: int) -> _AskQueue:
+        with self._queues_guard:
+            return self._queues.setdefault(study_id, _AskQueue())
+
+    def _serve(self, name: str, batch: list[tuple[str | None, Future[AskAnswer]]]) -> None:
+        """Answers every ask of the batch (holding the study's lock), or fails them all."""
+        workers = [worker for worker, _ in batch]
+        try:
+            for attempt in range(OPTIMISTIC_ATTEMPTS + 1):
+                answers = self._ask_once(name, workers, hold_lock=attempt == OPTIMISTIC_ATTEMPTS)
+                if answers is not None:
+                    break
+            else:
+                raise AssertionError("an ask under the write lock always stores its trials")
+        except BaseException as error:
+            for _, future in batch:
+                future.set_exception(error)
+            if not isinstance(error, Exception):
+                raise
+            return
+        for (_, future), answer in zip(batch, answers, strict=True):
+            future.set_result(answer)
+
+    def _ask_once(
+        self, name: str, workers: list[str | None], hold_lock: bool
+    ) -> list[AskAnswer] | None:
+        """Gives the stored trials, or None when another process added a trial meanwhile."""
         if hold_lock:
             with self.db.session(write=True) as session:
                 study = self._study(session, name, lock=True)
                 data = self._trial_data(session, study)
-                suggestion = self.models.suggest(_view(study), data)
-                return self._store_asked(session, study, suggestion, worker)
+                suggestions = self.models.suggest_batch(_view(study), data, len(workers))
+                return self._store_asked(session, study, suggestions, workers)
         with self.db.session() as session:
             study = self._study(session, name)
             view, data = _view(study), self._trial_data(session, study)
-        suggestion = self.models.suggest(view, data)
+        suggestions = self.models.suggest_batch(view, data, len(workers))
         with self.db.session(write=True) as session:
             study = self._study(session, name, lock=True)
             latest = session.scalar(select(func.max(Trial.id)).where(Trial.study_id == study.id))
             if (latest or 0) != data.max_trial_id:
                 return None
-            return self._store_asked(session, study, suggestion, worker)
+            return self._store_asked(session, study, suggestions, workers)
 
     def _store_asked(
-        self, session: Session, study: Study, suggestion: Suggested, worker: str | None
-    ) -> AskAnswer:
+        self,
+        session: Session,
+        study: Study,
+        suggestions: Sequence[Suggested],
+        workers: Sequence[str | None],
+    ) -> list[AskAnswer]:
         now = utc_now()
         names = [p.name for p in _study_parameters(study)]
-        x = np.asarray(suggestion.x, float)
-        trial = Trial(
-            study_id=study.id,
-            state=PENDING,
-            params={n: float(v) for n, v in zip(names, x, strict=True)},
-            mean=_finite_or_none(suggestion.mean),
-            std=_finite_or_none(suggestion.std),
-            merit=_finite_or_none(suggestion.merit),
-            confidence_share=_finite_or_none(suggestion.confidence_share),
-            shift=_finite_or_none(suggestion.shift),
-            initial=bool(suggestion.initial),
-            worker=worker,
-            asked_at=now,
-            lease_expires_at=now
-            + timedelta(seconds=_lease_seconds(study.settings, self.lease_seconds)),
-        )
-        session.add(trial)
-        session.flush()
-        return AskAnswer(
-            trial_id=trial.id,
-            params=trial.params,
-            mean=trial.mean,
-            std=trial.std,
-            merit=trial.merit,
-            confidence_share=trial.confidence_share,
-            shift=trial.shift,
-            initial=trial.initial,
-            lease_expires_at=_aware(trial.lease_expires_at),
-        )
+        lease = now + timedelta(seconds=_lease_seconds(study.settings, self.lease_seconds))
+        trials = []
+        for suggestion, worker in zip(suggestions, workers, strict=True):
+            x = np.asarray(suggestion.x, float)
+            trial = Trial(
+                study_id=study.id,
+                state=PENDING,
+                params={n: float(v) for n, v in zip(names, x, strict=True)},
+                mean=_finite_or_none(suggestion.mean),
+                std=_finite_or_none(suggestion.std),
+                merit=_finite_or_none(suggestion.merit),
+                confidence_share=_finite_or_none(suggestion.confidence_share),
+                shift=_finite_or_none(suggestion.shift),
+                initial=bool(suggestion.initial),
+                worker=worker,
+                asked_at=now,
+                lease_expires_at=lease,
+            )
+            session.add(trial)
+            trials.append(trial)
+        session.flush()  # in order, so the ids follow the batch's order of choice
+        return [
+            AskAnswer(
+                trial_id=trial.id,
+                params=trial.params,
+                mean=trial.mean,
+                std=trial.std,
+                merit=trial.merit,
+                confidence_share=trial.confidence_share,
+                shift=trial.shift,
+                initial=trial.initial,
+                lease_expires_at=_aware(trial.lease_expires_at),
+            )
+            for trial in trials
+        ]
 
     def _trial(self, session: Session, study: Study, trial_id: int) -> Trial:
         trial = session.scalars(
