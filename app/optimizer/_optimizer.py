@@ -34,6 +34,12 @@ BELIEVER_NOISE = 0.05
 _DENSE_FIT_UNTIL = 32
 # Beyond this |reward| the standardisation rescales before summing (see _targets).
 _HUGE_REWARD = 1e150
+# A batch's pick is climbed again only when the best mode left is worse than an earlier pick by
+# more than this fraction of σa: smaller differences (modes a hair apart) do not matter.
+BATCH_SLACK = 1e-3
+# Steps of a batch pick's climb out of the dip a believer made in σ (M never decreases, so any
+# number of steps gives a point at least as good as where it starts).
+RECLIMB_ITERATIONS = 3
 
 
 _controller: Any = None
@@ -237,34 +243,36 @@ class Optimizer:
     def _pick(
         self, model: _Model, candidates: NDArray[np.float64], chosen: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Gives the next pick of a batch and the candidates left.
+        """Gives the next pick of a batch and the candidates left (all but the one taken).
 
         Without earlier picks (`chosen` empty) it is the search's best mode, as suggest gives.
         Else it is the candidate of highest merit under the model, which has the earlier picks
-        as believers. When even that is below the merit at an earlier pick (its σ collapsed,
-        but a better point than every candidate is known, beside it: as where every start
-        climbed to one mode), the pick is climbed again from the best earlier pick instead.
-        Candidates at the pick itself (within SAME_POINT) are dropped; the others near it are
-        kept, since beside a believer σ grows again (successive asks land there too).
+        as believers, climbed again (RECLIMB_ITERATIONS steps, on that merit) when it is an
+        earlier pick's own mode (closer than the search's tolerance, in widths: σ collapsed
+        there, and the best point is beside it). When even the best candidate is below the
+        merit at an earlier pick by more than BATCH_SLACK σa (every start climbed to modes now
+        covered by believers), the climb starts from that pick instead.
         """
-        widths = model.hyper.widths
         if chosen.shape[0] == 0:
-            best, u = 0, candidates[0]
-        else:
-            mean, var = model.gp.mean_var(np.vstack([candidates, chosen]) / widths)
-            values = merit(mean, np.sqrt(var), self.settings.kappa)
-            best = int(np.argmax(values[: candidates.shape[0]]))
-            known = int(np.argmax(values[candidates.shape[0] :]))
-            if values[best] < values[candidates.shape[0] + known]:
-                u = self._modes(model, chosen[known][None, :])[0]
-            else:
-                u = candidates[best]
-        apart = np.max(np.abs(candidates - u), axis=1) > SAME_POINT
-        apart[best] = False
-        return u, candidates[apart]
+            return candidates[0], candidates[1:]
+        widths = model.hyper.widths
+        mean, var = model.gp.mean_var(np.vstack([candidates, chosen]) / widths)
+        values = merit(mean, np.sqrt(var), self.settings.kappa)
+        n = candidates.shape[0]
+        best, known = int(np.argmax(values[:n])), int(np.argmax(values[n:]))
+        rest = np.delete(candidates, best, axis=0)
+        if values[best] < values[n + known] - BATCH_SLACK * model.gp.amplitude:
+            return self._modes(model, chosen[known][None, :], RECLIMB_ITERATIONS)[0], rest
+        u = candidates[best]
+        if np.min(np.linalg.norm((chosen - u) / widths, axis=1)) < self.settings.tolerance:
+            u = self._modes(model, u[None, :], RECLIMB_ITERATIONS)[0]
+        return u, rest
 
-    def _modes(self, model: _Model, starts: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Gives the modes (S, d) reached from the starts (unit box), best merit first."""
+    def _modes(
+        self, model: _Model, starts: NDArray[np.float64], iterations: int | None = None
+    ) -> NDArray[np.float64]:
+        """Gives the modes (S, d) reached from the starts (unit box), best merit first, after
+        at most `iterations` steps (the setting's max_iterations by default)."""
         widths = model.hyper.widths
         s = self.settings
         modes = mode_search(
@@ -274,7 +282,7 @@ class Optimizer:
             kappa=s.kappa,
             max_step=s.max_step,
             tolerance=s.tolerance,
-            max_iterations=s.max_iterations,
+            max_iterations=s.max_iterations if iterations is None else iterations,
             expansions=s.expansions,
             terms=BoundTerms(model.gp, s.max_step),
         )
