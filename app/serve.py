@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import sys
+from typing import Any
 
 from sqlalchemy.exc import SQLAlchemyError
 
@@ -51,5 +53,18 @@ def run(args: argparse.Namespace) -> int:
         port=args.port,
         workers=args.workers,
         log_level=args.log_level,
+        log_config=_log_config(args.log_level),
     )
     return 0
+
+
+def _log_config(level: str) -> dict[str, Any]:
+    """Gives uvicorn's logging configuration with Merit's own loggers ("merit.*") added, at
+    the same level and through the same handler (so `--log-level debug` shows the asks'
+    batches)."""
+    from uvicorn.config import LOGGING_CONFIG
+
+    config: dict[str, Any] = copy.deepcopy(LOGGING_CONFIG)
+    numeric = "DEBUG" if level == "trace" else level.upper()
+    config["loggers"]["merit"] = {"handlers": ["default"], "level": numeric, "propagate": False}
+    return config

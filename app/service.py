@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import csv
 import io
+import logging
 import math
 import threading
+import time
 from collections.abc import Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
@@ -50,6 +52,7 @@ LEASE_SETTING = "lease_seconds"
 # Asks that find another process's trial added meanwhile compute again this often, then
 # compute under the write lock, so an ask always finishes.
 OPTIMISTIC_ATTEMPTS = 3
+log = logging.getLogger("merit.server")
 # The most asks of one study answered by one batch (one mode search and this many believers).
 MAX_ASK_BATCH = 32
 CSV_FIELDS = (
@@ -336,6 +339,7 @@ class Service:
     def _serve(self, name: str, batch: list[tuple[str | None, Future[AskAnswer]]]) -> None:
         """Answers every ask of the batch (holding the study's lock), or fails them all."""
         workers = [worker for worker, _ in batch]
+        start = time.perf_counter()
         try:
             for attempt in range(OPTIMISTIC_ATTEMPTS + 1):
                 answers = self._ask_once(name, workers, hold_lock=attempt == OPTIMISTIC_ATTEMPTS)
@@ -351,6 +355,12 @@ class Service:
             return
         for (_, future), answer in zip(batch, answers, strict=True):
             future.set_result(answer)
+        log.debug(
+            "study %r: %d ask(s) answered in %.1f ms",
+            name,
+            len(batch),
+            1000.0 * (time.perf_counter() - start),
+        )
 
     def _ask_once(
         self, name: str, workers: list[str | None], hold_lock: bool
