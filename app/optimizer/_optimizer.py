@@ -243,7 +243,7 @@ class Optimizer:
     def _pick(
         self, model: _Model, candidates: NDArray[np.float64], chosen: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Gives the next pick of a batch and the candidates left (all but the one taken).
+        """Gives the next pick of a batch and the candidates left (all but the one taken, if any).
 
         Without earlier picks (`chosen` empty) it is the search's best mode, as suggest gives.
         Else it is the candidate of highest merit under the model, which has the earlier picks
@@ -260,9 +260,10 @@ class Optimizer:
         values = merit(mean, np.sqrt(var), self.settings.kappa)
         n = candidates.shape[0]
         best, known = int(np.argmax(values[:n])), int(np.argmax(values[n:]))
-        rest = np.delete(candidates, best, axis=0)
         if values[best] < values[n + known] - BATCH_SLACK * model.gp.amplitude:
-            return self._modes(model, chosen[known][None, :], RECLIMB_ITERATIONS)[0], rest
+            # No candidate is taken, so none is used up.
+            return self._modes(model, chosen[known][None, :], RECLIMB_ITERATIONS)[0], candidates
+        rest = np.delete(candidates, best, axis=0)
         u = candidates[best]
         if np.min(np.linalg.norm((chosen - u) / widths, axis=1)) < self.settings.tolerance:
             u = self._modes(model, u[None, :], RECLIMB_ITERATIONS)[0]
