@@ -97,7 +97,8 @@ def negative_log_likelihood(
     width_mean = _WIDTH_PRIOR_LOCATION + 0.5 * np.log(d)
     nll += 0.5 * float(np.sum((full[:d] - width_mean) ** 2)) / _WIDTH_PRIOR_VARIANCE
     grad[:d] += (full[:d] - width_mean) / _WIDTH_PRIOR_VARIANCE
-    log_rms = 0.5 * np.log(np.mean(t**2)) if np.any(t) else 0.0
+    mean_square = float(np.mean(t**2))  # 0 also when tiny targets underflow when squared
+    log_rms = 0.5 * np.log(mean_square) if mean_square > 0.0 else 0.0
     nll += 0.5 * (full[d] - log_rms) ** 2 / _AMPLITUDE_PRIOR_VARIANCE
     grad[d] += (full[d] - log_rms) / _AMPLITUDE_PRIOR_VARIANCE
     log_var = 2.0 * full[d + 1] - 2.0 * log_rms  # noise variance relative to the signal's

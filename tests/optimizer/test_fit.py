@@ -42,3 +42,16 @@ def test_fixed_values_stay_fixed() -> None:
     )
     assert h.amplitude == 0.7 and h.noise == 0.05
     assert h.widths.shape == (2,)
+
+
+def test_targets_that_underflow_when_squared_give_a_finite_likelihood_without_warnings() -> None:
+    import warnings
+
+    rng = np.random.default_rng(0)
+    U = rng.random((6, 2))
+    t = np.full(6, 1e-300) * rng.random(6)  # t² is 0 in float64
+    theta = np.log(np.array([0.3, 0.3, 1.0, 0.1]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        value, grad = negative_log_likelihood(theta, U, t, np.ones(4, bool), theta.copy())
+    assert np.isfinite(value) and np.all(np.isfinite(grad))
