@@ -109,12 +109,9 @@ class ModelCache:
                 self._entries.popitem(last=False)
         return entry.optimizer
 
-    def suggest(self, view: StudyView, data: TrialData) -> Suggested:
-        """Gives the study's next trial for `data` (the state is not changed)."""
-        return _plain(self.optimizer(view, data).suggest())
-
     def suggest_batch(self, view: StudyView, data: TrialData, k: int) -> list[Suggested]:
-        """Gives the study's next k trials for `data`, each pending for the next ones."""
+        """Gives the study's next k trials for `data`, each pending for the next ones (the
+        first is the optimizer's suggestion; the state is not changed)."""
         return [_plain(s) for s in self.optimizer(view, data).suggest_batch(k)]
 
     def predict(

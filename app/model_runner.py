@@ -94,15 +94,9 @@ class ModelRunner:
                     raise
         raise AssertionError("unreachable")
 
-    def suggest(self, view: StudyView, data: TrialData) -> Suggested:
-        """Gives the study's next trial for `data`; call it holding `lock(view.id)`."""
-        suggested: Suggested = self._run("suggest", view, data)
-        return suggested
-
     def suggest_batch(self, view: StudyView, data: TrialData, k: int) -> list[Suggested]:
-        """Gives the study's next k trials for `data`; call it holding `lock(view.id)`."""
-        if k == 1:
-            return [self.suggest(view, data)]
+        """Gives the study's next k trials for `data` (k = 1: the suggestion); call it holding
+        `lock(view.id)`."""
         suggested: list[Suggested] = self._run("suggest_batch", view, data, k)
         return suggested
 

@@ -51,11 +51,10 @@ class Hyperparameters:
     widths: NDArray[np.float64]
 
 
-def default_hyperparameters(d: int, scale: float) -> Hyperparameters:
+def default_hyperparameters(d: int, scale: float, max_width: float) -> Hyperparameters:
     """Gives the starting point of a fit, also used before enough trials exist to fit."""
-    return Hyperparameters(
-        amplitude=scale, noise=0.1 * scale, widths=np.full(d, min(0.3 * np.sqrt(d), 2.0))
-    )
+    width = min(0.3 * np.sqrt(d), 2.0, max_width)
+    return Hyperparameters(amplitude=scale, noise=0.1 * scale, widths=np.full(d, width))
 
 
 def negative_log_likelihood(
@@ -131,8 +130,7 @@ def fit_hyperparameters(
     """
     d = U.shape[1]
     scale = float(np.sqrt(np.mean(t**2))) or 1.0
-    start = default_hyperparameters(d, scale)
-    start = Hyperparameters(start.amplitude, start.noise, np.minimum(start.widths, max_width))
+    start = default_hyperparameters(d, scale, max_width)
     fixed = np.log(
         np.concatenate(
             [

@@ -385,12 +385,11 @@ class Optimizer:
             offset, scale = self._targets(self._r)
             t = (self._r - offset) / scale
             rms = float(np.sqrt(np.mean(t**2))) if t.size else 0.0
-            guess = default_hyperparameters(d, rms if rms > 0.0 else 1.0)
-            guess_widths = np.minimum(guess.widths, s.max_width)
+            guess = default_hyperparameters(d, rms if rms > 0.0 else 1.0, s.max_width)
             return Hyperparameters(
                 amplitude=s.amplitude if s.amplitude is not None else guess.amplitude,
                 noise=s.noise if s.noise is not None else guess.noise,
-                widths=fixed_widths if fixed_widths is not None else guess_widths,
+                widths=fixed_widths if fixed_widths is not None else guess.widths,
             )
         if size not in self._fits:
             U, r = self._U[:size], self._r[:size]
