@@ -33,9 +33,14 @@ _FIRST_JITTER = 1e-10
 _MAX_JITTER = 1e-2
 
 
-def squared_distances(Z: NDArray[np.float64], Y: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Gives the (q, n) matrix of squared Euclidean distances between rows of Z and Y."""
-    sq = (Z * Z).sum(1)[:, None] + (Y * Y).sum(1)[None, :] - 2.0 * (Z @ Y.T)
+def squared_distances(
+    Z: NDArray[np.float64], Y: NDArray[np.float64], Y_sq: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
+    """Gives the (q, n) matrix of squared Euclidean distances between rows of Z and Y
+    (``Y_sq``, if given, holds the rows' squared norms)."""
+    if Y_sq is None:
+        Y_sq = (Y * Y).sum(1)
+    sq = (Z * Z).sum(1)[:, None] + Y_sq[None, :] - 2.0 * (Z @ Y.T)
     return np.maximum(sq, 0.0)  # (q, n); round-off can make tiny distances negative
 
 
@@ -81,6 +86,27 @@ class Gradients:
 
 
 @dataclass(frozen=True)
+class Values:
+    """μ and v at q points, with the (q, n) kernel rows and the (n, q) V = L⁻¹ k behind them."""
+
+    sq_dist: NDArray[np.float64] = field(repr=False)  # (q, n) ‖z_q - y_j‖²
+    Ks: NDArray[np.float64] = field(repr=False)  # (q, n) k(z_q, y_j)
+    V: NDArray[np.float64] = field(repr=False)  # (n, q)
+    mean: NDArray[np.float64]  # (q,)
+    var: NDArray[np.float64]  # (q,)
+
+    def take(self, rows: NDArray[np.intp]) -> Values:
+        """Gives the values of the points `rows` only."""
+        return Values(
+            sq_dist=self.sq_dist[rows],
+            Ks=self.Ks[rows],
+            V=self.V[:, rows],
+            mean=self.mean[rows],
+            var=self.var[rows],
+        )
+
+
+@dataclass(frozen=True)
 class GaussianProcess:
     """The GP posterior given stored points, targets and fixed hyperparameters."""
 
@@ -123,23 +149,47 @@ class GaussianProcess:
         return int(self.t.shape[0])
 
     @cached_property
+    def _row_sq(self) -> NDArray[np.float64]:
+        """Gives the stored points' squared norms (n,)."""
+        return (self.Y * self.Y).sum(1)
+
+    @cached_property
     def inverse(self) -> NDArray[np.float64]:
         """Gives A = (K + σs² I)⁻¹ (n, n), formed once for the mode search's bounds."""
         return scipy.linalg.cho_solve((self.L, True), np.eye(self.n), check_finite=False)
 
-    def mean_var(self, Z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Gives the posterior mean and variance (q,) at Z (q, d)."""
+    def values(self, Z: NDArray[np.float64]) -> Values:
+        """Gives μ and v at Z (q, d) with the kernel rows and V = L⁻¹ k(z) they came from."""
+        q = Z.shape[0]
         a2 = self.amplitude**2
         if self.n == 0:
-            return np.zeros(len(Z)), np.full(len(Z), a2)
-        Ks = kernel(Z, self.Y, self.amplitude)  # (q, n)
+            return Values(
+                sq_dist=np.zeros((q, 0)),
+                Ks=np.zeros((q, 0)),
+                V=np.zeros((0, q)),
+                mean=np.zeros(q),
+                var=np.full(q, a2),
+            )
+        sq_dist = squared_distances(Z, self.Y, self._row_sq)  # (q, n)
+        Ks = a2 * np.exp(-0.5 * sq_dist)  # (q, n) Sec. II-A kernel, W = I
         mean = Ks @ self.alpha  # μ = k(z)ᵀ α
         V = scipy.linalg.solve_triangular(self.L, Ks.T, lower=True, check_finite=False)  # (n, q)
         var = a2 - np.einsum("nq,nq->q", V, V)  # v = a² - k(z)ᵀ (K + σs² I)⁻¹ k(z)
-        return mean, np.maximum(var, VARIANCE_FLOOR * a2)
+        return Values(
+            sq_dist=sq_dist, Ks=Ks, V=V, mean=mean, var=np.maximum(var, VARIANCE_FLOOR * a2)
+        )
 
-    def gradients(self, Z: NDArray[np.float64]) -> Gradients:
-        """Gives μ, v, σ at Z (q, d) and their gradients with respect to z."""
+    def mean_var(self, Z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Gives the posterior mean and variance (q,) at Z (q, d)."""
+        v = self.values(Z)
+        return v.mean, v.var
+
+    def gradients(self, Z: NDArray[np.float64], values: Values | None = None) -> Gradients:
+        """Gives μ, v, σ at Z (q, d) and their gradients with respect to z.
+
+        ``values``, if given, must be ``self.values(Z)``: its kernel rows and V are reused, so
+        the gradients cost one more triangular solve, and μ and v are those numbers exactly.
+        """
         q, d = Z.shape
         a2 = self.amplitude**2
         if self.n == 0:
@@ -153,12 +203,13 @@ class GaussianProcess:
                 grad_std=zeros,
                 sq_dist=np.zeros((q, 0)),
             )
-        sq_dist = squared_distances(Z, self.Y)  # (q, n)
-        Ks = a2 * np.exp(-0.5 * sq_dist)  # (q, n)
-        mean = Ks @ self.alpha
-        W = scipy.linalg.cho_solve((self.L, True), Ks.T, check_finite=False).T  # (q, n): A k(z)
-        var = np.maximum(a2 - np.einsum("qn,qn->q", Ks, W), VARIANCE_FLOOR * a2)
+        v = self.values(Z) if values is None else values
+        mean, var, Ks = v.mean, v.var, v.Ks
         std = np.sqrt(var)
+        # A k(z) = L⁻ᵀ (L⁻¹ k(z)): the second half of a Cholesky solve.
+        W = scipy.linalg.solve_triangular(
+            self.L, v.V, lower=True, trans="T", check_finite=False
+        ).T  # (q, n)
         # ∂k(z, y_j)/∂z = k(z, y_j) (y_j - z), so Σ_j c_j ∂k_j = (Ks∘c) Y - (Σ_j Ks∘c) z.
         Ka = Ks * self.alpha  # (q, n)
         grad_mean = Ka @ self.Y - Ka.sum(1)[:, None] * Z  # Eq. 2's ∂μ (W = I)
@@ -172,5 +223,5 @@ class GaussianProcess:
             grad_mean=grad_mean,
             grad_var=grad_var,
             grad_std=grad_std,
-            sq_dist=sq_dist,
+            sq_dist=v.sq_dist,
         )

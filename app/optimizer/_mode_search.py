@@ -67,7 +67,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
-from ._gp import GaussianProcess
+from ._gp import GaussianProcess, Values, squared_distances
 from ._merit import merit, merit_gradient
 
 # Exponents β of the Gaussian envelopes; the tightest wins per start. Small β has a small
@@ -230,6 +230,7 @@ class Modes:
     iterations: NDArray[np.int64]  # (S,)
     converged: NDArray[np.bool_]  # (S,)
     guarded_steps: int  # steps the floating-point guard had to shrink or drop
+    merged: NDArray[np.bool_]  # (S,) stopped beside a start of higher merit (merge_radius)
 
 
 class _State:
@@ -260,10 +261,16 @@ class _State:
             getattr(self, name)[idx[mask]] = saved[name][mask]
 
     def update(
-        self, idx: NDArray[np.intp], gp: GaussianProcess, Z: NDArray[np.float64], kappa: float
+        self,
+        idx: NDArray[np.intp],
+        gp: GaussianProcess,
+        Z: NDArray[np.float64],
+        kappa: float,
+        values: Values | None = None,
     ) -> None:
-        """Moves the points idx to Z (len(idx), d) and recomputes their posterior."""
-        g = gp.gradients(Z)
+        """Moves the points idx to Z (len(idx), d) and recomputes their posterior (reusing
+        ``values``, gp.values(Z), if given)."""
+        g = gp.gradients(Z, values)
         self.Z[idx] = Z
         self.mean[idx], self.std[idx], self.var[idx] = g.mean, g.std, g.var
         self.grad_mean[idx], self.grad_var[idx] = g.grad_mean, g.grad_var
@@ -281,6 +288,7 @@ def mode_search(
     tolerance: float,
     max_iterations: int,
     expansions: int = 0,
+    merge_radius: float = 0.0,
     terms: BoundTerms | None = None,
     record: list[NDArray[np.float64]] | None = None,
 ) -> Modes:
@@ -292,6 +300,9 @@ def mode_search(
     m) while each doubling raises M further: the same direction and the same guarantee (M never
     drops), but far fewer iterations where the bounds are loose (next to a stored point with
     little noise, where √p(v) is tiny). ``expansions=0`` is the paper's Eq. 2 exactly.
+    With ``merge_radius`` > 0, a start that comes within that distance (whitened, in widths) of
+    another start of higher merit stops there (``merged``): the two would climb the same hill,
+    and the one ahead goes on. 0 (the paper) lets every start climb to its end.
     ``record``, if given, receives a copy of every start's merit before each iteration and at
     the end (the trajectories, for tests and plots).
     """
@@ -304,6 +315,7 @@ def mode_search(
     iterations = np.zeros(S, dtype=np.int64)
     active = np.ones(S, dtype=bool)
     converged = np.zeros(S, dtype=bool)
+    merged = np.zeros(S, dtype=bool)
     guarded = 0
     for _ in range(max_iterations):
         if record is not None:
@@ -331,22 +343,21 @@ def mode_search(
         shrink = np.minimum(1.0, r / np.maximum(full_norm, 1e-300))  # ‖s‖ ≤ r ≤ m
         Z_old = st.Z[idx]
         step = np.clip(Z_old + full * shrink[:, None], 0.0, upper) - Z_old  # back into the box
-        saved = st.snapshot(idx)
-        M_old = saved["merit"]
-        st.update(idx, gp, Z_old + step, kappa)
-        worse = st.merit[idx] < M_old
-        for _ in range(_GUARD_HALVINGS):
-            if not worse.any():
-                break
-            guarded += int(worse.sum())
-            step[worse] *= 0.5  # guard: M must not drop (round-off, the omitted σ term)
-            st.update(idx[worse], gp, Z_old[worse] + step[worse], kappa)
-            worse = st.merit[idx] < M_old
+        M_old = st.merit[idx].copy()
+        worse = _advance(st, idx, gp, Z_old, step, upper, kappa, max_step, expansions, M_old)
         if worse.any():
-            step[worse] = 0.0
-            st.restore(idx, saved, worse)
-        if expansions:
-            _expand(st, idx, gp, Z_old, step, upper, kappa, max_step, expansions)
+            # _advance left these rows as they were: keep them, to put back if no step works.
+            saved = st.snapshot(idx)
+            for _ in range(_GUARD_HALVINGS):
+                if not worse.any():
+                    break
+                guarded += int(worse.sum())
+                step[worse] *= 0.5  # guard: M must not drop (round-off, the omitted σ term)
+                st.update(idx[worse], gp, Z_old[worse] + step[worse], kappa)
+                worse = st.merit[idx] < M_old
+            if worse.any():
+                step[worse] = 0.0
+                st.restore(idx, saved, worse)
         step_norm = np.linalg.norm(step, axis=1)
         target = np.clip(2.0 * full_norm, max_step * 2.0 ** -(RADIUS_LEVELS - 1), max_step)
         level[idx] = np.clip(np.floor(np.log2(max_step / target)), 0, RADIUS_LEVELS - 1)
@@ -355,6 +366,10 @@ def mode_search(
         iterations[idx] += 1
         converged[idx[done]] = True
         active[idx[done]] = False
+        if merge_radius > 0.0:
+            behind = _behind(st.Z, st.merit, active, merged, merge_radius)
+            merged[behind] = True
+            active[behind] = False
     if record is not None:
         record.append(st.merit.copy())
     return Modes(
@@ -365,10 +380,32 @@ def mode_search(
         iterations=iterations,
         converged=converged,
         guarded_steps=guarded,
+        merged=merged,
     )
 
 
-def _expand(
+def _behind(
+    Z: NDArray[np.float64],
+    values: NDArray[np.float64],
+    active: NDArray[np.bool_],
+    merged: NDArray[np.bool_],
+    radius: float,
+) -> NDArray[np.intp]:
+    """Gives the active starts within `radius` of a start (active or stopped, not merged) of
+    higher merit, taken in order of merit so that the best of each cluster goes on."""
+    pool = np.flatnonzero(~merged)
+    if not active.any() or pool.size < 2:
+        return np.empty(0, dtype=np.intp)
+    pool = pool[np.argsort(-values[pool], kind="stable")]
+    close = squared_distances(Z[pool], Z[pool]) < radius * radius  # (p, p)
+    keep = np.ones(pool.size, dtype=bool)
+    for i in range(pool.size):
+        if keep[i]:
+            keep[i + 1 :] &= ~close[i, i + 1 :]
+    return pool[~keep & active[pool]]
+
+
+def _advance(
     st: _State,
     idx: NDArray[np.intp],
     gp: GaussianProcess,
@@ -378,20 +415,33 @@ def _expand(
     kappa: float,
     max_step: float,
     expansions: int,
-) -> None:
-    """Doubles the accepted steps (in place) while that raises M, keeping ‖step‖ ≤ m."""
-    trying = np.linalg.norm(step, axis=1) > 0.0
-    for _ in range(expansions):
-        trying &= np.linalg.norm(step, axis=1) * 2.0 <= max_step
-        sub = np.flatnonzero(trying)
-        if sub.size == 0:
-            return
-        candidate = np.clip(Z_old[sub] + 2.0 * step[sub], 0.0, upper)
-        mean, var = gp.mean_var(candidate)
-        better = merit(mean, np.sqrt(var), kappa) > st.merit[idx[sub]]
-        if not better.any():
-            return
-        won = sub[better]
-        step[won] = candidate[better] - Z_old[won]
-        st.update(idx[won], gp, candidate[better], kappa)
-        trying[sub[~better]] = False
+    M_old: NDArray[np.float64],
+) -> NDArray[np.bool_]:
+    """Moves the starts idx by their steps (in place), each doubled while that raises M.
+
+    A step is doubled up to ``expansions`` times while each doubling raises M and the doubled
+    step stays within m. Every doubling is evaluated in one batch: clipping commutes with
+    doubling (a coordinate at a wall stays there), so the j-th one is clip(z + 2^j s), and it
+    counts only if doublings 1 … j-1 each raised M. The gradients at the point taken reuse its
+    kernel rows, so they cost one triangular solve. Gives the rows whose plain step would lower M
+    (left in place, for the guard).
+    """
+    count = expansions + 1
+    scales = 2.0 ** np.arange(count)  # (E + 1,) the step, then its doublings
+    origin = Z_old[:, None, :]  # (a, 1, d)
+    candidates = np.clip(origin + scales[None, :, None] * step[:, None, :], 0.0, upper)
+    allowed = np.ones((idx.size, count), dtype=bool)
+    if expansions:
+        norms = np.linalg.norm(candidates - origin, axis=2)  # (a, E + 1)
+        fits = (2.0 * norms[:, :-1] <= max_step) & (norms[:, :1] > 0.0)
+        allowed[:, 1:] = np.cumprod(fits, axis=1).astype(bool)
+    values = gp.values(candidates[allowed])
+    M = np.full(allowed.shape, -np.inf)  # (a, E + 1)
+    M[allowed] = merit(values.mean, np.sqrt(values.var), kappa)
+    taken = np.cumprod(M[:, 1:] > M[:, :-1], axis=1).sum(axis=1)  # (a,) doublings kept
+    good = np.flatnonzero(M[:, 0] >= M_old)
+    position = np.cumsum(allowed.ravel()) - 1  # row of each allowed candidate in `values`
+    final = candidates[good, taken[good]]  # (g, d)
+    st.update(idx[good], gp, final, kappa, values.take(position[good * count + taken[good]]))
+    step[good] = final - Z_old[good]
+    return M[:, 0] < M_old

@@ -285,9 +285,12 @@ class Optimizer:
             tolerance=s.tolerance,
             max_iterations=s.max_iterations if iterations is None else iterations,
             expansions=s.expansions,
+            merge_radius=s.merge_radius,
             terms=BoundTerms(model.gp, s.max_step),
         )
-        order = np.argsort(-modes.merit, kind="stable")
+        # Merged starts stopped on the way up a hill another start climbed: not modes.
+        kept = np.flatnonzero(~modes.merged)
+        order = kept[np.argsort(-modes.merit[kept], kind="stable")]
         return np.clip(modes.z[order] * widths, 0.0, 1.0)
 
     def _suggest(self) -> Suggestion:

@@ -36,6 +36,7 @@ class Settings:
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
     max_width: float = 1.0  # fitted widths ≤ this many box lengths (20 in the paper presets)
     expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
+    merge_radius: float = 0.01  # a start this close (widths) behind another stops (0: never)
     max_starts: int = 32  # every stored point up to this many, then the best by merit
     extra_starts: int = 8  # random starts added to the stored points
     max_iterations: int = 100
@@ -137,6 +138,9 @@ def _check(s: Settings) -> None:
     if not isinstance(s.standardize, bool):
         raise ValueError(f"setting 'standardize' must be true or false, got {s.standardize!r}")
     _integer("expansions", s.expansions, 0)
+    _number("merge_radius", s.merge_radius, positive=False)
+    if s.merge_radius < 0:
+        raise ValueError(f"setting 'merge_radius' must be >= 0, got {s.merge_radius!r}")
     _integer("max_starts", s.max_starts, 1)
     _integer("extra_starts", s.extra_starts, 0)
     _integer("max_iterations", s.max_iterations, 1)
@@ -164,9 +168,17 @@ PRESETS: dict[str, Settings] = {
         n_initial=4,
         initial_design="equispaced",
         expansions=0,
+        merge_radius=0.0,
     ),
     # Sec. III-B: σa² = 0.5 on returns in [0, 1]; widths and noise by marginal likelihood.
-    "pd": Settings(preset="pd", amplitude=math.sqrt(0.5), standardize=False, max_width=20.0),
+    # Every start climbs to its end in the paper presets (merge_radius 0), as in Alg. 1.
+    "pd": Settings(
+        preset="pd",
+        amplitude=math.sqrt(0.5),
+        standardize=False,
+        max_width=20.0,
+        merge_radius=0.0,
+    ),
     # Sec. III-C: widths fitted once on the demonstrations (the first 25 trials); σa, σs fixed.
     "grasp": Settings(
         preset="grasp",
@@ -176,6 +188,7 @@ PRESETS: dict[str, Settings] = {
         fit_start=25,
         refit_growth=None,
         max_width=20.0,
+        merge_radius=0.0,
     ),
     # For load tests and service benchmarks, which measure the service, not the model: fixed
     # hyperparameters and a short mode search, so an ask costs milliseconds, not a fit.

@@ -1,4 +1,4 @@
-"""The defaults' prior mean (the worst told reward) and their cap on fitted widths."""
+"""The defaults: prior mean at the worst told reward, capped fitted widths, start merging."""
 
 from __future__ import annotations
 
@@ -59,6 +59,12 @@ def test_the_paper_presets_keep_their_wide_width_bound() -> None:
     assert PRESETS["default"].max_width == 1.0
 
 
+def test_every_start_climbs_to_its_end_only_in_the_paper_presets() -> None:
+    assert Settings().merge_radius == 0.01
+    for name in ("paper-1d", "pd", "grasp"):
+        assert PRESETS[name].merge_radius == 0.0
+
+
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
@@ -66,6 +72,8 @@ def test_the_paper_presets_keep_their_wide_width_bound() -> None:
         ({"prior_mean": None}, "prior_mean"),
         ({"max_width": 0.01}, "max_width"),
         ({"max_width": float("nan")}, "max_width"),
+        ({"merge_radius": -0.1}, "merge_radius"),
+        ({"merge_radius": "near"}, "merge_radius"),
     ],
 )
 def test_bad_prior_mean_or_max_width_raise_a_clear_value_error(

@@ -77,3 +77,90 @@ def test_single_point_mode_is_found_exactly() -> None:
         max_iterations=500,
     )
     assert abs(modes.z[0, 0]) < 1e-4
+
+
+def _random_gp(seed: int, d: int = 3, n: int = 25) -> tuple[GaussianProcess, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    upper = np.full(d, 4.0)
+    Y = rng.random((n, d)) * upper
+    gp = GaussianProcess.condition(Y, np.sin(Y).sum(1), 1.0, 0.05)
+    return gp, upper
+
+
+def test_gradients_reusing_values_are_the_fresh_gradients_exactly() -> None:
+    gp, upper = _random_gp(0)
+    Z = np.random.default_rng(1).random((7, 3)) * upper
+    fresh = gp.gradients(Z)
+    reused = gp.gradients(Z, gp.values(Z))
+    for name in ("mean", "var", "std", "grad_mean", "grad_var", "grad_std", "sq_dist"):
+        np.testing.assert_array_equal(getattr(reused, name), getattr(fresh, name))
+    mean, var = gp.mean_var(Z)
+    np.testing.assert_array_equal(mean, fresh.mean)
+    np.testing.assert_array_equal(var, fresh.var)
+
+
+def test_doublings_in_one_batch_are_those_of_the_doubling_loop() -> None:
+    # The loop _advance replaces: double the (clipped) step while the doubled step stays within
+    # m and the merit rises.
+    from app.optimizer._merit import merit
+    from app.optimizer._mode_search import _advance, _State
+
+    kappa, max_step, expansions = 1.0, 0.5, 6
+    for seed in range(5):
+        gp, upper = _random_gp(seed)
+        rng = np.random.default_rng(seed + 100)
+        Z = rng.random((12, 3)) * upper
+        Z[:3, 0] = upper[0] - 1e-3  # next to a wall: the doublings get clipped
+        st = _State(gp, Z, kappa)
+        direction = rng.standard_normal((12, 3))
+        step = (
+            direction
+            / np.linalg.norm(direction, axis=1)[:, None]
+            * rng.uniform(0.0, 0.2, 12)[:, None]
+        )
+        step = np.clip(Z + step, 0.0, upper) - Z
+        idx = np.arange(12)
+        M_old = st.merit.copy()
+        expected, lowered = [], []
+        for i in range(12):
+            mean, var = gp.mean_var(Z[i : i + 1] + step[i : i + 1])
+            current = float(merit(mean, np.sqrt(var), kappa)[0])
+            lowered.append(current < M_old[i])
+            s = step[i].copy()
+            for _ in range(expansions):
+                if np.linalg.norm(s) == 0.0 or 2.0 * np.linalg.norm(s) > max_step:
+                    break
+                candidate = np.clip(Z[i] + 2.0 * s, 0.0, upper)
+                mean, var = gp.mean_var(candidate[None])
+                value = float(merit(mean, np.sqrt(var), kappa)[0])
+                if value <= current:
+                    break
+                s, current = candidate - Z[i], value
+            expected.append(Z[i] if lowered[-1] else Z[i] + s)
+        worse = _advance(
+            st, idx, gp, Z.copy(), step.copy(), upper, kappa, max_step, expansions, M_old
+        )
+        np.testing.assert_array_equal(worse, lowered)
+        np.testing.assert_allclose(st.Z, np.array(expected), atol=1e-12)
+        assert np.all(st.merit >= M_old)
+
+
+def test_merged_starts_stop_beside_a_better_start_and_keep_the_best_mode() -> None:
+    rng = np.random.default_rng(3)
+    Y = rng.random((30, 4)) * 3.0
+    gp = GaussianProcess.condition(Y, -((Y - 1.5) ** 2).sum(1), 1.0, 0.05)
+    upper = np.full(4, 3.0)
+    starts = np.vstack([Y, rng.random((8, 4)) * upper])
+    options = dict(kappa=1.0, max_step=0.5, tolerance=1e-4, max_iterations=100, expansions=6)
+    every = mode_search(gp, starts, upper, **options)
+    merged = mode_search(gp, starts, upper, merge_radius=0.01, **options)
+    assert not every.merged.any()
+    assert merged.merged.sum() > 10  # most starts climb one hill
+    kept = ~merged.merged
+    # A merged start was on its way to a mode that a kept start reached: climbing on from where
+    # it stopped ends there.
+    on = mode_search(gp, merged.z[merged.merged], upper, **options)
+    for z in on.z:
+        assert np.min(np.linalg.norm(merged.z[kept] - z, axis=1)) < 1e-2
+    assert merged.merit[kept].max() >= every.merit.max() - 1e-9
+    assert merged.iterations.sum() < 0.8 * every.iterations.sum()
