@@ -6,7 +6,10 @@ then asks and is told until `--trials` trials (the initial ones included) are sp
 trials are scored by their noise-free expected reward where the problem has one (the PD task's
 observed return otherwise), and written to a checkpoint under `OUT/peers-runs/`, so an
 interrupted benchmark resumes where it stopped. The summary `OUT/peers.json` and one figure
-per problem `OUT/peers-PROBLEM.png` are rebuilt from all checkpoints at the end.
+per problem `OUT/peers-PROBLEM.png` are rebuilt from all checkpoints at the end. The checkpoints
+are not committed: where a (problem, peer) has none (a new checkout), its summary in the earlier
+`OUT/peers.json` is kept, and not run again, while it was made by the same peer version on the
+same seeds and trials; the problem then lists the peer under `carried_over`.
 
 Measures, mean and standard error over seeds, at 25, 50 and 100 trials:
 - mean reward over all trials so far (the paper's measure: every episode costs);
@@ -352,8 +355,15 @@ def run_all(specs: list[RunSpec], jobs: int) -> None:
 
 
 def collect(out: Path, problems: list[str], peers: list[str], seeds: int, trials: int) -> dict:
-    """Gives the summary of every finished checkpoint of the requested grid."""
+    """Gives the summary of every finished checkpoint of the requested grid.
+
+    A (problem, peer) without any checkpoint keeps its summary from the OUT/peers.json there is
+    when that summary was made by the same version of the peer, on the same seeds and trials
+    (see _carried); the problem lists it under "carried_over".
+    """
     summary: dict[str, Any] = {"problems": {}}
+    path = out / "peers.json"
+    previous = json.loads(path.read_text()) if path.exists() else None
     for problem in problems:
         instance = PROBLEMS[problem].make(0)
         result: dict[str, Any] = {
@@ -379,9 +389,53 @@ def collect(out: Path, problems: list[str], peers: list[str], seeds: int, trials
                     result["failed"].append({"peer": peer, "seed": seed})
             if records:
                 result["peers"][peer] = summarise(records, trials)
+            elif (kept := _carried(previous, problem, peer, seeds, trials)) is not None:
+                result["peers"][peer] = kept
+                result.setdefault("carried_over", []).append(peer)
         result["merit_standing"] = merit_standing(result["peers"])
         summary["problems"][problem] = result
     return summary
+
+
+def _carried(
+    previous: dict[str, Any] | None, problem: str, peer: str, seeds: int, trials: int
+) -> dict[str, Any] | None:
+    """Gives the summary of (problem, peer) in an earlier peers.json if it still stands: made
+    by the peer's current version, over the same seeds and trials, on the problem as it is
+    defined now (same initial design size and normaliser). Its checkpoints may be gone (a new
+    checkout), but rerunning would give the same trials: every run is seeded."""
+    if previous is None:
+        return None
+    settings = previous.get("settings", {})
+    if settings.get("seeds") != seeds or settings.get("trials") != trials:
+        return None
+    if previous.get("peer_versions", {}).get(peer) != peer_version(peer):
+        return None
+    old = previous.get("problems", {}).get(problem)
+    if old is None or peer not in old.get("peers", {}):
+        return None
+    instance = PROBLEMS[problem].make(0)
+    if old.get("n_initial") != len(instance.initial_points) or old.get("normaliser") != {
+        "worst": instance.worst,
+        "top": instance.top,
+    }:
+        return None
+    kept: dict[str, Any] = old["peers"][peer]
+    if kept.get("seeds") != list(range(seeds)):
+        return None
+    made_at = kept.get("carried_from") or previous.get("environment", {}).get("commit", "unknown")
+    return {**kept, "carried_from": made_at}
+
+
+def _stands(out: Path, spec: RunSpec, seeds: int) -> bool:
+    """Gives whether the run need not be made: no run of its (problem, peer) has a checkpoint
+    and the earlier OUT/peers.json holds a summary of it that still stands (see _carried)."""
+    folder = out / "peers-runs" / spec.problem
+    if any(folder.glob(f"{spec.peer}-seed*.json")):
+        return False
+    path = out / "peers.json"
+    previous = json.loads(path.read_text()) if path.exists() else None
+    return _carried(previous, spec.problem, spec.peer, seeds, spec.trials) is not None
 
 
 def _code_state() -> dict[str, str]:
@@ -487,7 +541,7 @@ def main(argv: list[str]) -> int:
         f"{args.trials} trials, {args.jobs} process(es), out {args.out}"
     )
     if not args.summarise_only:
-        run_all(specs, args.jobs)
+        run_all([s for s in specs if not _stands(args.out, s, args.seeds)], args.jobs)
     summary = collect(args.out, problems, peers, args.seeds, args.trials)
     summary["settings"] = {
         "command": "merit bench peers " + " ".join(argv),
@@ -509,5 +563,11 @@ def main(argv: list[str]) -> int:
             plot_problem(problem, result, args.out / f"peers-{problem}.png")
     table = _table(summary, args.trials)
     print(table)
+    carried = sorted({p for r in summary["problems"].values() for p in r.get("carried_over", [])})
+    if carried:
+        say(
+            f"summaries of {', '.join(carried)} kept from the earlier peers.json (no checkpoints "
+            "here; same peer versions, seeds and trials): see carried_over per problem"
+        )
     say(f"wrote {args.out / 'peers.json'} and {len(problems)} figure(s) peers-*.png")
     return 0

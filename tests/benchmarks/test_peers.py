@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -244,3 +245,46 @@ def test_a_small_run_writes_json_and_figure_and_resumes_from_its_checkpoints(
     checkpoint.write_text(json.dumps(run))
     assert peers.main(argv) == 0
     assert json.loads(checkpoint.read_text())["x"][0] != [0.0, 0.0]
+
+
+def test_a_peer_without_checkpoints_keeps_its_summary_only_while_it_still_stands(
+    tmp_path: Path,
+) -> None:
+    argv = ["--problems", "branin", "--peers", "random", "optuna-tpe", "--seeds", "2"]
+    argv += ["--trials", "12", "--out", str(tmp_path), "--jobs", "1"]
+    assert peers.main(argv) == 0
+    first = json.loads((tmp_path / "peers.json").read_text())
+    shutil.rmtree(tmp_path / "peers-runs" / "branin")  # a new checkout: the runs are gone
+    (tmp_path / "peers-runs" / "branin").mkdir(parents=True)
+    for seed in (0, 1):  # random search's runs are still there
+        peers.run_one(
+            peers.RunSpec(
+                "branin",
+                "random",
+                seed,
+                12,
+                peers.checkpoint_path(tmp_path, "branin", "random", seed),
+            )
+        )
+    stamp = peers.checkpoint_path(tmp_path, "branin", "random", 0).stat().st_mtime_ns
+    assert peers.main(argv) == 0  # runs nothing: TPE's summary stands, random's runs are there
+    assert peers.checkpoint_path(tmp_path, "branin", "random", 0).stat().st_mtime_ns == stamp
+    assert not peers.checkpoint_path(tmp_path, "branin", "optuna-tpe", 0).exists()
+    second = json.loads((tmp_path / "peers.json").read_text())["problems"]["branin"]
+    assert second["carried_over"] == ["optuna-tpe"]
+    tpe = second["peers"]["optuna-tpe"]
+    assert tpe["at"] == first["problems"]["branin"]["peers"]["optuna-tpe"]["at"]
+    assert tpe["carried_from"] == first["environment"]["commit"]
+    assert "carried_from" not in second["peers"]["random"]
+    # Made by another version of the peer, or with another budget: not the same measurement.
+    for change in ({"peer_versions": {"optuna-tpe": "optuna 0.1"}}, {"trials": 11}):
+        stale = json.loads((tmp_path / "peers.json").read_text())
+        if "trials" in change:
+            stale["settings"]["trials"] = 11
+        else:
+            stale["peer_versions"].update(change["peer_versions"])
+        (tmp_path / "peers.json").write_text(json.dumps(stale))
+        assert peers.main([*argv, "--summarise-only"]) == 0
+        again = json.loads((tmp_path / "peers.json").read_text())["problems"]["branin"]
+        assert "optuna-tpe" not in again["peers"] and "carried_over" not in again
+        (tmp_path / "peers.json").write_text(json.dumps({**first, "problems": first["problems"]}))
