@@ -7,6 +7,8 @@ code; writers that must be serialised lock a row with `SELECT ... FOR UPDATE`.
 
 from __future__ import annotations
 
+import contextlib
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -61,8 +63,10 @@ def make_engine(url: str) -> Engine:
     engine = create_engine(
         url,
         connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S, "check_same_thread": False},
-        pool_size=POOL_SIZE,
-        max_overflow=POOL_MAX_OVERFLOW,
+        # A SQLite connection is an open file: keep every one, rather than closing the
+        # overflow ones after each request and opening them again (with their PRAGMAs).
+        pool_size=POOL_SIZE + POOL_MAX_OVERFLOW,
+        max_overflow=0,
     )
     _configure_sqlite(engine)
     return engine
@@ -102,22 +106,32 @@ class Database:
         self._write = sessionmaker(
             self.engine.execution_options(**{_WRITE_OPTION: True}), expire_on_commit=False
         )
+        self._writers = threading.Lock()  # SQLite: this process's writers, one at a time
 
     @contextmanager
     def session(self, write: bool = False) -> Iterator[Session]:
-        """Gives a session that commits on success, rolls back on any error, and closes."""
-        session = (self._write if write else self._read)()
-        try:
-            yield session
-            session.commit()
-        except IntegrityError as error:
-            session.rollback()
-            raise ConflictError(f"the change conflicts with stored data: {error.orig}") from error
-        except BaseException:
-            session.rollback()
-            raise
-        finally:
-            session.close()
+        """Gives a session that commits on success, rolls back on any error, and closes.
+
+        On SQLite the write sessions of this process take turns on a lock first: SQLite's own
+        busy handler, which still orders writers of different processes, retries after sleeps
+        that grow to 100 ms, so sixteen tells arriving together waited up to 370 ms for a write
+        lock held a few milliseconds at a time.
+        """
+        with self._writers if write and self.sqlite else contextlib.nullcontext():
+            session = (self._write if write else self._read)()
+            try:
+                yield session
+                session.commit()
+            except IntegrityError as error:
+                session.rollback()
+                raise ConflictError(
+                    f"the change conflicts with stored data: {error.orig}"
+                ) from error
+            except BaseException:
+                session.rollback()
+                raise
+            finally:
+                session.close()
 
     def dispose(self) -> None:
         """Closes every pooled connection."""

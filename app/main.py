@@ -7,6 +7,7 @@ worker process from the `MERIT_*` environment variables.
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
 from typing import Any
@@ -116,6 +117,14 @@ def _install_error_handlers(app: FastAPI) -> None:
         )
 
 
+def _warm(service: Service) -> None:
+    """Starts the service's model process; a failure is logged (the first ask retries it)."""
+    try:
+        service.models.warm()
+    except Exception:
+        log.exception("the model process could not be started ahead of the first ask")
+
+
 def create_app(settings: ServerSettings | None = None) -> FastAPI:
     """Gives the Merit API on the settings' database (at the newest schema revision)."""
     settings = settings or ServerSettings()
@@ -126,6 +135,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        # The model process starts now, beside the first requests, not inside the first ask.
+        threading.Thread(target=_warm, args=(service,), name="merit-warm", daemon=True).start()
         yield
         service.models.close()
         database.dispose()

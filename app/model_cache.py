@@ -114,6 +114,16 @@ class ModelCache:
         first is the optimizer's suggestion; the state is not changed)."""
         return [_plain(s) for s in self.optimizer(view, data).suggest_batch(k)]
 
+    def warm(self) -> None:
+        """Loads the optimizer's modules and runs one small suggestion, so that the first real
+        ask does not pay for imports (about a second in a fresh process)."""
+        from app.optimizer import Optimizer
+
+        optimizer = Optimizer([(0.0, 1.0)] * 2, seed=0)
+        for x in ((0.2, 0.3), (0.7, 0.6), (0.4, 0.9)):
+            optimizer.tell(np.asarray(x), float(sum(x)))
+        optimizer.suggest_batch(2)
+
     def predict(
         self, view: StudyView, data: TrialData, X: list[list[float]]
     ) -> tuple[list[float], list[float], list[float]]:

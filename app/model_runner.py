@@ -94,6 +94,10 @@ class ModelRunner:
                     raise
         raise AssertionError("unreachable")
 
+    def warm(self) -> None:
+        """Starts the model process (if one is used) and loads the optimizer there."""
+        self._run("warm")
+
     def suggest_batch(self, view: StudyView, data: TrialData, k: int) -> list[Suggested]:
         """Gives the study's next k trials for `data` (k = 1: the suggestion); call it holding
         `lock(view.id)`."""

@@ -2,7 +2,8 @@
 
 N client threads, each with its own HTTP connection, run ask → tell with a cheap objective
 against a real `merit serve` (started here on a fresh SQLite file unless --server or --db says
-otherwise), on a study that already holds --prefill completed trials in --dim dimensions.
+otherwise), on a study that already holds --prefill completed trials in --dim dimensions. One
+ask → tell runs first and is reported apart (`first_ask_ms`): it builds the study's model.
 Writes results/service.json and results/service.png.
 """
 
@@ -155,6 +156,13 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
         )
         for x in tqdm(rng.uniform(0, 1, (args.prefill, args.dim)), desc="prefill", unit="trial"):
             client.add_trial(study, dict(zip(names, x.tolist(), strict=True)), objective(x, centre))
+        # One ask first, timed apart: it builds the study's model (a fit on the prefilled
+        # trials) and is not what the clients' asks cost from then on.
+        t0 = time.perf_counter()
+        answer = client.ask(study, worker="bench-first")
+        first_ask_s = time.perf_counter() - t0
+        x = np.array([answer["params"][n] for n in names])
+        client.tell(study, answer["trial_id"], objective(x, centre))
     ask_s: list[float] = []
     tell_s: list[float] = []
     errors: list[str] = []
@@ -213,6 +221,7 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
         "wall_s": wall,
         "asks": len(ask_s),
         "tells": len(tell_s),
+        "first_ask_ms": 1000.0 * first_ask_s,
         "asks_per_s": len(ask_s) / wall,
         "tells_per_s": len(tell_s) / wall,
         "ask": ask,
@@ -251,6 +260,10 @@ def _table(result: dict[str, Any]) -> str:
             f"{stats['max_ms'] or float('nan'):>9.1f}"
         )
     load = result["environment"]["load_average_1min_before_after"]
+    lines.append(
+        f"first ask (builds the model on the prefilled trials, before the clients start): "
+        f"{result['first_ask_ms']:.0f} ms"
+    )
     lines.append(f"errors {result['errors']}; goals: {result['goals']}")
     lines.append(
         f"machine: {result['environment']['cpus']} CPUs, 1-min load average {load[0]:.1f} "

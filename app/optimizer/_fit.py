@@ -57,6 +57,18 @@ def default_hyperparameters(d: int, scale: float, max_width: float) -> Hyperpara
     return Hyperparameters(amplitude=scale, noise=0.1 * scale, widths=np.full(d, width))
 
 
+def _inverse_from_cholesky(L: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Gives K⁻¹ (n, n) from K's lower Cholesky factor L (LAPACK potri: a third of the work
+    of solving against the identity)."""
+    inverse, info = scipy.linalg.lapack.dpotri(L, lower=1)
+    if info != 0:
+        return scipy.linalg.cho_solve((L, True), np.eye(L.shape[0]), check_finite=False)
+    # potri fills the lower triangle and leaves the upper one as it was in L: zeros.
+    full = inverse + inverse.T
+    full[np.diag_indices_from(full)] *= 0.5
+    return full
+
+
 def negative_log_likelihood(
     theta: NDArray[np.float64],
     U: NDArray[np.float64],
@@ -84,12 +96,12 @@ def negative_log_likelihood(
         return 1e25, np.zeros_like(theta)
     alpha = scipy.linalg.cho_solve((L, True), t, check_finite=False)
     nll = 0.5 * t @ alpha + np.log(np.diag(L)).sum() + 0.5 * n * np.log(2.0 * np.pi)
-    B = np.outer(alpha, alpha) - scipy.linalg.cho_solve((L, True), np.eye(n), check_finite=False)
+    B = np.outer(alpha, alpha) - _inverse_from_cholesky(L)
     BK = B * Kf  # (n, n)
     grad = np.empty(d + 2)
     # ∂K/∂log ℓ_k = Kf ∘ (Δ_k / ℓ_k)², summed with B via Σ_ij M_ij (x_ik - x_jk)².
     row = BK.sum(1)
-    grad[:d] = -0.5 * (2.0 * (row @ (X * X)) - 2.0 * np.einsum("ik,ij,jk->k", X, BK, X))
+    grad[:d] = -0.5 * (2.0 * (row @ (X * X)) - 2.0 * ((BK @ X) * X).sum(0))
     grad[d] = -0.5 * 2.0 * BK.sum()  # ∂K/∂log σa = 2 Kf
     grad[d + 1] = -0.5 * 2.0 * noise**2 * np.trace(B)  # ∂K/∂log σs = 2 σs² I
     # Priors (negative log densities up to constants) in the same log-parameters.

@@ -61,6 +61,7 @@ that would lower M is halved until it does not, or dropped.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -183,7 +184,7 @@ class BoundTerms:
         # Σ_j max_ball k(·, y_j)² / σ_j², each point with its own noise variance
         information = (a2 * a2) * (np.exp(-(near**2)) @ (1.0 / gp.noise_var))
         p_floor = a2 * a2 / (a2 + information)  # information bound: v ≥ 1 / (1/a² + Σ k²/(a⁴σ²))
-        U = [np.exp(-0.5 * beta * sq_dist) for beta in ENVELOPE_BETAS]  # (S, n) u_i per β
+        U = _envelope_rows(sq_dist)  # (S, n) u_i per β
         todo = np.ones(S, dtype=bool)
         if needed_below is not None and gp.n:
             # The diagonal terms alone (G ≥ 0) bound the superposition from below, and p ≤ v.
@@ -209,6 +210,14 @@ class BoundTerms:
         p_taylor = np.where(np.isfinite(p_taylor), p_taylor, -np.inf)
         p_var = np.maximum(np.maximum(p_sup, p_taylor), p_floor)
         return LocalBounds(q_mean=q_mean, q_var=q_var, p_var=p_var)
+
+
+def _envelope_rows(sq_dist: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    """Gives u_i = exp(-½β D_i²) (S, n) per β; a β twice the one before is its square."""
+    rows = [np.exp(-0.5 * ENVELOPE_BETAS[0] * sq_dist)]
+    for previous, beta in itertools.pairwise(ENVELOPE_BETAS):
+        rows.append(rows[-1] ** 2 if beta == 2.0 * previous else np.exp(-0.5 * beta * sq_dist))
+    return rows
 
 
 def _pairwise_sq(Y: NDArray[np.float64]) -> NDArray[np.float64]:

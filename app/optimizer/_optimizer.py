@@ -288,9 +288,9 @@ class Optimizer:
             merge_radius=s.merge_radius,
             terms=BoundTerms(model.gp, s.max_step),
         )
-        # Merged starts stopped on the way up a hill another start climbed: not modes.
-        kept = np.flatnonzero(~modes.merged)
-        order = kept[np.argsort(-modes.merit[kept], kind="stable")]
+        # Merged starts stopped on the way up a hill that a start of higher merit climbed on:
+        # never first, and good places for a batch's later picks to climb from (_pick).
+        order = np.argsort(-modes.merit, kind="stable")
         return np.clip(modes.z[order] * widths, 0.0, 1.0)
 
     def _suggest(self) -> Suggestion:

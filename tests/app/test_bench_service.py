@@ -19,7 +19,9 @@ def test_the_service_benchmark_writes_its_measurements(
     result = json.loads((tmp_path / "service.json").read_text())
     assert (tmp_path / "service.png").stat().st_size > 0
     assert result["asks"] == result["tells"] == 2 and result["errors"] == 0
-    assert result["final_counts"] == {"pending": 0, "complete": 5, "failed": 0, "expired": 0}
+    # 3 prefilled, the first ask (timed apart) and the clients' 2.
+    assert result["final_counts"] == {"pending": 0, "complete": 6, "failed": 0, "expired": 0}
+    assert result["first_ask_ms"] > 0
     assert result["settings"]["clients"] == 2 and result["settings"]["seed"] == 0
     assert 0 < result["ask"]["p50_ms"] <= result["ask"]["max_ms"]
     assert len(result["tell_latencies_ms"]) == 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sqlite3
+import threading
 
 import pytest
 from sqlalchemy import select
@@ -56,6 +57,33 @@ def test_a_write_session_takes_the_write_lock_at_once_and_a_read_session_does_no
         session.scalars(select(Study)).all()  # only a read so far, yet the lock is held
         assert not other_writer_can_begin()
     assert other_writer_can_begin()
+    db.dispose()
+
+
+def test_this_processs_sqlite_writers_take_turns_and_readers_do_not_wait(
+    sqlite_url: str,
+) -> None:
+    upgrade_database(sqlite_url)
+    db = Database(sqlite_url)
+    inside, events = threading.Event(), []
+
+    def second_writer() -> None:
+        inside.wait()
+        with db.session(write=True):
+            events.append("second writer in")
+
+    thread = threading.Thread(target=second_writer)
+    thread.start()
+    with db.session(write=True):
+        inside.set()
+        with db.session() as reader:  # a read beside an open write: no wait
+            reader.scalars(select(Study)).all()
+            events.append("read")
+        thread.join(timeout=0.3)
+        assert thread.is_alive()  # waiting for its turn
+        events.append("first writer out")
+    thread.join(timeout=10)
+    assert events == ["read", "first writer out", "second writer in"]
     db.dispose()
 
 

@@ -109,7 +109,7 @@ def test_the_model_process_ends_with_a_killed_server(
     with MeritClient(server.url, retries=0) as client:
         client.create_study("m", PARAMETERS, settings={**FAST, "n_initial": 1})
         client.add_trial("m", {"x": 0.3, "y": 0.0}, 0.2)
-        client.ask("m")  # starts the model process
+        client.ask("m")  # the model process runs by now
     assert server.process is not None
     children = _children(server.process.pid)
     assert children, "the server started no model process"
@@ -120,3 +120,14 @@ def test_the_model_process_ends_with_a_killed_server(
     while any(_alive(c) for c in children) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not any(_alive(c) for c in children)
+
+
+def test_the_model_process_starts_with_the_server_not_with_the_first_ask(
+    start_server: StartServer, sqlite_url: str
+) -> None:
+    server = start_server(sqlite_url)
+    assert server.process is not None
+    deadline = time.monotonic() + 30
+    while not _children(server.process.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _children(server.process.pid), "no model process before any ask"
