@@ -74,7 +74,7 @@ class Suggestion:
     mean: float  # μ, reward units
     std: float  # σ, reward units
     merit: float  # μ + κσ
-    confidence_share: float  # κσ / merit (nan before any data)
+    confidence_share: float  # κσ / (merit - prior mean) (nan before any data)
     shift: float  # ‖(x - x_prev) / ℓ‖ in the unit box from the previous told point (nan: none)
     initial: bool  # an initial point, not a mode
 
@@ -500,7 +500,12 @@ class Optimizer:
             mean = model.offset + model.scale * float(m[0])
             std = model.scale * math.sqrt(float(v[0]))
             merit_value = mean + kappa * std
-            share = kappa * std / merit_value if merit_value != 0.0 else math.nan
+            # The share of the merit above the prior mean that is confidence (the paper's Fig. 4
+            # C, where the prior mean is zero): the prior mean is where an unexplored point's μ
+            # sits, the lowest told reward by default, so this stays in [0, 1] unless μ
+            # undershoots it.
+            above = merit_value - model.offset
+            share = kappa * std / above if above != 0.0 else math.nan
         shift = float(np.linalg.norm((u - self._U[-1]) / widths)) if self.n_told else math.nan
         return Suggestion(
             x=x,

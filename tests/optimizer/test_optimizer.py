@@ -182,7 +182,15 @@ def test_suggestion_explains_itself() -> None:
     s = opt.suggest()
     assert not s.initial
     assert s.merit == pytest.approx(s.mean + s.std)
-    assert s.confidence_share == pytest.approx(s.std / s.merit)
+    # Measured from the prior mean, the lowest told reward by default (paper presets: zero).
+    lowest = float(np.min(opt._r))
+    assert s.confidence_share == pytest.approx(s.std / (s.merit - lowest))
+    assert 0.0 <= s.confidence_share <= 1.0
+    paper = Optimizer([(0.0, 10.0), (0.0, 1.0)], seed=0, settings={"preset": "pd"})
+    for u, r in zip(opt._U, opt._r, strict=True):
+        paper.tell(u * [10.0, 1.0], float(r))
+    t = paper.suggest()  # a zero prior mean: the paper's σ / M
+    assert t.confidence_share == pytest.approx(t.std / t.merit)
     widths = np.array(opt.hyperparameters["widths"])
     expected = np.linalg.norm((s.x - x) / [10.0, 1.0] / widths)
     assert s.shift == pytest.approx(expected)
