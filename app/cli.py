@@ -8,10 +8,17 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
+import time
 from collections.abc import Sequence
 
 DEFAULT_SERVER = "http://127.0.0.1:8000"
+# Set by `merit demo` for its children: the pid of the demo, whose death ends them too.
+PARENT_ENV = "MERIT_PARENT_PID"
+PARENT_CHECK_S = 1.0
+PARENT_GONE_GRACE_S = 10.0
 
 BENCHMARKS = {
     "latency": "benchmarks.latency",
@@ -251,7 +258,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _follow_parent() -> None:
+    """Ends this process once the `merit demo` that started it is gone (a SIGKILLed demo
+    cannot stop its children): SIGTERM to itself, so each part stops as on Ctrl-C, then an
+    exit if that did not end it."""
+    text = os.environ.get(PARENT_ENV, "")
+    if not text.isdigit() or os.getppid() != int(text):
+        return  # not started by a demo, or that demo is not our parent
+    parent = int(text)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_CHECK_S)
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(PARENT_GONE_GRACE_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="merit-follow-parent", daemon=True).start()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    _follow_parent()
     args = build_parser().parse_args(argv)
     try:
         return int(args.handler(args) or 0)

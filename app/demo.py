@@ -52,7 +52,8 @@ class Child:
             # Its own session: a Ctrl-C in the terminal reaches only the demo, which then
             # stops the children in order instead of all of them at once.
             start_new_session=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            # The child ends itself if this process dies without stopping it (SIGKILL).
+            env={**os.environ, "PYTHONUNBUFFERED": "1", "MERIT_PARENT_PID": str(os.getpid())},
         )
         child = cls(name, process)
         assert process.stdout is not None

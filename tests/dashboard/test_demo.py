@@ -79,3 +79,34 @@ def test_demo_prints_the_urls_runs_the_worker_and_stops_every_child(tmp_path):
         code = demo.wait(timeout=60)
     assert code == 0, "".join(seen)
     assert not [pid for pid in pids if _alive(pid)], "children left running after Ctrl-C"
+
+
+def test_the_parts_of_a_killed_demo_stop_by_themselves(tmp_path):
+    port, dashboard_port = free_port(), free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MERIT_")}
+    env["PYTHONPATH"] = str(REPO)
+    demo = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "demo", "--db", f"sqlite:///{tmp_path / 'demo.db'}",
+         "--port", str(port), "--dashboard-port", str(dashboard_port), "--episodes", "1000"],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    assert demo.stdout is not None
+    output, pids = [], []
+    deadline = time.monotonic() + STARTUP_S
+    for line in demo.stdout:
+        output.append(line)
+        pids += [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", line)]
+        if len(pids) == 3 or time.monotonic() > deadline:
+            break
+    assert len(pids) == 3, "".join(output)
+    demo.kill()  # SIGKILL: the demo cannot stop its children
+    demo.wait(timeout=10)
+    deadline = time.monotonic() + 60
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert not [p for p in pids if _alive(p)], "parts left running after the demo was killed"
