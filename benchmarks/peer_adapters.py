@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import json
+import os
 import warnings
 from collections.abc import Callable
 from importlib import metadata
@@ -18,6 +20,9 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+
+# A JSON object of Merit settings for the benchmark's Merit runs (variants; {} = defaults).
+MERIT_SETTINGS_ENV = "MERIT_BENCH_SETTINGS"
 
 
 class Peer(Protocol):
@@ -47,8 +52,18 @@ class RandomSearch:
         """Ignores the reward: random search does not learn."""
 
 
+def merit_settings() -> dict[str, Any]:
+    """Gives the settings Merit runs with in the benchmark: its defaults ({}) unless
+    MERIT_SETTINGS_ENV holds a JSON object (`merit bench peers --merit-settings`)."""
+    settings = json.loads(os.environ.get(MERIT_SETTINGS_ENV) or "{}")
+    if not isinstance(settings, dict):
+        raise ValueError(f"{MERIT_SETTINGS_ENV} must hold a JSON object, got {settings!r}")
+    return settings
+
+
 class MeritPeer:
-    """Merit's `Optimizer` with its default settings, the shared design as initial points."""
+    """Merit's `Optimizer` with its default settings (or merit_settings()), the shared design
+    as initial points."""
 
     def __init__(self, bounds: np.ndarray, seed: int, initial_points: np.ndarray) -> None:
         from app.optimizer import Optimizer
@@ -56,7 +71,9 @@ class MeritPeer:
         peer_version("merit")  # the digest of the source just imported
         # Given initial points replace Merit's own Sobol design (docs/INTERFACES.md), so Merit
         # starts from exactly the points every other peer is told.
-        self._opt = Optimizer(bounds.tolist(), seed=seed, initial_points=initial_points)
+        self._opt = Optimizer(
+            bounds.tolist(), seed=seed, initial_points=initial_points, settings=merit_settings()
+        )
 
     def ask(self) -> np.ndarray:
         """Gives Merit's next point: the best mode of the merit."""
@@ -224,7 +241,9 @@ def peer_version(name: str) -> str:
         digest = hashlib.sha256()
         for source in sorted(folder.glob("*.py")):
             digest.update(source.name.encode() + source.read_bytes())
-        return "source-sha256:" + digest.hexdigest()[:16]
+        settings = merit_settings()
+        suffix = f" settings {json.dumps(settings, sort_keys=True)}" if settings else ""
+        return "source-sha256:" + digest.hexdigest()[:16] + suffix
     if name in _DISTRIBUTIONS:
         return f"{_DISTRIBUTIONS[name]} {metadata.version(_DISTRIBUTIONS[name])}"
     return "numpy " + np.__version__

@@ -37,7 +37,13 @@ from typing import Any
 import numpy as np
 
 from benchmarks._common import environment, save_figure, say, stream, write_json
-from benchmarks.peer_adapters import PEERS, make_peer, peer_version
+from benchmarks.peer_adapters import (
+    MERIT_SETTINGS_ENV,
+    PEERS,
+    make_peer,
+    merit_settings,
+    peer_version,
+)
 from benchmarks.problems import PROBLEMS, Instance
 
 BUDGETS = (25, 50, 100)
@@ -504,6 +510,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="processes running seeds and peers side by side (default: %(default)s)",
     )
     parser.add_argument(
+        "--merit-settings",
+        default="",
+        metavar="JSON",
+        help="run Merit with these settings instead of its defaults, e.g. '{\"kappa\": 1.5}' "
+        "(a variant: its runs are kept apart by version; use its own --out)",
+    )
+    parser.add_argument(
         "--summarise-only",
         action="store_true",
         help="run nothing: rebuild peers.json and the figures from the checkpoints there are",
@@ -517,6 +530,18 @@ def main(argv: list[str]) -> int:
     if args.seeds < 1 or args.trials < 1:
         say("--seeds and --trials must be at least 1")
         return 2
+    if args.merit_settings:
+        from app.optimizer import Settings
+
+        try:
+            variant = json.loads(args.merit_settings)
+            Settings.from_dict(variant)
+        except ValueError as error:  # json.JSONDecodeError is a ValueError
+            say(f"--merit-settings is not valid Merit settings: {error}")
+            return 2
+        os.environ[MERIT_SETTINGS_ENV] = json.dumps(variant)
+    else:
+        os.environ.pop(MERIT_SETTINGS_ENV, None)  # the defaults unless asked for
     problems, peers = _available(args.problems, args.peers)
     if not problems or not peers:
         say("nothing to run: no problem or no peer is available")
@@ -551,6 +576,7 @@ def main(argv: list[str]) -> int:
         "trials": args.trials,
         "jobs": args.jobs,
         "budgets": [b for b in BUDGETS if b <= args.trials],
+        "merit_settings": merit_settings(),
         "scored_by": "noise-free expected reward of each trial's point (PD: observed return)",
         "time_per_suggestion": "wall time of ask + tell, episode excluded, with "
         f"{args.jobs} run(s) side by side on a shared machine",

@@ -288,3 +288,22 @@ def test_a_peer_without_checkpoints_keeps_its_summary_only_while_it_still_stands
         again = json.loads((tmp_path / "peers.json").read_text())["problems"]["branin"]
         assert "optuna-tpe" not in again["peers"] and "carried_over" not in again
         (tmp_path / "peers.json").write_text(json.dumps({**first, "problems": first["problems"]}))
+
+
+def test_a_merit_variant_runs_with_its_settings_and_is_kept_apart_by_version(
+    tmp_path: Path,
+) -> None:
+    argv = ["--problems", "branin", "--peers", "merit", "--seeds", "1", "--trials", "8"]
+    argv += ["--out", str(tmp_path), "--jobs", "1"]
+    assert peers.main([*argv, "--merit-settings", '{"kappa": 3.0}']) == 0
+    summary = json.loads((tmp_path / "peers.json").read_text())
+    assert summary["settings"]["merit_settings"] == {"kappa": 3.0}
+    assert summary["peer_versions"]["merit"].endswith('settings {"kappa": 3.0}')
+    variant = json.loads(peers.checkpoint_path(tmp_path, "branin", "merit", 0).read_text())
+    peer_adapters.peer_version.cache_clear()
+    assert peers.main(argv) == 0  # the defaults: another version, so run again
+    default = json.loads(peers.checkpoint_path(tmp_path, "branin", "merit", 0).read_text())
+    assert "settings" not in default["version"] and variant["x"][6:] != default["x"][6:]
+    assert peers.main([*argv, "--merit-settings", '{"kappa": -1}']) == 2
+    assert peers.main([*argv, "--merit-settings", "not json"]) == 2
+    peer_adapters.peer_version.cache_clear()
