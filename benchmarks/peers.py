@@ -542,6 +542,7 @@ def main(argv: list[str]) -> int:
         os.environ[MERIT_SETTINGS_ENV] = json.dumps(variant)
     else:
         os.environ.pop(MERIT_SETTINGS_ENV, None)  # the defaults unless asked for
+    peer_version.cache_clear()  # Merit's version names its settings
     problems, peers = _available(args.problems, args.peers)
     if not problems or not peers:
         say("nothing to run: no problem or no peer is available")

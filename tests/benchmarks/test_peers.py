@@ -300,10 +300,8 @@ def test_a_merit_variant_runs_with_its_settings_and_is_kept_apart_by_version(
     assert summary["settings"]["merit_settings"] == {"kappa": 3.0}
     assert summary["peer_versions"]["merit"].endswith('settings {"kappa": 3.0}')
     variant = json.loads(peers.checkpoint_path(tmp_path, "branin", "merit", 0).read_text())
-    peer_adapters.peer_version.cache_clear()
     assert peers.main(argv) == 0  # the defaults: another version, so run again
     default = json.loads(peers.checkpoint_path(tmp_path, "branin", "merit", 0).read_text())
     assert "settings" not in default["version"] and variant["x"][6:] != default["x"][6:]
     assert peers.main([*argv, "--merit-settings", '{"kappa": -1}']) == 2
     assert peers.main([*argv, "--merit-settings", "not json"]) == 2
-    peer_adapters.peer_version.cache_clear()
