@@ -29,13 +29,14 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
-def test_demo_prints_the_urls_runs_the_worker_and_stops_every_child(tmp_path):
+def _start_demo(tmp_path: Path, episodes: int) -> tuple[subprocess.Popen[str], int, int]:
+    """Start `merit demo` on free ports in its own session; give it and its two ports."""
     port, dashboard_port = free_port(), free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("MERIT_")}
     env["PYTHONPATH"] = str(REPO)
     demo = subprocess.Popen(
         [sys.executable, "-m", "app.cli", "demo", "--db", f"sqlite:///{tmp_path / 'demo.db'}",
-         "--port", str(port), "--dashboard-port", str(dashboard_port), "--episodes", "2"],
+         "--port", str(port), "--dashboard-port", str(dashboard_port), "--episodes", str(episodes)],
         cwd=tmp_path,
         env=env,
         stdout=subprocess.PIPE,
@@ -43,6 +44,11 @@ def test_demo_prints_the_urls_runs_the_worker_and_stops_every_child(tmp_path):
         text=True,
         start_new_session=True,
     )  # fmt: skip
+    return demo, port, dashboard_port
+
+
+def test_demo_prints_the_urls_runs_the_worker_and_stops_every_child(tmp_path):
+    demo, port, dashboard_port = _start_demo(tmp_path, episodes=2)
     lines: queue.Queue[str] = queue.Queue()
     stdout = demo.stdout
     assert stdout is not None
@@ -82,19 +88,7 @@ def test_demo_prints_the_urls_runs_the_worker_and_stops_every_child(tmp_path):
 
 
 def test_the_parts_of_a_killed_demo_stop_by_themselves(tmp_path):
-    port, dashboard_port = free_port(), free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MERIT_")}
-    env["PYTHONPATH"] = str(REPO)
-    demo = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "demo", "--db", f"sqlite:///{tmp_path / 'demo.db'}",
-         "--port", str(port), "--dashboard-port", str(dashboard_port), "--episodes", "1000"],
-        cwd=tmp_path,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-    )  # fmt: skip
+    demo, _, _ = _start_demo(tmp_path, episodes=1000)
     assert demo.stdout is not None
     output, pids = [], []
     deadline = time.monotonic() + STARTUP_S
