@@ -368,8 +368,7 @@ def collect(out: Path, problems: list[str], peers: list[str], seeds: int, trials
     (see _carried); the problem lists it under "carried_over".
     """
     summary: dict[str, Any] = {"problems": {}}
-    path = out / "peers.json"
-    previous = json.loads(path.read_text()) if path.exists() else None
+    previous = _previous(out)
     for problem in problems:
         instance = PROBLEMS[problem].make(0)
         result: dict[str, Any] = {
@@ -433,15 +432,25 @@ def _carried(
     return {**kept, "carried_from": made_at}
 
 
-def _stands(out: Path, spec: RunSpec, seeds: int) -> bool:
-    """Gives whether the run need not be made: no run of its (problem, peer) has a checkpoint
-    and the earlier OUT/peers.json holds a summary of it that still stands (see _carried)."""
-    folder = out / "peers-runs" / spec.problem
-    if any(folder.glob(f"{spec.peer}-seed*.json")):
-        return False
+def _previous(out: Path) -> dict[str, Any] | None:
+    """Gives the earlier OUT/peers.json, or None."""
     path = out / "peers.json"
-    previous = json.loads(path.read_text()) if path.exists() else None
-    return _carried(previous, spec.problem, spec.peer, seeds, spec.trials) is not None
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _standing(
+    out: Path, problems: list[str], peers: list[str], seeds: int, trials: int
+) -> set[tuple[str, str]]:
+    """Gives the (problem, peer) pairs whose runs need not be made: none of their runs has a
+    checkpoint and the earlier OUT/peers.json holds a summary of them that still stands."""
+    previous = _previous(out)
+    return {
+        (problem, peer)
+        for problem in problems
+        for peer in peers
+        if not any((out / "peers-runs" / problem).glob(f"{peer}-seed*.json"))
+        and _carried(previous, problem, peer, seeds, trials) is not None
+    }
 
 
 def _code_state() -> dict[str, str]:
@@ -567,7 +576,8 @@ def main(argv: list[str]) -> int:
         f"{args.trials} trials, {args.jobs} process(es), out {args.out}"
     )
     if not args.summarise_only:
-        run_all([s for s in specs if not _stands(args.out, s, args.seeds)], args.jobs)
+        standing = _standing(args.out, problems, peers, args.seeds, args.trials)
+        run_all([s for s in specs if (s.problem, s.peer) not in standing], args.jobs)
     summary = collect(args.out, problems, peers, args.seeds, args.trials)
     summary["settings"] = {
         "command": "merit bench peers " + " ".join(argv),
