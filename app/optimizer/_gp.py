@@ -143,6 +143,52 @@ class GaussianProcess:
             Y=Y, t=t, amplitude=float(amplitude), noise=float(noise), noise_var=nv, L=L, alpha=alpha
         )
 
+    def extend(
+        self,
+        Y_new: NDArray[np.float64],
+        t_new: NDArray[np.float64],
+        noise_var_new: NDArray[np.float64],
+    ) -> GaussianProcess:
+        """Gives the posterior conditioned on the stored points and (Y_new, t_new) too.
+
+        The same posterior as `condition` on the stacked data, in O(n² m) instead of O((n+m)³)
+        for m new points: the Cholesky factor grows by a block row,
+
+            K + S = [[K₁₁, K₁₂], [K₂₁, K₂₂]] = [[L, 0], [B, C]] [[L, 0], [B, C]]ᵀ,
+            B = (L⁻¹ K₁₂)ᵀ (m, n),  C = chol(K₂₂ + S₂ - B Bᵀ) (m, m),
+
+        where S holds each point's noise variance. (Jitter, when needed, goes on C only.)
+        """
+        Y_new = np.atleast_2d(np.asarray(Y_new, dtype=float))
+        m = Y_new.shape[0]
+        if m == 0:
+            return self
+        t_new = np.asarray(t_new, dtype=float)
+        nv_new = np.asarray(noise_var_new, dtype=float)
+        n = self.n
+        if n == 0:
+            return GaussianProcess.condition(Y_new, t_new, self.amplitude, self.noise, nv_new)
+        K12 = kernel(self.Y, Y_new, self.amplitude)  # (n, m)
+        B = scipy.linalg.solve_triangular(self.L, K12, lower=True, check_finite=False).T  # (m, n)
+        schur = kernel(Y_new, Y_new, self.amplitude) - B @ B.T  # (m, m)
+        schur[np.diag_indices(m)] += nv_new
+        C = cholesky_with_jitter(schur)
+        L = np.zeros((n + m, n + m))
+        L[:n, :n] = self.L
+        L[n:, :n] = B
+        L[n:, n:] = C
+        t = np.concatenate([self.t, t_new])
+        alpha = scipy.linalg.cho_solve((L, True), t, check_finite=False)
+        return GaussianProcess(
+            Y=np.vstack([self.Y, Y_new]),
+            t=t,
+            amplitude=self.amplitude,
+            noise=self.noise,
+            noise_var=np.concatenate([self.noise_var, nv_new]),
+            L=L,
+            alpha=alpha,
+        )
+
     @property
     def n(self) -> int:
         """Gives the number of stored points."""

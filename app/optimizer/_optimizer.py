@@ -129,6 +129,7 @@ class Optimizer:
         self._P = np.empty((0, d))
         self._fits: dict[int, Hyperparameters] = {}
         self._cached: tuple[tuple[int, bytes], _Model] | None = None
+        self._told_gp: tuple[tuple[int, float, float, bytes], GaussianProcess] | None = None
 
     # ---- state -------------------------------------------------------------------------
 
@@ -432,23 +433,16 @@ class Optimizer:
             rng = np.random.default_rng([self._seed, 3, self.n_told])
             stored = select_subset(self._U, self._r, hyper.widths, self.settings.max_exact, rng)
             Y, t = Y[stored], t[stored]
-        gp = GaussianProcess.condition(Y, t, hyper.amplitude, hyper.noise)
+        key = (self.n_told, hyper.amplitude, hyper.noise, hyper.widths.tobytes())
+        if self._told_gp is None or self._told_gp[0] != key:
+            # Every pick of a batch, and every ask while no trial is told, reuses this one.
+            self._told_gp = (key, GaussianProcess.condition(Y, t, hyper.amplitude, hyper.noise))
+        gp = self._told_gp[1]
         if self._P.shape[0]:
             Yp = self._P / hyper.widths  # (P, d)
             believed, _ = gp.mean_var(Yp)  # GP-BUCB: a pending point's target is its own mean
-            noise_var = np.concatenate(
-                [
-                    np.full(len(t), hyper.noise**2),
-                    np.full(len(Yp), (BELIEVER_NOISE * hyper.noise) ** 2),
-                ]
-            )
-            gp = GaussianProcess.condition(
-                np.vstack([Y, Yp]),
-                np.concatenate([t, believed]),
-                hyper.amplitude,
-                hyper.noise,
-                noise_var,
-            )
+            # The told trials' factor grows by the believers' block: O(N² P), not O(N³).
+            gp = gp.extend(Yp, believed, np.full(len(Yp), (BELIEVER_NOISE * hyper.noise) ** 2))
         return _Model(gp=gp, hyper=hyper, offset=offset, scale=scale, stored=stored)
 
     def _starts(self, model: _Model, rng: np.random.Generator) -> NDArray[np.float64]:

@@ -89,3 +89,21 @@ def test_no_data_gives_the_prior() -> None:
     g = gp.gradients(np.zeros((3, 2)))
     np.testing.assert_allclose(g.std, 0.7)
     assert np.all(g.grad_mean == 0.0)
+
+
+@pytest.mark.parametrize("n, m", [(0, 3), (12, 1), (40, 7)])
+def test_extending_a_posterior_equals_conditioning_on_all_the_data(n: int, m: int) -> None:
+    rng = np.random.default_rng(n + m)
+    Y = rng.uniform(0, 3, (n + m, 2))
+    t = np.sin(Y).sum(1)
+    noise_var = np.concatenate([np.full(n, 0.1**2), np.full(m, 0.005**2)])  # believers
+    base = GaussianProcess.condition(Y[:n], t[:n], 1.3, 0.1)
+    grown = base.extend(Y[n:], t[n:], noise_var[n:])
+    whole = GaussianProcess.condition(Y, t, 1.3, 0.1, noise_var)
+    np.testing.assert_allclose(grown.L, whole.L, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(grown.alpha, whole.alpha, rtol=1e-8, atol=1e-10)
+    np.testing.assert_array_equal(grown.noise_var, whole.noise_var)
+    Z = rng.uniform(-1, 4, (25, 2))
+    for got, expected in zip(grown.mean_var(Z), whole.mean_var(Z), strict=True):
+        np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
+    assert base.extend(Y[:0], t[:0], noise_var[:0]) is base
