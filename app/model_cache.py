@@ -5,13 +5,21 @@ complete trials and pending points as read from the database. Complete trials ar
 order they were told to the server (told time, then id) — the optimizer's hyperparameter fits
 and its shift depend on that order — so an entry that has seen a prefix of that sequence tells
 the rest and replaces its pending set, and any other entry is rebuilt. Either way the optimizer
-is in the state a fresh one told the same sequence would be in.
+is in the state a fresh one told the same sequence would be in, with one exception:
+
+Hyperparameter refits run in the background (`background_fits`, the default). A refit on a
+few hundred trials takes about half a second, and every ask of the study queued behind it would
+wait; instead the asks keep the latest fit until the new one is in (`Optimizer.defer_fits`).
+Only a study's first fit is computed inside an ask. Once the background fit is installed the
+model is again exactly a fresh optimizer's (`model.fitted_trials` says which fit is in use).
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections import OrderedDict
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
@@ -20,6 +28,7 @@ import numpy as np
 
 # Studies whose optimizers stay in memory; the least recently used beyond this are dropped.
 MAX_CACHED_STUDIES = 64
+log = logging.getLogger("merit.server")
 
 
 @dataclass(frozen=True)
@@ -48,6 +57,7 @@ class TrialData:
 class _Entry:
     optimizer: Any
     told: list[tuple[datetime, int]] = field(default_factory=list)  # (told time, id), in order
+    fit: tuple[int, Future[Any]] | None = None  # the background fit running: (size, result)
 
 
 def build_optimizer(view: StudyView) -> Any:
@@ -82,10 +92,12 @@ class ModelCache:
     Not thread-safe: callers serialise the use of one study (ModelRunner's per-study lock).
     """
 
-    def __init__(self, max_studies: int = MAX_CACHED_STUDIES) -> None:
+    def __init__(self, max_studies: int = MAX_CACHED_STUDIES, background_fits: bool = True) -> None:
         self._max_studies = max_studies
         self._entries: OrderedDict[tuple[int, datetime], _Entry] = OrderedDict()
         self._guard = threading.Lock()
+        self._background_fits = background_fits
+        self._fitter: ThreadPoolExecutor | None = None
 
     def optimizer(self, view: StudyView, data: TrialData) -> Any:
         """Gives the study's optimizer with exactly `data`'s told trials and pending points."""
@@ -97,6 +109,9 @@ class ModelCache:
         order = [told_key for told_key, _, _ in data.told]
         if entry is None or order[: len(entry.told)] != entry.told:
             entry = _Entry(build_optimizer(view))
+            if self._background_fits:
+                entry.optimizer.defer_fits()
+        self._install_fit(entry)
         for told_key, x, reward in data.told[len(entry.told) :]:
             entry.optimizer.tell(np.asarray(x, float), float(reward))
             entry.told.append(told_key)
@@ -107,7 +122,40 @@ class ModelCache:
             self._entries.move_to_end(key)
             while len(self._entries) > self._max_studies:
                 self._entries.popitem(last=False)
+        self._start_fit(entry)
         return entry.optimizer
+
+    def _install_fit(self, entry: _Entry) -> None:
+        """Installs the entry's background fit once it is done (a failed one is logged)."""
+        if entry.fit is None or not entry.fit[1].done():
+            return
+        (size, result), entry.fit = entry.fit, None
+        try:
+            entry.optimizer.install_fit(size, result.result())
+        except Exception:
+            log.exception("a background hyperparameter fit on %d trials failed", size)
+
+    def _start_fit(self, entry: _Entry) -> None:
+        """Starts the fit the entry's schedule wants, unless one is running."""
+        if entry.fit is not None:
+            return
+        job = entry.optimizer.fit_job()
+        if job is None:
+            return
+        with self._guard:
+            if self._fitter is None:
+                self._fitter = ThreadPoolExecutor(max_workers=1, thread_name_prefix="merit-fit")
+            fitter = self._fitter
+        entry.fit = (job[0], fitter.submit(job[1]))
+
+    def wait_for_fits(self) -> None:
+        """Waits for the background fits running now and installs them (tests, shutdown)."""
+        with self._guard:
+            entries = list(self._entries.values())
+        for entry in entries:
+            if entry.fit is not None:
+                entry.fit[1].exception()
+                self._install_fit(entry)
 
     def suggest_batch(self, view: StudyView, data: TrialData, k: int) -> list[Suggested]:
         """Gives the study's next k trials for `data`, each pending for the next ones (the
@@ -136,12 +184,18 @@ class ModelCache:
         )
 
     def hyperparameters(self, view: StudyView, data: TrialData) -> dict[str, Any]:
-        """Gives the model's hyperparameters for `data` as plain JSON values."""
-        hyper = self.optimizer(view, data).hyperparameters
-        return {
+        """Gives the model's hyperparameters for `data` as plain JSON values, and `final`:
+        whether they are the ones the schedule wants (no background fit is due)."""
+        optimizer = self.optimizer(view, data)
+        hyper = dict(optimizer.hyperparameters)
+        fitted = hyper.pop("fitted_trials")
+        plain: dict[str, Any] = {
             k: ([float(w) for w in np.atleast_1d(v)] if k == "widths" else float(v))
             for k, v in hyper.items()
         }
+        plain["fitted_trials"] = None if fitted is None else int(fitted)
+        plain["final"] = optimizer.fit_job() is None
+        return plain
 
 
 def _plain(s: Any) -> Suggested:

@@ -128,10 +128,11 @@ class ModelRunner:
             return dict(memo[1])
         with self.lock(view.id):
             hyper: dict[str, Any] = self._run("hyperparameters", view, data)
-        with self._guard:
-            self._hyper[key] = (order, hyper)
-            while len(self._hyper) > 64:
-                self._hyper.pop(next(iter(self._hyper)))
+        if hyper.pop("final"):  # else a background fit will change them for the same trials
+            with self._guard:
+                self._hyper[key] = (order, hyper)
+                while len(self._hyper) > 64:
+                    self._hyper.pop(next(iter(self._hyper)))
         return dict(hyper)
 
     def close(self) -> None:

@@ -196,6 +196,14 @@ class Model(BaseModel):
     max_step: float
     kappa: float
     merit_at_infinity: float
+    fitted_trials: int | None = Field(
+        default=None,
+        description=(
+            "how many of the first told trials the fitted hyperparameters come from (null: none "
+            "fitted, they are fixed or too few trials are told); refits run in the background, "
+            "so right after a tell this can lag the schedule's refit"
+        ),
+    )
 
 
 class StudyPublic(BaseModel):

@@ -278,6 +278,7 @@ class Service:
             max_step=float(hyper["max_step"]),
             kappa=float(hyper["kappa"]),
             merit_at_infinity=float(hyper["merit_at_infinity"]),
+            fitted_trials=hyper["fitted_trials"],
         )
 
     # ---- trials --------------------------------------------------------------------------

@@ -7,8 +7,9 @@ P pending points ``P`` (P, d) in the unit box; widths ℓ (d,) so whitened point
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -128,7 +129,10 @@ class Optimizer:
         self._r = np.empty(0)
         self._P = np.empty((0, d))
         self._fits: dict[int, Hyperparameters] = {}
-        self._cached: tuple[tuple[int, bytes], _Model] | None = None
+        # Fits the schedule wants are computed inside suggest unless they are deferred (a
+        # server computes them beside the asks: defer_fits, fit_job, install_fit).
+        self._defer_fits = False
+        self._cached: tuple[tuple[int, bytes, int | None], _Model] | None = None
         self._told_gp: tuple[tuple[int, float, float, bytes], GaussianProcess] | None = None
 
     # ---- state -------------------------------------------------------------------------
@@ -191,7 +195,45 @@ class Optimizer:
             "max_step": self.settings.max_step,
             "kappa": self.settings.kappa,
             "merit_at_infinity": model.offset + self.settings.kappa * a,
+            "fitted_trials": self._fit_in_use(),
         }
+
+    # ---- deferred fits (a server's) ------------------------------------------------------
+
+    def defer_fits(self) -> None:
+        """From now on, a hyperparameter fit the schedule wants is not computed inside suggest
+        while an earlier fit exists: the model keeps the latest fit installed, and `fit_job`
+        gives the wanted one to compute elsewhere (the server's background fits). Without an
+        earlier fit (the first one) it is still computed inside suggest."""
+        self._defer_fits = True
+
+    def fit_job(self) -> tuple[int, Callable[[], Hyperparameters]] | None:
+        """Gives (size, work) of the fit the schedule wants and the model lacks, or None.
+
+        ``work()`` computes the fit on the first `size` told trials from copies of them, so it
+        may run on another thread while this optimizer is told and asked.
+        """
+        size = self._fit_size()
+        if size in self._fits or self._fit_in_use() in (None, size):
+            return None  # no fit wanted, or the first one (computed inside suggest)
+        assert size is not None
+        call, threads = self._fit_call(size), self.settings.blas_threads
+
+        def work() -> Hyperparameters:
+            with _blas_threads(threads):
+                return call()
+
+        return size, work
+
+    def install_fit(self, size: int, hyper: Hyperparameters) -> None:
+        """Stores a fit that `fit_job` gave the work of; the next model uses it when it is the
+        newest installed fit the schedule allows."""
+        self._fits[size] = hyper
+
+    def _fitted_at_all(self) -> bool:
+        s = self.settings
+        fixed = s.amplitude is not None and s.noise is not None and s.widths is not None
+        return not fixed
 
     def predict(self, X: ArrayLike) -> Posterior:
         """Gives μ, σ and the merit (reward units) at points X (n, d), pending ones included."""
@@ -396,27 +438,52 @@ class Optimizer:
                 widths=fixed_widths if fixed_widths is not None else guess.widths,
             )
         if size not in self._fits:
-            U, r = self._U[:size], self._r[:size]
-            rng = np.random.default_rng([self._seed, 2, size])
-            if size > s.fit_max_points:
-                keep = np.sort(rng.choice(size, s.fit_max_points, replace=False))
-                U, r = U[keep], r[keep]
-            offset, scale = self._targets(r)
-            self._fits[size] = fit_hyperparameters(
-                U,
-                (r - offset) / scale,
-                amplitude=s.amplitude,
-                noise=s.noise,
-                widths=fixed_widths,
-                rng=rng,
-                restarts=s.fit_restarts,
-                max_width=s.max_width,
-            )
+            used = self._fit_in_use()
+            if self._defer_fits and used is not None:
+                return self._fits[used]  # the wanted fit is computed elsewhere (fit_job)
+            self._fits[size] = self._fit_call(size)()
         return self._fits[size]
+
+    def _fit_in_use(self) -> int | None:
+        """Gives the size of the fit the model uses: the schedule's, else (deferred fits) the
+        largest installed one below it; None when the hyperparameters are not fitted."""
+        size = self._fit_size()
+        if size is None or not self._fitted_at_all():
+            return None
+        if size in self._fits or not self._defer_fits:
+            return size
+        return max((k for k in list(self._fits) if k < size), default=None)
+
+    def _fit_call(self, size: int) -> Callable[[], Hyperparameters]:
+        """Gives the fit on the first `size` told trials as a call on copies of its inputs."""
+        s = self.settings
+        fixed_widths = (
+            None
+            if s.widths is None
+            else np.broadcast_to(np.asarray(s.widths, dtype=float), (self.dim,)).copy()
+        )
+        U, r = self._U[:size].copy(), self._r[:size].copy()
+        rng = np.random.default_rng([self._seed, 2, size])
+        if size > s.fit_max_points:
+            keep = np.sort(rng.choice(size, s.fit_max_points, replace=False))
+            U, r = U[keep], r[keep]
+        offset, scale = self._targets(r)
+        return functools.partial(
+            fit_hyperparameters,
+            U,
+            (r - offset) / scale,
+            amplitude=s.amplitude,
+            noise=s.noise,
+            widths=fixed_widths,
+            rng=rng,
+            restarts=s.fit_restarts,
+            max_width=s.max_width,
+        )
 
     def _model(self) -> _Model:
         """Gives the GP on the told trials plus the pending believers (cached per state)."""
-        key = (self.n_told, self._P.tobytes())
+        self._hyperparameters()  # a fit due now is computed first, so the key names it
+        key = (self.n_told, self._P.tobytes(), self._fit_in_use())
         if self._cached is None or self._cached[0] != key:
             self._cached = (key, self._build_model())
         return self._cached[1]

@@ -67,12 +67,15 @@ def test_the_server_answers_as_an_optimizer_rebuilt_from_its_trials(
     told: list[tuple[list[float], float]] = []
     pending: list[list[float]] = []
     for round_ in range(7):
-        answer = _ask(api)
         fresh = Optimizer(bounds, seed=7, settings=chosen)
         for x, reward in told:
             fresh.tell(np.array(x), reward)
         fresh.set_pending(np.array(pending).reshape(len(pending), 2))
         expected = fresh.suggest()
+        if told:
+            # Refits run in the background: the server answers as the rebuild once its fit is in.
+            _wait_for_fit(api, fresh.hyperparameters["fitted_trials"])
+        answer = _ask(api)
         params = answer["params"]
         assert isinstance(params, dict)
         x = [params["x"], params["y"]]
@@ -85,11 +88,20 @@ def test_the_server_answers_as_an_optimizer_rebuilt_from_its_trials(
         told.append((x, reward))
     fresh.tell(np.array(told[-1][0]), told[-1][1])
     fresh.set_pending(np.array(pending))
-    model = api.get("/v1/studies/s").json()["model"]
     hyper = fresh.hyperparameters
+    _wait_for_fit(api, hyper["fitted_trials"])
+    model = api.get("/v1/studies/s").json()["model"]
+    assert model["fitted_trials"] == hyper["fitted_trials"]
     assert model["amplitude"] == pytest.approx(hyper["amplitude"], rel=1e-12)
     assert list(model["widths"].values()) == pytest.approx(hyper["widths"], rel=1e-12)
     assert model["merit_at_infinity"] == pytest.approx(hyper["merit_at_infinity"], rel=1e-12)
+
+
+def _wait_for_fit(api: httpx.Client, fitted_trials: int | None, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while api.get("/v1/studies/s").json()["model"]["fitted_trials"] != fitted_trials:
+        assert time.monotonic() < deadline, f"no fit on {fitted_trials} trials in {timeout} s"
+        time.sleep(0.02)
 
 
 def test_a_tell_completes_the_trial_and_repeating_it_is_safe(api: httpx.Client) -> None:

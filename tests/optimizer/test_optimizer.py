@@ -237,8 +237,17 @@ def test_hyperparameters_report_the_model() -> None:
     for x in rng.random((8, 2)) * [1.0, 4.0] - [0.0, 2.0]:
         opt.tell(x, float(100 + 10 * x[0]))
     h = opt.hyperparameters
-    assert set(h) == {"amplitude", "noise", "widths", "max_step", "kappa", "merit_at_infinity"}
+    assert set(h) == {
+        "amplitude",
+        "noise",
+        "widths",
+        "max_step",
+        "kappa",
+        "merit_at_infinity",
+        "fitted_trials",
+    }
     assert len(h["widths"]) == 2 and h["kappa"] == 1.0
+    assert h["fitted_trials"] == 8  # up to 32 told trials, a fit after every tell
     assert h["merit_at_infinity"] > 100  # standardised: the prior mean is the worst reward, 100+
 
 
@@ -247,3 +256,45 @@ def test_no_design_and_no_extra_starts_still_gives_a_point() -> None:
     x = opt.ask()
     assert x.shape == (2,) and np.all((x >= 0.0) & (x <= 1.0))
     assert not opt.suggest().initial
+
+
+def _told_optimizer(n: int, defer: bool) -> tuple[Optimizer, np.random.Generator]:
+    opt = Optimizer([(0.0, 1.0)] * 3, seed=4)
+    if defer:
+        opt.defer_fits()
+    rng = np.random.default_rng(4)
+    for x in rng.random((n, 3)):
+        opt.tell(x, float(np.sin(4 * x).sum()))
+    return opt, rng
+
+
+def test_deferred_fits_keep_the_last_fit_until_the_wanted_one_is_installed() -> None:
+    opt, rng = _told_optimizer(40, defer=True)
+    first = opt.suggest()  # no fit installed yet: the first one is computed inside suggest
+    assert opt.hyperparameters["fitted_trials"] == 40  # 32, 36, 40: +10 % on the schedule
+    assert opt.fit_job() is None
+    for x in rng.random((4, 3)):  # 44 told: the schedule now wants the fit of 44
+        opt.tell(x, float(np.sin(4 * x).sum()))
+    before = opt.hyperparameters
+    assert before["fitted_trials"] == 40  # the old fit serves while the new one is computed
+    job = opt.fit_job()
+    assert job is not None and job[0] == 44
+    opt.suggest()
+    opt.install_fit(job[0], job[1]())
+    assert opt.fit_job() is None
+    # Installed, the model is the one an optimizer fitting inside suggest has.
+    eager, _ = _told_optimizer(40, defer=False)
+    for x in np.random.default_rng(4).random((44, 3))[40:]:
+        eager.tell(x, float(np.sin(4 * x).sum()))
+    assert opt.hyperparameters == eager.hyperparameters
+    np.testing.assert_array_equal(opt.suggest().x, eager.suggest().x)
+    assert before["widths"] != opt.hyperparameters["widths"]
+    assert first.x.shape == (3,)
+
+
+def test_fixed_hyperparameters_have_no_fit_to_defer() -> None:
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings={"amplitude": 1.0, "noise": 0.1, "widths": 0.3})
+    opt.defer_fits()
+    for x in (0.1, 0.5, 0.9, 0.3):
+        opt.tell([x], x)
+    assert opt.fit_job() is None and opt.hyperparameters["fitted_trials"] is None

@@ -1,0 +1,81 @@
+"""The server's cache of optimizers: brought up to date per request, refits in the background."""
+
+from __future__ import annotations
+
+import threading
+from datetime import datetime
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.model_cache import ModelCache, StudyView, TrialData
+from app.optimizer import Optimizer
+from app.optimizer._fit import fit_hyperparameters
+
+VIEW = StudyView(
+    id=1,
+    created_at=datetime(2026, 1, 1),
+    names=("a", "b", "c"),
+    bounds=((0.0, 1.0),) * 3,
+    settings={},
+    initial_points=None,
+    seed=5,
+)
+
+
+def _data(X: np.ndarray) -> TrialData:
+    told = tuple(
+        ((datetime(2026, 1, 1), i + 1), tuple(map(float, x)), float(np.sin(4 * x).sum()))
+        for i, x in enumerate(X)
+    )
+    return TrialData(told=told, pending=(), max_trial_id=len(X))
+
+
+def _fresh(X: np.ndarray) -> Optimizer:
+    fresh = Optimizer(list(VIEW.bounds), seed=VIEW.seed)
+    for x in X:
+        fresh.tell(x, float(np.sin(4 * x).sum()))
+    return fresh
+
+
+def test_an_ask_does_not_wait_for_a_refit_and_the_refit_lands_afterwards(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    X = np.random.default_rng(5).random((48, 3))
+    cache = ModelCache()
+    cache.suggest_batch(VIEW, _data(X[:40]), 1)  # the study's first fit: inside the ask
+    assert cache.hyperparameters(VIEW, _data(X[:40]))["fitted_trials"] == 40
+    # Fits from now on wait for the test's word, so an ask that waited for one would hang.
+    release = threading.Event()
+
+    def held_fit(*args: Any, **kwargs: Any) -> Any:
+        assert release.wait(60), "the test never released the fit"
+        return fit_hyperparameters(*args, **kwargs)
+
+    monkeypatch.setattr("app.optimizer._optimizer.fit_hyperparameters", held_fit)
+    # 48 told: the schedule wants the fit of the first 44, which now runs in the background.
+    assert len(cache.suggest_batch(VIEW, _data(X), 2)) == 2
+    waiting = cache.hyperparameters(VIEW, _data(X))
+    assert waiting["fitted_trials"] == 40 and not waiting["final"]
+    release.set()
+    cache.wait_for_fits()
+    landed = cache.hyperparameters(VIEW, _data(X))
+    assert landed["fitted_trials"] == 44 and landed["final"]
+    assert landed["widths"] != waiting["widths"]
+    # Once it has landed, the model and the next suggestion are a fresh optimizer's.
+    fresh = _fresh(X)
+    expected = fresh.hyperparameters
+    assert landed["widths"] == expected["widths"]
+    assert landed["amplitude"] == expected["amplitude"]
+    suggestion = cache.suggest_batch(VIEW, _data(X), 1)[0]
+    np.testing.assert_array_equal(suggestion.x, fresh.suggest().x)
+
+
+def test_without_background_fits_every_answer_is_a_fresh_optimizers() -> None:
+    X = np.random.default_rng(6).random((45, 3))
+    cache = ModelCache(background_fits=False)
+    cache.suggest_batch(VIEW, _data(X[:40]), 1)
+    got = cache.suggest_batch(VIEW, _data(X), 1)[0]
+    np.testing.assert_array_equal(got.x, _fresh(X).suggest().x)
+    assert cache.hyperparameters(VIEW, _data(X))["final"]
