@@ -97,13 +97,18 @@ def test_a_server_killed_mid_run_and_restarted_loses_no_acknowledged_tell(
     url = request.getfixturevalue(f"{backend}_url")
     server = start_server(url)
     _create_study(server.url, "crash")
-    fleet.start(server.url, "crash", WORKERS, EPISODES, retries=CRASH_RETRIES)
+    # Episodes that take a moment, so the first workers started are not done before the last
+    # ones begin: the kill must land mid-run.
+    fleet.start(
+        server.url, "crash", WORKERS, EPISODES, retries=CRASH_RETRIES, episode_seconds=0.05
+    )
     deadline = time.monotonic() + 120
     while fleet.told_count() < TOTAL // 2:
         assert time.monotonic() < deadline, f"the run did not get halfway:\n{fleet.errors()}"
-        assert all(p.poll() is None for p in fleet.processes), fleet.errors()
+        assert all(p.poll() in (None, 0) for p in fleet.processes), fleet.errors()
         time.sleep(0.05)
     told_before_kill = fleet.told_count()
+    assert told_before_kill < TOTAL, "the run ended before the kill"
     server.kill()
     assert server.process is not None and server.process.returncode == -9
     server.start()
