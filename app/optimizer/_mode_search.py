@@ -50,7 +50,10 @@ the bounds (measured: q(v) = 1410 for 10 points in 1-D with σs = 0.1, against 1
 data-free σ bound), and Eq. 2's steps shrink to 1e-4 widths: the data-free bounds keep them usable.
 
 Step (Eq. 2): s = ∂M / (q(μ) + κ q(v) / √p(v)), each term the smaller of the superposition and
-the data-free bound, truncated to ‖s‖ ≤ r. The ball shrinks to about
+the data-free bound, truncated to ‖s‖ ≤ r. With many data the data-free bounds win almost
+everywhere; where two kernel sums per start (cheap lower bounds of the superposition ones, kept
+up to date with the points) prove that they win at every start, the superposition is skipped:
+the same step, bit for bit (``BoundTerms.data_free_wins``). The ball shrinks to about
 twice the last step and grows back when the step is truncated: a smaller ball gives tighter
 bounds, and every step is still an Eq. 2 step on a ball of radius ≤ m. A step leaving the box
 is clipped back; clipping each coordinate keeps the step's sign and shrinks it, so the Sec. II-D
@@ -79,6 +82,12 @@ RADIUS_LEVELS = 30
 _GUARD_HALVINGS = 30
 _LOG2 = float(np.log(2.0))
 _U_STAR = 3.0 - 2.0 * _LOG2  # where exp(-u/2) meets the plateau 2 exp(-3/2) of H1
+# The shortcut of ``BoundTerms.data_free_wins`` compares cheap lower bounds of the
+# superposition bounds with the data-free ones; this relative slack covers the round-off of
+# both sides (≤ 1e-12 for n sums of ulp-accurate terms) many times over. Below the floor,
+# subnormal terms could round up by more than that, and the shortcut is not taken.
+_SHORTCUT_SLACK = 1e-9
+_SHORTCUT_FLOOR = 1e-200
 
 
 def log_h1(delta: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -129,15 +138,16 @@ class BoundTerms:
         self.gp = gp
         self.max_step = float(max_step)
         self.c_h2, self.c_g2 = envelope_constants(self.max_step)
+        self._radii = self.max_step * 2.0 ** -np.arange(RADIUS_LEVELS, dtype=float)  # m 2^-k
+        self.radius_min = self.max_step * 2.0 ** -(RADIUS_LEVELS - 1)
         n = gp.n
         # Data-free curvature bounds (derivation at the top): -∂²σ ≤ √3 a along any direction,
         # and |∂²μ| ≤ √3 a ‖μ‖_H with ‖μ‖_H² = αᵀKα = tᵀα - Σ σ_j² α_j².
         rkhs_sq = float(gp.t @ gp.alpha - gp.alpha @ (gp.noise_var * gp.alpha)) if n else 0.0
         self.q_std_global = float(np.sqrt(3.0) * gp.amplitude)
         self.q_mean_global = float(np.sqrt(3.0) * gp.amplitude * np.sqrt(max(rkhs_sq, 0.0)))
-        # (A⁻¹)_ii ≥ 1 / (K + σ²I)_ii for a positive definite matrix: a cheap lower bound of
-        # the diagonal of A, hence of the superposition, used to skip it where it cannot win.
-        self._diag_lower = gp.amplitude**4 / (gp.amplitude**2 + gp.noise_var)  # (n,)
+        self._diag_lower = _diagonal_lower(gp)  # (n,)
+        self._shortcut_terms(gp)
         self._G: list[tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None
 
     def _matrices(self) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
@@ -157,7 +167,58 @@ class BoundTerms:
 
     def radius(self, level: NDArray[np.intp]) -> NDArray[np.float64]:
         """Gives the ball radius m 2^-k of each level k."""
-        return self.max_step * 2.0 ** -level.astype(float)
+        return self._radii[level]
+
+    def _shortcut_terms(self, gp: GaussianProcess) -> None:
+        """Sets what ``data_free_wins`` needs, once per posterior (derivation there)."""
+        a2 = gp.amplitude**2
+        self.kernel_weights = kernel_weights(gp)  # (n, 2), columns |α_j| and d_j
+        total = np.float64(self._diag_lower.sum())  # W = Σ_j d_j
+        with np.errstate(all="ignore"):  # inf or NaN here only means no shortcut
+            # Exponent p_β of s in each β's lower bound, and C_β(r) W^(1-p) a^(-2p) per level,
+            # so that the bound is coefficient · (a² s)^p with a² s the second kernel sum.
+            self._shortcut_powers = tuple(max(2.0 * beta, 1.0) for beta in ENVELOPE_BETAS)
+            scale = [total ** (1.0 - p) * np.float64(a2) ** -p for p in self._shortcut_powers]
+            self._shortcut_coefficients = self.c_h2 * np.array(scale)  # (RADIUS_LEVELS, β)
+            # Each sum at least _SHORTCUT_FLOOR of its largest value a² Σ_j w_j (all x_j = 1).
+            self._shortcut_floor = _SHORTCUT_FLOOR * (a2 * self.kernel_weights.sum(0) + gp.n)
+        keep = 1.0 - _SHORTCUT_SLACK
+        self._mean_threshold = self.q_mean_global / keep
+        self._std_threshold = self.q_std_global / keep
+
+    def data_free_wins(
+        self, kernel_sums: NDArray[np.float64], std: NDArray[np.float64], level: NDArray[np.intp]
+    ) -> bool:
+        """Tells whether, at every one of the S points, both data-free curvature bounds are
+        provably below the superposition ones, so that Eq. 2's denominator is the data-free
+        q(μ) + κ √3 a there whatever ``bounds`` would give: then it need not run.
+
+        ``kernel_sums`` (S, 2) holds Σ_j k(z, y_j) w_j for the columns w of ``kernel_weights``
+        at the centres, ``std`` (S,) σ = √v there. With x_j = exp(-½ D_j²) = k(z, y_j) / a²:
+
+        - q(μ) = a² Σ_j |α_j| H1((D_j - r)⁺) ≥ a² Σ_j |α_j| x_j, as H1(δ) ≥ exp(-½δ²) (each
+          branch of ``log_h1``) and (D - r)⁺ ≤ D.
+        - ``bounds`` runs the superposition for v only where its diagonal lower bound, the
+          smallest over β of C_β(r) Σ_j d_j exp(-β D_j²) with d_j = ``_diag_lower``, is below
+          √3 a √v. Here exp(-β D²) = x^(2β) with x ≤ 1: for 2β ≤ 1, x^(2β) ≥ x; for 2β > 1,
+          Jensen (t ↦ t^(2β) convex) gives Σ_j d_j x_j^(2β) ≥ W (s / W)^(2β), with
+          s = Σ_j d_j x_j and W = Σ_j d_j. Where the superposition is skipped, q(v) = inf, and
+          q(v)/√p(v) gives way to √3 a whatever p(v) is.
+
+        Both are all-or-nothing: ``bounds`` on a subset of the rows could round differently
+        (its matrix products depend on the batch), so the shortcut holds for all or for none.
+        """
+        if self.gp.n == 0 or not (kernel_sums >= self._shortcut_floor).all():
+            return False
+        if not (kernel_sums[:, 0] >= self._mean_threshold).all():  # q(μ) ≥ a² Σ_j |α_j| x_j
+            return False
+        coefficients = self._shortcut_coefficients[level]  # (S, β)
+        threshold = self._std_threshold * std
+        for b, power in enumerate(self._shortcut_powers):
+            sums = kernel_sums[:, 1] if power == 1.0 else kernel_sums[:, 1] ** power
+            if not (coefficients[:, b] * sums >= threshold).all():  # ≤ bounds' diagonal one
+                return False
+        return True
 
     def bounds(
         self,
@@ -212,6 +273,21 @@ class BoundTerms:
         return LocalBounds(q_mean=q_mean, q_var=q_var, p_var=p_var)
 
 
+def _diagonal_lower(gp: GaussianProcess) -> NDArray[np.float64]:
+    """Gives d_j = a⁴ / (a² + σ_j²) (n,), a lower bound of a⁴ A_jj, the diagonal of each G_β.
+
+    (A⁻¹)_ii ≥ 1 / (K + σ²I)_ii for a positive definite matrix: a cheap lower bound of the
+    diagonal of A, hence of the superposition, used to skip it where it cannot win.
+    """
+    return gp.amplitude**4 / (gp.amplitude**2 + gp.noise_var)
+
+
+def kernel_weights(gp: GaussianProcess) -> NDArray[np.float64]:
+    """Gives the weights w (n, 2) of the kernel sums Σ_j k(z, y_j) w_j that
+    ``BoundTerms.data_free_wins`` needs: |α_j| (for q(μ)) and d_j (for q(v))."""
+    return np.column_stack([np.abs(gp.alpha), _diagonal_lower(gp)])
+
+
 def _envelope_rows(sq_dist: NDArray[np.float64]) -> list[NDArray[np.float64]]:
     """Gives u_i = exp(-½β D_i²) (S, n) per β; a β twice the one before is its square."""
     rows = [np.exp(-0.5 * ENVELOPE_BETAS[0] * sq_dist)]
@@ -245,15 +321,36 @@ class Modes:
 class _State:
     """μ, σ and their gradients at the S current points, updated in place per subset."""
 
-    def __init__(self, gp: GaussianProcess, Z: NDArray[np.float64], kappa: float) -> None:
-        g = gp.gradients(Z)
+    def __init__(
+        self,
+        gp: GaussianProcess,
+        Z: NDArray[np.float64],
+        kappa: float,
+        weights: NDArray[np.float64] | None = None,
+    ) -> None:
+        # (n, 2), see BoundTerms.data_free_wins; BoundTerms has them already
+        self.kernel_weights = kernel_weights(gp) if weights is None else weights
+        v = gp.values(Z)  # what gp.gradients(Z) would compute first, kept for its kernel rows
+        g = gp.gradients(Z, v)
         self.Z = Z.copy()
         self.mean, self.std, self.var = g.mean, g.std, g.var
         self.grad_mean, self.grad_var, self.grad_std = g.grad_mean, g.grad_var, g.grad_std
         self.sq_dist = g.sq_dist
+        self.kernel_sums = v.Ks @ self.kernel_weights  # (S, 2) Σ_j k(z, y_j) w_j
         self.merit = merit(g.mean, g.std, kappa)
 
-    _FIELDS = ("Z", "mean", "std", "var", "grad_mean", "grad_var", "grad_std", "sq_dist", "merit")
+    _FIELDS = (
+        "Z",
+        "mean",
+        "std",
+        "var",
+        "grad_mean",
+        "grad_var",
+        "grad_std",
+        "sq_dist",
+        "kernel_sums",
+        "merit",
+    )
 
     def snapshot(self, idx: NDArray[np.intp]) -> dict[str, NDArray[np.float64]]:
         """Gives copies of every array's rows idx."""
@@ -279,11 +376,14 @@ class _State:
     ) -> None:
         """Moves the points idx to Z (len(idx), d) and recomputes their posterior (reusing
         ``values``, gp.values(Z), if given)."""
+        if values is None:
+            values = gp.values(Z)  # as gp.gradients(Z) would, kept for its kernel rows
         g = gp.gradients(Z, values)
         self.Z[idx] = Z
         self.mean[idx], self.std[idx], self.var[idx] = g.mean, g.std, g.var
         self.grad_mean[idx], self.grad_var[idx] = g.grad_mean, g.grad_var
         self.grad_std[idx], self.sq_dist[idx] = g.grad_std, g.sq_dist
+        self.kernel_sums[idx] = values.Ks @ self.kernel_weights
         self.merit[idx] = merit(g.mean, g.std, kappa)
 
 
@@ -318,7 +418,7 @@ def mode_search(
     if terms is None:
         terms = BoundTerms(gp, max_step)
     S = starts.shape[0]
-    st = _State(gp, np.clip(starts, 0.0, upper), kappa)
+    st = _State(gp, np.clip(starts, 0.0, upper), kappa, terms.kernel_weights)
     level = np.zeros(S, dtype=np.intp)
     previous = np.zeros(S)
     iterations = np.zeros(S, dtype=np.int64)
@@ -326,6 +426,7 @@ def mode_search(
     converged = np.zeros(S, dtype=bool)
     merged = np.zeros(S, dtype=bool)
     guarded = 0
+    upper_mask = _upper_triangle(S)  # for _behind
     for _ in range(max_iterations):
         if record is not None:
             record.append(st.merit.copy())
@@ -333,22 +434,29 @@ def mode_search(
         if idx.size == 0:
             break
         grad = merit_gradient(st.grad_mean[idx], st.grad_std[idx], kappa)  # (a, d) ∂M
-        b = terms.bounds(
-            st.sq_dist[idx],
-            st.var[idx],
-            np.linalg.norm(st.grad_var[idx], axis=1),
-            level[idx],
-            needed_below=terms.q_std_global,
-        )
-        q_mean = np.minimum(b.q_mean, terms.q_mean_global)
-        q_std = np.minimum(b.q_var / np.sqrt(b.p_var), terms.q_std_global)
+        level_idx = level[idx]
+        if terms.data_free_wins(st.kernel_sums[idx], st.std[idx], level_idx):
+            # The minima below would pick the data-free bounds at every start: the same numbers,
+            # without the O(a n) superposition (most steps, once the data are many).
+            q_mean = np.full(idx.size, terms.q_mean_global)
+            q_std = np.full(idx.size, terms.q_std_global)
+        else:
+            b = terms.bounds(
+                st.sq_dist[idx],
+                st.var[idx],
+                np.linalg.norm(st.grad_var[idx], axis=1),
+                level_idx,
+                needed_below=terms.q_std_global,
+            )
+            q_mean = np.minimum(b.q_mean, terms.q_mean_global)
+            q_std = np.minimum(b.q_var / np.sqrt(b.p_var), terms.q_std_global)
         denominator = q_mean + kappa * q_std  # Eq. 2: q(μ) + q(v)/√p(v)
         # Far from all data (or with constant rewards) the gradient and the bounds both vanish:
         # a zero step, not 0/0.
         safe = np.where(denominator > 0.0, denominator, np.inf)
         full = grad / safe[:, None]  # (a, d) Eq. 2 step before truncation
-        full_norm = np.linalg.norm(full, axis=1)
-        r = terms.radius(level[idx])
+        full_norm = _row_norms(full)
+        r = terms.radius(level_idx)
         shrink = np.minimum(1.0, r / np.maximum(full_norm, 1e-300))  # ‖s‖ ≤ r ≤ m
         Z_old = st.Z[idx]
         step = np.clip(Z_old + full * shrink[:, None], 0.0, upper) - Z_old  # back into the box
@@ -367,16 +475,19 @@ def mode_search(
             if worse.any():
                 step[worse] = 0.0
                 st.restore(idx, saved, worse)
-        step_norm = np.linalg.norm(step, axis=1)
-        target = np.clip(2.0 * full_norm, max_step * 2.0 ** -(RADIUS_LEVELS - 1), max_step)
-        level[idx] = np.clip(np.floor(np.log2(max_step / target)), 0, RADIUS_LEVELS - 1)
+        step_norm = _row_norms(step)
+        # The next ball: about twice this Eq. 2 step (minimum/maximum: np.clip's numbers, faster).
+        target = np.minimum(np.maximum(2.0 * full_norm, terms.radius_min), max_step)
+        level[idx] = np.minimum(
+            np.maximum(np.floor(np.log2(max_step / target)), 0), RADIUS_LEVELS - 1
+        )
         done = (step_norm <= tolerance) & (step_norm <= previous[idx])
         previous[idx] = step_norm
         iterations[idx] += 1
         converged[idx[done]] = True
         active[idx[done]] = False
         if merge_radius > 0.0:
-            behind = _behind(st.Z, st.merit, active, merged, merge_radius)
+            behind = _behind(st.Z, st.merit, active, merged, merge_radius, upper_mask)
             merged[behind] = True
             active[behind] = False
     if record is not None:
@@ -399,19 +510,37 @@ def _behind(
     active: NDArray[np.bool_],
     merged: NDArray[np.bool_],
     radius: float,
+    upper_mask: NDArray[np.bool_],
 ) -> NDArray[np.intp]:
     """Gives the active starts within `radius` of a start (active or stopped, not merged) of
-    higher merit, taken in order of merit so that the best of each cluster goes on."""
+    higher merit, taken in order of merit so that the best of each cluster goes on.
+
+    ``upper_mask`` (S, S) is True above the diagonal."""
     pool = np.flatnonzero(~merged)
     if not active.any() or pool.size < 2:
         return np.empty(0, dtype=np.intp)
     pool = pool[np.argsort(-values[pool], kind="stable")]
     close = squared_distances(Z[pool], Z[pool]) < radius * radius  # (p, p)
+    later = close & upper_mask[: pool.size, : pool.size]  # (p, p) near a start behind it
     keep = np.ones(pool.size, dtype=bool)
-    for i in range(pool.size):
+    for i in np.flatnonzero(later.any(axis=1)):  # the other rows would remove nothing
         if keep[i]:
-            keep[i + 1 :] &= ~close[i, i + 1 :]
+            keep &= ~later[i]
     return pool[~keep & active[pool]]
+
+
+@lru_cache(maxsize=8)
+def _upper_triangle(size: int) -> NDArray[np.bool_]:
+    """Gives the (size, size) mask that is True above the diagonal (shared, read-only)."""
+    mask = np.triu(np.ones((size, size), dtype=bool), 1)
+    mask.flags.writeable = False
+    return mask
+
+
+def _row_norms(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Gives the Euclidean norms along the last axis: np.linalg.norm(x, axis=-1) bit for bit
+    (the same sum), without its dispatch."""
+    return np.sqrt(np.add.reduce(x * x, axis=-1))
 
 
 def _advance(
@@ -441,13 +570,13 @@ def _advance(
     candidates = np.clip(origin + scales[None, :, None] * step[:, None, :], 0.0, upper)
     allowed = np.ones((idx.size, count), dtype=bool)
     if expansions:
-        norms = np.linalg.norm(candidates - origin, axis=2)  # (a, E + 1)
+        norms = _row_norms(candidates - origin)  # (a, E + 1)
         fits = (2.0 * norms[:, :-1] <= max_step) & (norms[:, :1] > 0.0)
-        allowed[:, 1:] = np.cumprod(fits, axis=1).astype(bool)
+        allowed[:, 1:] = np.logical_and.accumulate(fits, axis=1)
     values = gp.values(candidates[allowed])
     M = np.full(allowed.shape, -np.inf)  # (a, E + 1)
     M[allowed] = merit(values.mean, np.sqrt(values.var), kappa)
-    taken = np.cumprod(M[:, 1:] > M[:, :-1], axis=1).sum(axis=1)  # (a,) doublings kept
+    taken = np.logical_and.accumulate(M[:, 1:] > M[:, :-1], axis=1).sum(axis=1)  # (a,) kept
     good = np.flatnonzero(M[:, 0] >= M_old)
     position = np.cumsum(allowed.ravel()) - 1  # row of each allowed candidate in `values`
     final = candidates[good, taken[good]]  # (g, d)

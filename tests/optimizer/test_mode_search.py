@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -164,3 +165,66 @@ def test_merged_starts_stop_beside_a_better_start_and_keep_the_best_mode() -> No
         assert np.min(np.linalg.norm(merged.z[kept] - z, axis=1)) < 1e-2
     assert merged.merit[kept].max() >= every.merit.max() - 1e-9
     assert merged.iterations.sum() < 0.8 * every.iterations.sum()
+
+
+def _many_points_gp(seed: int, n: int, d: int, noise: float) -> tuple[GaussianProcess, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    upper = np.full(d, 3.0)
+    Y = rng.random((n, d)) * upper
+    return GaussianProcess.condition(Y, np.sin(Y).sum(1), 1.0, noise), upper
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 100_000),
+    n=st.sampled_from([5, 40, 150]),
+    d=st.integers(1, 6),
+    noise=st.sampled_from([1e-3, 0.05, 0.3]),
+    level=st.integers(0, 12),
+)
+def test_the_shortcut_is_taken_only_where_the_data_free_bounds_win(
+    seed: int, n: int, d: int, noise: float, level: int
+) -> None:
+    # Where data_free_wins holds, Eq. 2's minima pick the data-free bounds at every point.
+    from app.optimizer._mode_search import BoundTerms, kernel_weights
+
+    gp, upper = _many_points_gp(seed, n, d, noise)
+    terms = BoundTerms(gp, 0.5)
+    Z = np.random.default_rng(seed + 1).random((6, d)) * upper
+    values = gp.values(Z)
+    g = gp.gradients(Z, values)
+    lv = np.full(6, level)
+    if not terms.data_free_wins(values.Ks @ kernel_weights(gp), g.std, lv):
+        return
+    b = terms.bounds(g.sq_dist, g.var, np.linalg.norm(g.grad_var, axis=1), lv, terms.q_std_global)
+    assert np.all(np.minimum(b.q_mean, terms.q_mean_global) == terms.q_mean_global)
+    assert np.all(np.minimum(b.q_var / np.sqrt(b.p_var), terms.q_std_global) == terms.q_std_global)
+
+
+def test_the_shortcut_changes_no_result(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The search with the shortcut and without it (the superposition at every step) agree bit
+    # for bit, on data where the shortcut is taken and where it is not.
+    from app.optimizer._mode_search import BoundTerms
+
+    taken = []
+    original = BoundTerms.data_free_wins
+
+    def spy(self: BoundTerms, *args: np.ndarray) -> bool:
+        taken.append(original(self, *args))
+        return taken[-1]
+
+    for seed, n, d, noise in ((0, 150, 6, 0.05), (1, 60, 3, 0.3), (2, 12, 2, 1e-3)):
+        gp, upper = _many_points_gp(seed, n, d, noise)
+        starts = np.vstack([gp.Y[:20], np.random.default_rng(seed).random((6, d)) * upper])
+        options = dict(kappa=1.0, max_step=0.5, tolerance=1e-4, max_iterations=60)
+        for extra in ({"expansions": 6, "merge_radius": 0.01}, {"expansions": 0}):
+            with monkeypatch.context() as m:
+                m.setattr(BoundTerms, "data_free_wins", spy)
+                fast = mode_search(gp, starts, upper, **options, **extra)
+            with monkeypatch.context() as m:
+                m.setattr(BoundTerms, "data_free_wins", lambda self, *args: False)
+                slow = mode_search(gp, starts, upper, **options, **extra)
+            for name in ("z", "mean", "std", "merit", "iterations", "converged", "merged"):
+                np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name))
+            assert fast.guarded_steps == slow.guarded_steps
+    assert any(taken) and not all(taken)
