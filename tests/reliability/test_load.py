@@ -99,9 +99,7 @@ def test_a_server_killed_mid_run_and_restarted_loses_no_acknowledged_tell(
     _create_study(server.url, "crash")
     # Episodes that take a moment, so the first workers started are not done before the last
     # ones begin: the kill must land mid-run.
-    fleet.start(
-        server.url, "crash", WORKERS, EPISODES, retries=CRASH_RETRIES, episode_seconds=0.05
-    )
+    fleet.start(server.url, "crash", WORKERS, EPISODES, retries=CRASH_RETRIES, episode_seconds=0.05)
     deadline = time.monotonic() + 120
     while fleet.told_count() < TOTAL // 2:
         assert time.monotonic() < deadline, f"the run did not get halfway:\n{fleet.errors()}"
