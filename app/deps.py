@@ -15,13 +15,15 @@ from app.service import Service
 _bearer = HTTPBearer(auto_error=False, description="the token `merit serve --token` was given")
 
 
-def get_service(request: Request) -> Service:
+# Both dependencies are `async def` although they do not await: FastAPI runs a plain `def`
+# dependency on its threadpool, a thread hop (and GIL handover) per request for nothing.
+async def get_service(request: Request) -> Service:
     """Gives the app's service."""
     service: Service = request.app.state.service
     return service
 
 
-def require_token(
+async def require_token(
     request: Request,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> None:

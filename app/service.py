@@ -55,6 +55,8 @@ OPTIMISTIC_ATTEMPTS = 3
 log = logging.getLogger("merit.server")
 # The most asks of one study answered by one batch (one mode search and this many believers).
 MAX_ASK_BATCH = 32
+# Trial ids per `IN (...)` when reading the points not yet kept (SQLite allows 32766 variables).
+_POINTS_PER_QUERY = 500
 CSV_FIELDS = (
     "id",
     "state",
@@ -161,6 +163,8 @@ class Service:
         self.lease_seconds = lease_seconds
         self.models = ModelRunner(in_child_process=model_process)
         self._queues: dict[int, _AskQueue] = {}
+        self._ids: dict[str, int] = {}
+        self._points: dict[int, dict[int, tuple[float, ...]]] = {}  # study id: trial id: x
         self._queues_guard = threading.Lock()
 
     # ---- studies -------------------------------------------------------------------------
@@ -220,10 +224,7 @@ class Service:
             query = query.with_for_update()
         study = session.scalars(query).one_or_none()
         if study is None:
-            raise NotFoundError(
-                f"no study named {name!r}; list the studies with GET /v1/studies or create it "
-                "with POST /v1/studies"
-            )
+            raise _no_study(name)
         return study
 
     def _study_public(self, session: Session, study: Study) -> StudyPublic:
@@ -263,7 +264,7 @@ class Service:
             seed=study.seed,
             created_at=_aware(study.created_at),  # type: ignore[arg-type]
             counts=counts,
-            best=None if best is None else self._trial_public(best, study, now),
+            best=None if best is None else self._trial_public(best, study.name, now),
             model=self._model(session, study) if counts.complete else None,
         )
 
@@ -293,7 +294,6 @@ class Service:
             select(
                 Trial.id,
                 Trial.state,
-                Trial.params,
                 Trial.reward,
                 Trial.told_at,
                 Trial.lease_expires_at,
@@ -301,9 +301,18 @@ class Service:
             .where(Trial.study_id == study.id)
             .order_by(Trial.id)
         ).all()
+        # A trial's point never changes: each is read (and its JSON parsed) once, then kept.
+        points = self._points.setdefault(study.id, {})
+        missing = [row[0] for row in rows if row[0] not in points]
+        for start in range(0, len(missing), _POINTS_PER_QUERY):
+            chunk = missing[start : start + _POINTS_PER_QUERY]
+            for trial_id, params in session.execute(
+                select(Trial.id, Trial.params).where(Trial.id.in_(chunk))
+            ):
+                points[trial_id] = tuple(float(params[n]) for n in names)
         told, pending = [], []
-        for trial_id, state, params, reward, told_at, lease in rows:
-            x = tuple(float(params[n]) for n in names)
+        for trial_id, state, reward, told_at, lease in rows:
+            x = points[trial_id]
             if state == COMPLETE and reward is not None:
                 told.append(((told_at or datetime.min, trial_id), x, float(reward)))
             elif state == PENDING and (lease is None or lease > now):
@@ -319,8 +328,7 @@ class Service:
         gets the lock next serves every waiting ask in one batch (one snapshot, one mode
         search, sequential believers: Optimizer.suggest_batch), so k queued asks cost about one.
         """
-        with self.db.session() as session:
-            study_id = self._study(session, name).id
+        study_id = self._study_id(name)
         queue = self._queue(study_id)
         mine: Future[AskAnswer] = Future()
         with queue.guard:
@@ -332,6 +340,20 @@ class Service:
                     del queue.waiting[:MAX_ASK_BATCH]
                 self._serve(name, batch)
         return mine.result()
+
+    def _study_id(self, name: str) -> int:
+        """Gives the study's id (studies are never renamed or deleted, so it is kept)."""
+        with self._queues_guard:
+            known = self._ids.get(name)
+        if known is not None:
+            return known
+        with self.db.session() as session:
+            found = session.scalar(select(Study.id).where(Study.name == name))
+        if found is None:
+            raise _no_study(name)
+        with self._queues_guard:
+            self._ids[name] = int(found)
+        return int(found)
 
     def _queue(self, study_id: int) -> _AskQueue:
         with self._queues_guard:
@@ -378,7 +400,8 @@ class Service:
             view, data = _view(study), self._trial_data(session, study)
         suggestions = self.models.suggest_batch(view, data, len(workers))
         with self.db.session(write=True) as session:
-            study = self._study(session, name, lock=True)
+            # PostgreSQL: the row lock serialises the asks of every process on this study.
+            session.execute(select(Study.id).where(Study.id == study.id).with_for_update())
             latest = session.scalar(select(func.max(Trial.id)).where(Trial.study_id == study.id))
             if (latest or 0) != data.max_trial_id:
                 return None
@@ -429,21 +452,26 @@ class Service:
             for trial in trials
         ]
 
-    def _trial(self, session: Session, study: Study, trial_id: int) -> Trial:
+    def _trial(self, session: Session, name: str, trial_id: int) -> Trial:
+        """Gives the study's trial, locked for the write (one statement, the study by name)."""
         trial = session.scalars(
-            select(Trial).where(Trial.id == trial_id, Trial.study_id == study.id).with_for_update()
+            select(Trial)
+            .join(Study, Study.id == Trial.study_id)
+            .where(Study.name == name, Trial.id == trial_id)
+            .with_for_update(of=Trial)
         ).one_or_none()
         if trial is None:
+            self._study(session, name)  # NotFoundError when the study is missing
             raise NotFoundError(
-                f"study {study.name!r} has no trial {trial_id}; list its trials with "
-                f"GET /v1/studies/{study.name}/trials"
+                f"study {name!r} has no trial {trial_id}; list its trials with "
+                f"GET /v1/studies/{name}/trials"
             )
         return trial
 
-    def _trial_public(self, trial: Trial, study: Study, now: datetime) -> TrialPublic:
+    def _trial_public(self, trial: Trial, study: str, now: datetime) -> TrialPublic:
         return TrialPublic(
             id=trial.id,
-            study=study.name,
+            study=study,
             state=trial.public_state(now),  # type: ignore[arg-type]
             params=trial.params,
             reward=trial.reward,
@@ -470,11 +498,10 @@ class Service:
         safe); another reward, or a tell on a failed trial, is a ConflictError.
         """
         with self.db.session(write=True) as session:
-            study = self._study(session, name)
-            trial = self._trial(session, study, trial_id)
+            trial = self._trial(session, name, trial_id)
             if trial.state == COMPLETE:
                 if trial.reward == reward and (trial.info or {}) == (info or {}):
-                    return self._trial_public(trial, study, utc_now())
+                    return self._trial_public(trial, name, utc_now())
                 raise ConflictError(
                     f"trial {trial_id} of study {name!r} was already told reward {trial.reward}"
                     f"{'' if trial.reward != reward else ' with other info'}; a trial is told "
@@ -489,13 +516,12 @@ class Service:
             now = utc_now()
             trial.state, trial.reward, trial.info, trial.told_at = COMPLETE, reward, info, now
             session.flush()
-            return self._trial_public(trial, study, now)
+            return self._trial_public(trial, name, now)
 
     def fail(self, name: str, trial_id: int, reason: str | None) -> TrialPublic:
         """Marks the trial failed, so it is no longer pending, and gives it; repeating is safe."""
         with self.db.session(write=True) as session:
-            study = self._study(session, name)
-            trial = self._trial(session, study, trial_id)
+            trial = self._trial(session, name, trial_id)
             if trial.state == COMPLETE:
                 raise ConflictError(
                     f"trial {trial_id} of study {name!r} is complete with reward "
@@ -505,13 +531,12 @@ class Service:
             if trial.state == PENDING:
                 trial.state, trial.reason, trial.told_at = FAILED, reason, now
                 session.flush()
-            return self._trial_public(trial, study, now)
+            return self._trial_public(trial, name, now)
 
     def heartbeat(self, name: str, trial_id: int) -> TrialPublic:
         """Extends the pending trial's lease and gives it; ConflictError once it is not pending."""
         with self.db.session(write=True) as session:
-            study = self._study(session, name)
-            trial = self._trial(session, study, trial_id)
+            trial = self._trial(session, name, trial_id)
             now = utc_now()
             state = trial.public_state(now)
             if state != PENDING:
@@ -522,10 +547,11 @@ class Service:
                     else "only a pending trial has a lease"
                 )
                 raise ConflictError(f"trial {trial_id} of study {name!r} is {state}: {hint}")
-            lease = _lease_seconds(study.settings, self.lease_seconds)
+            settings = session.scalar(select(Study.settings).where(Study.id == trial.study_id))
+            lease = _lease_seconds(settings or {}, self.lease_seconds)
             trial.lease_expires_at = now + timedelta(seconds=lease)
             session.flush()
-            return self._trial_public(trial, study, now)
+            return self._trial_public(trial, name, now)
 
     def add_trial(
         self,
@@ -553,7 +579,7 @@ class Service:
             )
             session.add(trial)
             session.flush()
-            return self._trial_public(trial, study, now)
+            return self._trial_public(trial, study.name, now)
 
     def trials(self, name: str, state: str | None = None) -> list[TrialPublic]:
         """Gives the study's trials in id order, optionally only those in one state."""
@@ -563,7 +589,7 @@ class Service:
             found = session.scalars(
                 select(Trial).where(Trial.study_id == study.id).order_by(Trial.id)
             ).all()
-            public = [self._trial_public(t, study, now) for t in found]
+            public = [self._trial_public(t, study.name, now) for t in found]
         return [t for t in public if state is None or t.state == state]
 
     def trials_csv(self, name: str, state: str | None = None) -> str:
@@ -595,6 +621,13 @@ class Service:
                 for m, s, u in zip(means, stds, merits, strict=True)
             ]
         )
+
+
+def _no_study(name: str) -> NotFoundError:
+    return NotFoundError(
+        f"no study named {name!r}; list the studies with GET /v1/studies or create it with "
+        "POST /v1/studies"
+    )
 
 
 def _study_row(body: StudyCreate) -> Study:
