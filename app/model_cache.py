@@ -8,18 +8,27 @@ the rest and replaces its pending set, and any other entry is rebuilt. Either wa
 is in the state a fresh one told the same sequence would be in, with one exception:
 
 Hyperparameter refits run in the background (`background_fits`, the default). A refit on a
-few hundred trials takes about half a second, and every ask of the study queued behind it would
-wait; instead the asks keep the latest fit until the new one is in (`Optimizer.defer_fits`).
-Only a study's first fit is computed inside an ask. Once the background fit is installed the
-model is again exactly a fresh optimizer's (`model.fitted_trials` says which fit is in use).
+few hundred trials takes 0.2-0.5 s, and every ask of the study queued behind it would wait;
+instead the asks keep the latest fit until the new one is in (`Optimizer.defer_fits`). Only a
+study's first fit is computed inside an ask. Once the background fit is installed the model is
+again exactly a fresh optimizer's (`model.fitted_trials` says which fit is in use).
+
+In the server's model process (`fit_process`) the fits run in a process of their own at a lower
+CPU priority (nice +10): under load they take the time the asks leave idle instead of competing
+with them, and never hold the GIL of the process answering asks. Elsewhere (a server without a
+model process, as in tests) they run on a thread.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import multiprocessing
+import os
 import threading
 from collections import OrderedDict
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
@@ -28,7 +37,23 @@ import numpy as np
 
 # Studies whose optimizers stay in memory; the least recently used beyond this are dropped.
 MAX_CACHED_STUDIES = 64
+# How much lower the fitting process's CPU priority is than its parent's (Unix nice).
+FIT_NICENESS = 10
 log = logging.getLogger("merit.server")
+
+
+def _load_fit() -> None:
+    """Imports the fit's modules (in the fitting process, ahead of its first fit)."""
+    import app.optimizer._fit  # noqa: F401
+
+
+def _start_fitter(parent_pid: int) -> None:
+    """Initialises the fitting process: lower priority, and it ends with its parent."""
+    from app.model_runner import watch_parent
+
+    with contextlib.suppress(AttributeError, OSError):  # no nice: the same priority, then
+        os.nice(FIT_NICENESS)
+    watch_parent(parent_pid)
 
 
 @dataclass(frozen=True)
@@ -92,12 +117,18 @@ class ModelCache:
     Not thread-safe: callers serialise the use of one study (ModelRunner's per-study lock).
     """
 
-    def __init__(self, max_studies: int = MAX_CACHED_STUDIES, background_fits: bool = True) -> None:
+    def __init__(
+        self,
+        max_studies: int = MAX_CACHED_STUDIES,
+        background_fits: bool = True,
+        fit_process: bool = False,
+    ) -> None:
         self._max_studies = max_studies
         self._entries: OrderedDict[tuple[int, datetime], _Entry] = OrderedDict()
         self._guard = threading.Lock()
         self._background_fits = background_fits
-        self._fitter: ThreadPoolExecutor | None = None
+        self._fit_process = fit_process
+        self._fitter: Executor | None = None
 
     def optimizer(self, view: StudyView, data: TrialData) -> Any:
         """Gives the study's optimizer with exactly `data`'s told trials and pending points."""
@@ -142,11 +173,40 @@ class ModelCache:
         job = entry.optimizer.fit_job()
         if job is None:
             return
+        for attempt in range(2):
+            fitter = self._fitting_process()
+            try:
+                entry.fit = (job[0], fitter.submit(job[1]))
+                return
+            except BrokenProcessPool:  # the fitting process died: start another, once
+                with self._guard:
+                    if self._fitter is fitter:
+                        self._fitter = None
+                if attempt == 1:
+                    raise
+
+    def _fitting_process(self) -> Executor:
         with self._guard:
             if self._fitter is None:
-                self._fitter = ThreadPoolExecutor(max_workers=1, thread_name_prefix="merit-fit")
-            fitter = self._fitter
-        entry.fit = (job[0], fitter.submit(job[1]))
+                self._fitter = (
+                    ProcessPoolExecutor(
+                        max_workers=1,
+                        # spawn: forking a process that runs threads is unsafe.
+                        mp_context=multiprocessing.get_context("spawn"),
+                        initializer=_start_fitter,
+                        initargs=(os.getpid(),),
+                    )
+                    if self._fit_process
+                    else ThreadPoolExecutor(max_workers=1, thread_name_prefix="merit-fit")
+                )
+            return self._fitter
+
+    def close(self, wait: bool = False) -> None:
+        """Stops the fitting process or thread, if one was started (`wait`: until it has)."""
+        with self._guard:
+            fitter, self._fitter = self._fitter, None
+        if fitter is not None:
+            fitter.shutdown(wait=wait, cancel_futures=True)
 
     def wait_for_fits(self) -> None:
         """Waits for the background fits running now and installs them (tests, shutdown)."""
@@ -171,6 +231,9 @@ class ModelCache:
         for x in ((0.2, 0.3), (0.7, 0.6), (0.4, 0.9)):
             optimizer.tell(np.asarray(x), float(sum(x)))
         optimizer.suggest_batch(2)
+        if self._background_fits and self._fit_process:
+            # The fitting process too: the first refit would otherwise wait for its start.
+            self._fitting_process().submit(_load_fit).result()
 
     def predict(
         self, view: StudyView, data: TrialData, X: list[list[float]]

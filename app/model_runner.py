@@ -9,6 +9,7 @@ process: they serialise its asks, and the child runs one request at a time anywa
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.util
 import os
 import threading
 import time
@@ -26,7 +27,7 @@ _child_cache: ModelCache | None = None
 PARENT_CHECK_S = 1.0
 
 
-def _watch_parent(parent_pid: int) -> None:
+def watch_parent(parent_pid: int) -> None:
     """Starts a thread that ends this (child) process once its server process is gone.
 
     A server killed with SIGKILL cannot stop its pool, and the pool's child keeps the queue's
@@ -45,7 +46,12 @@ def _in_child(method: str, *args: Any) -> Any:
     """Runs a ModelCache method in the child process, on the child's own cache."""
     global _child_cache
     if _child_cache is None:
-        _child_cache = ModelCache()
+        _child_cache = ModelCache(fit_process=True)  # its refits in a process of their own
+        # A process that multiprocessing started joins its own children when it ends, before
+        # any atexit handler runs: the fitting process must have stopped by then, or both wait
+        # for ever. Finalizers of priority >= 0 run before that join, by decreasing priority;
+        # this one before the queues' own (10), which would cut the stop signal off.
+        multiprocessing.util.Finalize(None, _child_cache.close, args=(True,), exitpriority=100)
     return getattr(_child_cache, method)(*args)
 
 
@@ -78,7 +84,7 @@ class ModelRunner:
                     self._pool = ProcessPoolExecutor(
                         max_workers=1,
                         mp_context=multiprocessing.get_context("spawn"),
-                        initializer=_watch_parent,
+                        initializer=watch_parent,
                         initargs=(os.getpid(),),
                     )
                 pool = self._pool
@@ -136,7 +142,9 @@ class ModelRunner:
         return dict(hyper)
 
     def close(self) -> None:
-        """Stops the child process, if one was started."""
+        """Stops the child process, if one was started (its fitting process ends with it), and
+        the local cache's fitting thread."""
+        self._local.close()
         with self._pool_guard:
             if self._pool is not None:
                 self._pool.shutdown(wait=False, cancel_futures=True)

@@ -164,6 +164,7 @@ class Service:
         self.models = ModelRunner(in_child_process=model_process)
         self._queues: dict[int, _AskQueue] = {}
         self._ids: dict[str, int] = {}
+        self._model_seconds = 0.0  # of the last batch, for the debug log
         self._points: dict[int, dict[int, tuple[float, ...]]] = {}  # study id: trial id: x
         self._queues_guard = threading.Lock()
 
@@ -379,10 +380,11 @@ class Service:
         for (_, future), answer in zip(batch, answers, strict=True):
             future.set_result(answer)
         log.debug(
-            "study %r: %d ask(s) answered in %.1f ms",
+            "study %r: %d ask(s) answered in %.1f ms (%.1f ms of it in the model)",
             name,
             len(batch),
             1000.0 * (time.perf_counter() - start),
+            1000.0 * self._model_seconds,
         )
 
     def _ask_once(
@@ -398,7 +400,9 @@ class Service:
         with self.db.session() as session:
             study = self._study(session, name)
             view, data = _view(study), self._trial_data(session, study)
+        began = time.perf_counter()
         suggestions = self.models.suggest_batch(view, data, len(workers))
+        self._model_seconds = time.perf_counter() - began
         with self.db.session(write=True) as session:
             # PostgreSQL: the row lock serialises the asks of every process on this study.
             session.execute(select(Study.id).where(Study.id == study.id).with_for_update())

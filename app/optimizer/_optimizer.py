@@ -67,6 +67,12 @@ def _blas_threads(threads: int | None) -> contextlib.AbstractContextManager[Any]
     return limited
 
 
+def _capped(threads: int | None, call: Callable[[], Hyperparameters]) -> Hyperparameters:
+    """Gives call() computed with the BLAS threads capped (a fit job's work, picklable)."""
+    with _blas_threads(threads):
+        return call()
+
+
 @dataclass(frozen=True)
 class Suggestion:
     """The next trial and why: the quantities of the paper's Fig. 4."""
@@ -211,19 +217,14 @@ class Optimizer:
         """Gives (size, work) of the fit the schedule wants and the model lacks, or None.
 
         ``work()`` computes the fit on the first `size` told trials from copies of them, so it
-        may run on another thread while this optimizer is told and asked.
+        may run on another thread, or be pickled to another process, while this optimizer is
+        told and asked.
         """
         size = self._fit_size()
         if size in self._fits or self._fit_in_use() in (None, size):
             return None  # no fit wanted, or the first one (computed inside suggest)
         assert size is not None
-        call, threads = self._fit_call(size), self.settings.blas_threads
-
-        def work() -> Hyperparameters:
-            with _blas_threads(threads):
-                return call()
-
-        return size, work
+        return size, functools.partial(_capped, self.settings.blas_threads, self._fit_call(size))
 
     def install_fit(self, size: int, hyper: Hyperparameters) -> None:
         """Stores a fit that `fit_job` gave the work of; the next model uses it when it is the

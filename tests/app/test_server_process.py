@@ -113,6 +113,12 @@ def test_the_model_process_ends_with_a_killed_server(
     assert server.process is not None
     children = _children(server.process.pid)
     assert children, "the server started no model process"
+    deadline = time.monotonic() + 30
+    while not set().union(*map(_children, children)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    fitters = set().union(*map(_children, children))
+    assert fitters, "the model process started no fitting process"
+    children |= fitters
     # Only the server itself, as when an operator or the OOM killer kills one process.
     server.process.kill()
     server.process.wait(timeout=10)
@@ -131,3 +137,32 @@ def test_the_model_process_starts_with_the_server_not_with_the_first_ask(
     while not _children(server.process.pid) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert _children(server.process.pid), "no model process before any ask"
+
+
+def _niceness(pid: int) -> int:
+    return int(Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[16])
+
+
+def test_refits_run_in_a_lower_priority_process_and_land(
+    start_server: StartServer, sqlite_url: str
+) -> None:
+    server = start_server(sqlite_url)
+    with MeritClient(server.url, retries=0) as client:
+        client.create_study("f", PARAMETERS, settings={"n_initial": 2}, seed=3)
+        for _ in range(6):
+            asked = client.ask("f")
+            client.tell("f", asked["trial_id"], reward_of(asked["params"]))
+        # Up to 32 told trials a fit follows every tell; each lands after its ask.
+        deadline = time.monotonic() + 60
+        while client.get_study("f")["model"]["fitted_trials"] != 6:
+            assert time.monotonic() < deadline, "the refit on 6 trials never landed"
+            time.sleep(0.05)
+    assert server.process is not None
+    (model,) = _spawned(server.process.pid)
+    (fitter,) = _spawned(model)
+    assert _niceness(fitter) == min(_niceness(model) + 10, 19)
+
+
+def _spawned(pid: int) -> set[int]:
+    """Gives the children that multiprocessing spawned as workers (not its resource tracker)."""
+    return {c for c in _children(pid) if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()}
