@@ -31,7 +31,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.db import Database
-from app.errors import ConflictError, InvalidError, NotFoundError
+from app.errors import ConflictError, InvalidError, MeritError, NotFoundError
 from app.model_cache import StudyView, Suggested, TrialData, build_optimizer
 from app.model_runner import ModelRunner
 from app.models import COMPLETE, EXPIRED, FAILED, PENDING, Study, Trial
@@ -147,6 +147,18 @@ def _view(study: Study) -> StudyView:
     )
 
 
+_TellArgs = tuple[str, int, float, dict[str, Any] | None]  # study, trial id, reward, info
+
+
+@dataclass
+class _TellQueue:
+    """The tells waiting to be committed, and the lock the committing one holds."""
+
+    guard: threading.Lock = field(default_factory=threading.Lock)
+    committer: threading.Lock = field(default_factory=threading.Lock)
+    waiting: list[tuple[_TellArgs, Future[TrialPublic]]] = field(default_factory=list)
+
+
 @dataclass
 class _AskQueue:
     """The asks of one study waiting for its lock: (worker, where its answer goes)."""
@@ -164,6 +176,7 @@ class Service:
         self.models = ModelRunner(in_child_process=model_process)
         self._queues: dict[int, _AskQueue] = {}
         self._ids: dict[str, int] = {}
+        self._tells = _TellQueue()
         self._model_seconds = 0.0  # of the last batch, for the debug log
         self._points: dict[int, dict[int, tuple[float, ...]]] = {}  # study id: trial id: x
         self._queues_guard = threading.Lock()
@@ -500,27 +513,91 @@ class Service:
 
         Telling the same reward and info again gives the stored trial (a retried tell is
         safe); another reward, or a tell on a failed trial, is a ConflictError.
+
+        Group commit: tells that arrive while another group is being committed wait, and the
+        next of them commits all that waited in one transaction (one fsync). Each is answered
+        only once that commit is durable; a tell that is refused (404, 409) changes nothing and
+        does not hold the others back.
         """
-        with self.db.session(write=True) as session:
-            trial = self._trial(session, name, trial_id)
-            if trial.state == COMPLETE:
-                if trial.reward == reward and (trial.info or {}) == (info or {}):
-                    return self._trial_public(trial, name, utc_now())
-                raise ConflictError(
-                    f"trial {trial_id} of study {name!r} was already told reward {trial.reward}"
-                    f"{'' if trial.reward != reward else ' with other info'}; a trial is told "
-                    "once: ask for a new trial to run it again"
-                )
-            if trial.state == FAILED:
-                raise ConflictError(
-                    f"trial {trial_id} of study {name!r} was marked failed"
-                    f"{f' ({trial.reason})' if trial.reason else ''}; store the result as a new "
-                    f"trial with POST /v1/studies/{name}/trials"
-                )
-            now = utc_now()
-            trial.state, trial.reward, trial.info, trial.told_at = COMPLETE, reward, info, now
-            session.flush()
-            return self._trial_public(trial, name, now)
+        queue = self._tells
+        mine: Future[TrialPublic] = Future()
+        with queue.guard:
+            queue.waiting.append(((name, trial_id, reward, info), mine))
+        with queue.committer:
+            if not mine.done():
+                with queue.guard:
+                    group, queue.waiting = queue.waiting, []
+                self._commit_tells(group)
+        return mine.result()
+
+    def _commit_tells(self, group: list[tuple[_TellArgs, Future[TrialPublic]]]) -> None:
+        """Stores the group's tells in one transaction and answers each (holding the lock)."""
+        # In trial id order: two servers committing overlapping groups lock rows alike.
+        group = sorted(group, key=lambda item: item[0][1])
+        stored: list[tuple[Future[TrialPublic], TrialPublic]] = []
+        try:
+            with self.db.session(write=True) as session:
+                # One statement finds and locks every trial of the group.
+                found = {
+                    (name, trial.id): trial
+                    for trial, name in session.execute(
+                        select(Trial, Study.name)
+                        .join(Study, Study.id == Trial.study_id)
+                        .where(Trial.id.in_({args[1] for args, _ in group}))
+                        .with_for_update(of=Trial)
+                    ).all()
+                }
+                for args, future in group:
+                    try:
+                        trial = found.get((args[0], args[1]))
+                        if trial is None:
+                            self._trial(session, args[0], args[1])  # raises NotFoundError
+                        assert trial is not None
+                        stored.append((future, self._apply_tell(trial, *args)))
+                    except MeritError as error:
+                        future.set_exception(error)
+        except BaseException as error:
+            if len(group) > 1 and isinstance(error, Exception):
+                # Nothing of the group was stored: each alone, so one cannot sink the others.
+                for args, future in group:
+                    if not future.done():
+                        self._commit_tells([(args, future)])
+                return
+            for _, future in group:
+                if not future.done():
+                    future.set_exception(error)
+            if not isinstance(error, Exception):
+                raise
+            return
+        for future, answer in stored:
+            future.set_result(answer)
+
+    def _apply_tell(
+        self,
+        trial: Trial,
+        name: str,
+        trial_id: int,
+        reward: float,
+        info: dict[str, Any] | None,
+    ) -> TrialPublic:
+        """Tells the (locked) trial, unless refused: then it changes nothing."""
+        if trial.state == COMPLETE:
+            if trial.reward == reward and (trial.info or {}) == (info or {}):
+                return self._trial_public(trial, name, utc_now())
+            raise ConflictError(
+                f"trial {trial_id} of study {name!r} was already told reward {trial.reward}"
+                f"{'' if trial.reward != reward else ' with other info'}; a trial is told "
+                "once: ask for a new trial to run it again"
+            )
+        if trial.state == FAILED:
+            raise ConflictError(
+                f"trial {trial_id} of study {name!r} was marked failed"
+                f"{f' ({trial.reason})' if trial.reason else ''}; store the result as a new "
+                f"trial with POST /v1/studies/{name}/trials"
+            )
+        now = utc_now()
+        trial.state, trial.reward, trial.info, trial.told_at = COMPLETE, reward, info, now
+        return self._trial_public(trial, name, now)
 
     def fail(self, name: str, trial_id: int, reason: str | None) -> TrialPublic:
         """Marks the trial failed, so it is no longer pending, and gives it; repeating is safe."""

@@ -1,9 +1,14 @@
 """`merit bench service`: the server's throughput and latency under concurrent workers.
 
-N client threads, each with its own HTTP connection, run ask → tell with a cheap objective
-against a real `merit serve` (started here on a fresh SQLite file unless --server or --db says
-otherwise), on a study that already holds --prefill completed trials in --dim dimensions. One
-ask → tell runs first and is reported apart (`first_ask_ms`): it builds the study's model.
+N clients, each with its own HTTP connection, run ask → tell with a cheap objective against a
+real `merit serve` (started here on a fresh SQLite file unless --server or --db says otherwise),
+on a study that already holds --prefill completed trials in --dim dimensions. One ask → tell runs
+first and is reported apart (`first_ask_ms`): it builds the study's model.
+
+The clients are threads of this process by default. `--client-mode process` gives each a
+process of its own, as a fleet's workers are; on a machine with few cores that is the harsher
+test, since sixteen client processes then take CPU from the server on an equal footing, where
+threads share one GIL and so at most about one core.
 Writes results/service.json and results/service.png.
 """
 
@@ -11,7 +16,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
+import queue
 import signal
 import socket
 import subprocess
@@ -21,6 +28,7 @@ import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +53,13 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         ),
     )
     parser.add_argument(
-        "--clients", type=int, default=16, help="concurrent client threads (default: %(default)s)"
+        "--clients", type=int, default=16, help="concurrent clients (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--client-mode",
+        choices=("process", "thread"),
+        default="thread",
+        help="each client a thread of this process, or a process of its own (default: %(default)s)",
     )
     parser.add_argument(
         "--rounds", type=int, default=5, help="ask -> tell rounds per client (default: %(default)s)"
@@ -163,44 +177,8 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
         first_ask_s = time.perf_counter() - t0
         x = np.array([answer["params"][n] for n in names])
         client.tell(study, answer["trial_id"], objective(x, centre))
-    ask_s: list[float] = []
-    tell_s: list[float] = []
-    errors: list[str] = []
-    lock = threading.Lock()
-    start = threading.Barrier(args.clients + 1)
-    bar = tqdm(total=args.clients * args.rounds, desc="ask -> tell", unit="trial")
-
-    def client_loop(index: int) -> None:
-        with MeritClient(url, token=args.token, timeout=args.timeout, retries=0) as client:
-            start.wait()
-            for _ in range(args.rounds):
-                try:
-                    t0 = time.perf_counter()
-                    answer = client.ask(study, worker=f"bench-{index}")
-                    t1 = time.perf_counter()
-                    x = np.array([answer["params"][n] for n in names])
-                    client.tell(study, answer["trial_id"], objective(x, centre))
-                    t2 = time.perf_counter()
-                except Exception as error:
-                    with lock:
-                        errors.append(f"{type(error).__name__}: {error}")
-                    continue
-                with lock:
-                    ask_s.append(t1 - t0)
-                    tell_s.append(t2 - t1)
-                    bar.update()
-
-    threads = [threading.Thread(target=client_loop, args=(i,)) for i in range(args.clients)]
-    for t in threads:
-        t.start()
-    # Other work on the machine shares its cores: the load average says how much there was.
-    load_before = os.getloadavg()
-    start.wait()
-    began = time.perf_counter()
-    for t in threads:
-        t.join()
-    wall = time.perf_counter() - began
-    bar.close()
+    plan = _ClientPlan(url, args.token, args.timeout, study, tuple(names), tuple(centre))
+    ask_s, tell_s, errors, wall, load_before = _run_clients(plan, args.clients, args.rounds, args)
     with MeritClient(url, token=args.token) as client:
         counts = client.get_study(study)["counts"]
     ask, tell = _percentiles(ask_s), _percentiles(tell_s)
@@ -208,6 +186,7 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
         "benchmark": "service",
         "settings": {
             "clients": args.clients,
+            "client_mode": args.client_mode,
             "rounds": args.rounds,
             "prefill": args.prefill,
             "dim": args.dim,
@@ -244,10 +223,92 @@ def measure(url: str, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+@dataclass(frozen=True)
+class _ClientPlan:
+    """What every client needs: where to go, and the objective (picklable for processes)."""
+
+    url: str
+    token: str | None
+    timeout: float
+    study: str
+    names: tuple[str, ...]
+    centre: tuple[float, ...]
+
+
+def _client_loop(plan: _ClientPlan, index: int, rounds: int, start: Any, out: Any) -> None:
+    """Runs one client's ask -> tell rounds; puts ("ok", ask s, tell s) or ("error", text) per
+    round on `out`, then ("done",)."""
+    centre = np.asarray(plan.centre)
+    with MeritClient(plan.url, token=plan.token, timeout=plan.timeout, retries=0) as client:
+        start.wait()
+        for _ in range(rounds):
+            try:
+                t0 = time.perf_counter()
+                answer = client.ask(plan.study, worker=f"bench-{index}")
+                t1 = time.perf_counter()
+                x = np.array([answer["params"][n] for n in plan.names])
+                client.tell(plan.study, answer["trial_id"], objective(x, centre))
+                t2 = time.perf_counter()
+            except Exception as error:
+                out.put(("error", f"{type(error).__name__}: {error}"))
+                continue
+            out.put(("ok", t1 - t0, t2 - t1))
+    out.put(("done",))
+
+
+def _run_clients(
+    plan: _ClientPlan, clients: int, rounds: int, args: argparse.Namespace
+) -> tuple[list[float], list[float], list[str], float, tuple[float, float, float]]:
+    """Runs the clients (processes or threads) from one start line; gives the ask and tell
+    latencies, the errors, the wall time from the start line and the load average there."""
+    workers: list[Any]
+    if args.client_mode == "process":
+        context = multiprocessing.get_context("spawn")
+        start: Any = context.Barrier(clients + 1)
+        out: Any = context.Queue()
+        workers = [
+            context.Process(target=_client_loop, args=(plan, i, rounds, start, out))
+            for i in range(clients)
+        ]
+    else:
+        start, out = threading.Barrier(clients + 1), queue.Queue()
+        workers = [
+            threading.Thread(target=_client_loop, args=(plan, i, rounds, start, out))
+            for i in range(clients)
+        ]
+    for worker in workers:
+        worker.start()
+    # Other work on the machine shares its cores: the load average says how much there was.
+    start.wait(timeout=SERVER_START_TIMEOUT_S)
+    load_before = os.getloadavg()
+    began = time.perf_counter()
+    ask_s: list[float] = []
+    tell_s: list[float] = []
+    errors: list[str] = []
+    done = 0
+    with tqdm(total=clients * rounds, desc="ask -> tell", unit="trial") as bar:
+        while done < clients:
+            message = out.get(timeout=args.timeout + SERVER_START_TIMEOUT_S)
+            if message[0] == "done":
+                done += 1
+                continue
+            if message[0] == "ok":
+                ask_s.append(message[1])
+                tell_s.append(message[2])
+            else:
+                errors.append(message[1])
+            bar.update()
+    wall = time.perf_counter() - began
+    for worker in workers:
+        worker.join()
+    return ask_s, tell_s, errors, wall, load_before
+
+
 def _table(result: dict[str, Any]) -> str:
     s = result["settings"]
     lines = [
-        f"merit bench service: {s['clients']} clients x {s['rounds']} rounds, "
+        f"merit bench service: {s['clients']} clients (one {s['client_mode']} each) x "
+        f"{s['rounds']} rounds, "
         f"{s['prefill']} prefilled trials in {s['dim']}-D, seed {s['seed']}, settings "
         f"{json.dumps(s['settings'])}, server {s['server']}",
         f"{'':6} {'count':>6} {'per s':>8} {'p50 ms':>9} {'p99 ms':>9} {'max ms':>9}",
