@@ -11,6 +11,7 @@ from __future__ import annotations
 import multiprocessing
 import multiprocessing.util
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -28,11 +29,17 @@ PARENT_CHECK_S = 1.0
 
 
 def watch_parent(parent_pid: int) -> None:
-    """Starts a thread that ends this (child) process once its server process is gone.
+    """Makes this (child) process end with its parent, and only through it.
 
-    A server killed with SIGKILL cannot stop its pool, and the pool's child keeps the queue's
-    pipe open itself, so without this it would live on as an orphan.
+    A thread ends the process once the parent is gone: a server killed with SIGKILL cannot stop
+    its pool, and the pool's child keeps the queue's pipe open itself, so without this it would
+    live on as an orphan. SIGINT and SIGTERM are ignored: Ctrl-C or `kill` on the process group
+    reach the child too, which died of them at once, before its parent's orderly shutdown
+    could stop it (and the fitting process below it, whose semaphores were then left for the
+    resource tracker to warn about).
     """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
     def watch() -> None:
         while os.getppid() == parent_pid:
@@ -142,10 +149,12 @@ class ModelRunner:
         return dict(hyper)
 
     def close(self) -> None:
-        """Stops the child process, if one was started (its fitting process ends with it), and
-        the local cache's fitting thread."""
+        """Stops the child process, if one was started, and waits until it has: it stops its
+        fitting process first, so neither leaves anything behind (the server's requests are
+        done by then, so the child is idle or finishing one computation). Also stops the local
+        cache's fitting thread."""
         self._local.close()
         with self._pool_guard:
-            if self._pool is not None:
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = None
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)

@@ -58,12 +58,28 @@ def save_figure(fig: Any, path: Path, dpi: int = 120) -> Path:
 
 def environment() -> dict[str, str]:
     """Give the versions and machine a result was measured with."""
+    import scipy
+
     return {
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "scipy": scipy.__version__,
         "machine": platform.machine(),
+        "cpu": _cpu_model(),
         "system": platform.system(),
     }
+
+
+def _cpu_model() -> str:
+    """Gives the CPU's model name (Linux), else what platform knows. BLAS picks its kernels by
+    CPU, so the last bits of a result, and a chaotic run's path, can differ between CPUs."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
 
 
 def git_revision(*paths: str) -> dict[str, Any]:
