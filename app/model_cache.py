@@ -232,8 +232,9 @@ class ModelCache:
             optimizer.tell(np.asarray(x), float(sum(x)))
         optimizer.suggest_batch(2)
         if self._background_fits and self._fit_process:
-            # The fitting process too: the first refit would otherwise wait for its start.
-            self._fitting_process().submit(_load_fit).result()
+            # The fitting process too (not waited for: it imports while the first asks run), so
+            # the first refit does not wait for its start.
+            self._fitting_process().submit(_load_fit)
 
     def predict(
         self, view: StudyView, data: TrialData, X: list[list[float]]

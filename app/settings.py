@@ -37,6 +37,15 @@ class ServerSettings(BaseSettings):
         ),
     )
 
+    freeze_gc: bool = Field(
+        default=True,
+        description=(
+            "move what start-up made out of the garbage collector's sight (gc.freeze), so a "
+            "full collection under load pauses every thread for milliseconds, not tens of them "
+            "(off in tests, where many apps come and go in one process)"
+        ),
+    )
+
     @field_validator("token")
     @classmethod
     def _empty_token_means_none(cls, value: str | None) -> str | None:

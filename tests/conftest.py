@@ -136,7 +136,7 @@ def api(migrated_db_url: str) -> Iterator[httpx.Client]:
     from app.settings import ServerSettings
 
     # The GP work in the request's thread: one child process per test would cost seconds.
-    settings = ServerSettings(db=migrated_db_url, token=None, model_process=False)
+    settings = ServerSettings(db=migrated_db_url, token=None, model_process=False, freeze_gc=False)
     with TestClient(create_app(settings)) as client:
         yield client
 

@@ -166,3 +166,26 @@ def test_refits_run_in_a_lower_priority_process_and_land(
 def _spawned(pid: int) -> set[int]:
     """Gives the children that multiprocessing spawned as workers (not its resource tracker)."""
     return {c for c in _children(pid) if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()}
+
+
+def test_a_server_freezes_what_start_up_made_out_of_the_collectors_sight(
+    migrated_db_url: str,
+) -> None:
+    import gc
+
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+    from app.settings import ServerSettings
+
+    gc.unfreeze()
+    try:
+        with TestClient(create_app(ServerSettings(db=migrated_db_url, model_process=False))) as api:
+            assert api.get("/v1/health").status_code == 200
+            assert gc.get_freeze_count() > 10_000  # the modules, app and ORM machinery
+    finally:
+        gc.unfreeze()
+    with TestClient(
+        create_app(ServerSettings(db=migrated_db_url, model_process=False, freeze_gc=False))
+    ):
+        assert gc.get_freeze_count() == 0
