@@ -34,7 +34,7 @@ class Settings:
     initial_design: str = "sobol"
     standardize: bool = True
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
-    max_width: float = 0.5  # fitted widths ≤ this many box lengths (20 in the paper presets)
+    max_width: float = 1.0  # fitted widths ≤ this many box lengths (20 in the paper presets)
     expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
     merge_radius: float = 0.01  # a start this close (widths) behind another stops (0: never)
     max_starts: int = 32  # every stored point up to this many, then the best by merit

@@ -47,16 +47,16 @@ def test_fitted_widths_stop_at_max_width() -> None:
         return np.array(opt.hyperparameters["widths"])
 
     default = fitted(None)
-    assert np.all(default <= 0.5 + 1e-12)
-    assert np.all(default[1:] >= 0.495)  # the irrelevant dimensions sit at the cap
-    assert np.all(fitted(1.0)[1:] == pytest.approx(1.0))
+    assert np.all(default <= 1.0 + 1e-12)
+    assert np.all(default[1:] >= 0.99)  # the irrelevant dimensions sit at the cap
+    assert np.all(fitted(0.5)[1:] == pytest.approx(0.5))
     assert np.all(fitted(20.0)[1:] > 1.5)  # the paper presets' bound lets them run on
 
 
 def test_the_paper_presets_keep_their_wide_width_bound() -> None:
     assert PRESETS["pd"].max_width == 20.0
     assert PRESETS["grasp"].max_width == 20.0
-    assert PRESETS["default"].max_width == 0.5
+    assert PRESETS["default"].max_width == 1.0
 
 
 def test_every_start_climbs_to_its_end_only_in_the_paper_presets() -> None:

@@ -288,9 +288,7 @@ def test_deferred_fits_keep_the_last_fit_until_the_wanted_one_is_installed() -> 
         eager.tell(x, float(np.sin(4 * x).sum()))
     assert opt.hyperparameters == eager.hyperparameters
     np.testing.assert_array_equal(opt.suggest().x, eager.suggest().x)
-    after = opt.hyperparameters
-    fitted = ("amplitude", "noise", "widths")
-    assert [before[k] for k in fitted] != [after[k] for k in fitted]
+    assert before["widths"] != opt.hyperparameters["widths"]
     assert first.x.shape == (3,)
 
 
