@@ -420,15 +420,9 @@ class Optimizer:
         """Gives the hyperparameters: fixed ones as set, the others fitted on the schedule."""
         s = self.settings
         d = self.dim
-        fixed_widths = (
-            None
-            if s.widths is None
-            else np.broadcast_to(np.asarray(s.widths, dtype=float), (d,)).copy()
-        )
+        fixed_widths = self._fixed_widths()
         size = self._fit_size()
-        if size is None or (
-            s.amplitude is not None and s.noise is not None and fixed_widths is not None
-        ):
+        if size is None or not self._fitted_at_all():
             offset, scale = self._targets(self._r)
             t = (self._r - offset) / scale
             rms = float(np.sqrt(np.mean(t**2))) if t.size else 0.0
@@ -455,14 +449,17 @@ class Optimizer:
             return size
         return max((k for k in list(self._fits) if k < size), default=None)
 
+    def _fixed_widths(self) -> NDArray[np.float64] | None:
+        """Gives the widths the settings fix (d,), or None when they are fitted."""
+        widths = self.settings.widths
+        if widths is None:
+            return None
+        return np.broadcast_to(np.asarray(widths, dtype=float), (self.dim,)).copy()
+
     def _fit_call(self, size: int) -> Callable[[], Hyperparameters]:
         """Gives the fit on the first `size` told trials as a call on copies of its inputs."""
         s = self.settings
-        fixed_widths = (
-            None
-            if s.widths is None
-            else np.broadcast_to(np.asarray(s.widths, dtype=float), (self.dim,)).copy()
-        )
+        fixed_widths = self._fixed_widths()
         U, r = self._U[:size].copy(), self._r[:size].copy()
         rng = np.random.default_rng([self._seed, 2, size])
         if size > s.fit_max_points:
@@ -483,15 +480,14 @@ class Optimizer:
 
     def _model(self) -> _Model:
         """Gives the GP on the told trials plus the pending believers (cached per state)."""
-        self._hyperparameters()  # a fit due now is computed first, so the key names it
+        hyper = self._hyperparameters()  # a fit due now is computed first: the key names it
         key = (self.n_told, self._P.tobytes(), self._fit_in_use())
         if self._cached is None or self._cached[0] != key:
-            self._cached = (key, self._build_model())
+            self._cached = (key, self._build_model(hyper))
         return self._cached[1]
 
-    def _build_model(self) -> _Model:
-        """Gives a new GP on the told trials plus the pending believers."""
-        hyper = self._hyperparameters()
+    def _build_model(self, hyper: Hyperparameters) -> _Model:
+        """Gives a new GP with the hyperparameters on the told trials plus the believers."""
         offset, scale = self._targets(self._r)
         t = (self._r - offset) / scale
         Y = self._U / hyper.widths  # (N, d) whitened
