@@ -4,7 +4,8 @@ Notation (unit box, not whitened, since the widths are what is fitted):
 
 - ``U`` (n, d) told points in the unit box, ``t`` (n,) their targets in model units
 - θ = log [ℓ_1 … ℓ_d, σa, σs] restricted to the free ones; L-BFGS-B on θ with box bounds
-- K = σa² exp(-½ Σ_k (Δ_k / ℓ_k)²) + σs² I = L Lᵀ, α = K⁻¹ t,
+- K = σa² exp(-½ Σ_k (Δ_k / ℓ_k)²) + σs² I = L Lᵀ, α = K⁻¹ t (the Gaussian kernel; the
+  Matérn 5/2 one of ``_kernels`` likewise, with ∂K/∂log ℓ_k = G ∘ (Δ_k / ℓ_k)²),
   -log p(t) = ½ tᵀα + Σ log L_ii + ½ n log 2π,
   ∂/∂θ = -½ tr((ααᵀ - K⁻¹) ∂K/∂θ)
 """
@@ -20,6 +21,7 @@ import scipy.optimize
 from numpy.typing import NDArray
 
 from ._gp import cholesky_with_jitter
+from ._kernels import gradient_weights, kernel_of
 
 # Sane bounds, relative to the targets' root-mean-square (1 when standardised): length scales
 # from a hundredth of the box to `max_width` box lengths (Settings; far beyond the box, 20, in
@@ -75,6 +77,7 @@ def negative_log_likelihood(
     t: NDArray[np.float64],
     free: NDArray[np.bool_],
     fixed: NDArray[np.float64],
+    kernel: str = "gaussian",
 ) -> tuple[float, NDArray[np.float64]]:
     """Gives -log p(t | θ) and its gradient with respect to the free log-parameters θ.
 
@@ -88,7 +91,8 @@ def negative_log_likelihood(
     X = U / widths  # (n, d)
     sq = (X * X).sum(1)
     D2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0)  # (n, n)
-    Kf = amplitude**2 * np.exp(-0.5 * D2)  # (n, n) noise-free kernel
+    a2 = float(amplitude**2)
+    Kf = kernel_of(kernel, D2, a2)  # (n, n) noise-free kernel
     K = Kf + noise**2 * np.eye(n)
     try:
         L = cholesky_with_jitter(K)
@@ -97,12 +101,12 @@ def negative_log_likelihood(
     alpha = scipy.linalg.cho_solve((L, True), t, check_finite=False)
     nll = 0.5 * t @ alpha + np.log(np.diag(L)).sum() + 0.5 * n * np.log(2.0 * np.pi)
     B = np.outer(alpha, alpha) - _inverse_from_cholesky(L)
-    BK = B * Kf  # (n, n)
+    BG = B * gradient_weights(kernel, D2, Kf, a2)  # (n, n); G = Kf for the Gaussian kernel
     grad = np.empty(d + 2)
-    # ∂K/∂log ℓ_k = Kf ∘ (Δ_k / ℓ_k)², summed with B via Σ_ij M_ij (x_ik - x_jk)².
-    row = BK.sum(1)
-    grad[:d] = -0.5 * (2.0 * (row @ (X * X)) - 2.0 * ((BK @ X) * X).sum(0))
-    grad[d] = -0.5 * 2.0 * BK.sum()  # ∂K/∂log σa = 2 Kf
+    # ∂K/∂log ℓ_k = G ∘ (Δ_k / ℓ_k)², summed with B via Σ_ij M_ij (x_ik - x_jk)².
+    row = BG.sum(1)
+    grad[:d] = -0.5 * (2.0 * (row @ (X * X)) - 2.0 * ((BG @ X) * X).sum(0))
+    grad[d] = -0.5 * 2.0 * (BG.sum() if kernel == "gaussian" else (B * Kf).sum())  # ∂/∂log σa: 2 Kf
     grad[d + 1] = -0.5 * 2.0 * noise**2 * np.trace(B)  # ∂K/∂log σs = 2 σs² I
     # Priors (negative log densities up to constants) in the same log-parameters.
     width_mean = _WIDTH_PRIOR_LOCATION + 0.5 * np.log(d)
@@ -132,6 +136,7 @@ def fit_hyperparameters(
     rng: np.random.Generator,
     restarts: int,
     max_width: float = 20.0,
+    kernel: str = "gaussian",
 ) -> Hyperparameters:
     """Gives the maximum-marginal-likelihood hyperparameters; the given ones stay fixed.
 
@@ -166,7 +171,7 @@ def fit_hyperparameters(
         return assemble(fixed)
     draws = rng.standard_normal((restarts, int(free.sum())))
     parts = [U, t, fixed, free, draws, np.float64(max_width)]
-    key = b"".join(part.tobytes() for part in parts)
+    key = b"".join(part.tobytes() for part in parts) + kernel.encode()
     with _cache_lock:
         if key in _cache:
             return _cache[key]
@@ -186,7 +191,7 @@ def fit_hyperparameters(
         result = scipy.optimize.minimize(
             negative_log_likelihood,
             x0,
-            args=(U, t, free, fixed),
+            args=(U, t, free, fixed, kernel),
             jac=True,
             method="L-BFGS-B",
             bounds=list(zip(lower, upper, strict=True)),

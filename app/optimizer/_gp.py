@@ -5,7 +5,8 @@ the identity:
 
 - ``Y``   (n, d)  stored points y_j (told trials, then pending "believers")
 - ``t``   (n,)    their targets (already shifted/scaled by the caller)
-- ``a``           amplitude σa, k(z, y) = a² exp(-½ ‖z - y‖²)
+- ``a``           amplitude σa, k(z, y) = a² exp(-½ ‖z - y‖²) (the paper's Gaussian kernel;
+                  ``kernel`` "matern52" is the Matérn 5/2 one instead, see ``_kernels``)
 - ``s``           noise σs, the Gram matrix is K + s² I = L Lᵀ, ``L`` (n, n) lower triangular;
                   ``noise_var`` (n,) holds each point's s² (pending believers get less, so that
                   σ collapses at them)
@@ -26,6 +27,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from ._kernels import gradient_weights, kernel_of
+
 # Smallest posterior variance reported, relative to a²: round-off can push a²-kᵀAk below zero.
 VARIANCE_FLOOR = 1e-12
 # Jitter added to the diagonal only when a Cholesky fails, relative to the mean diagonal.
@@ -44,9 +47,11 @@ def squared_distances(
     return np.maximum(sq, 0.0)  # (q, n); round-off can make tiny distances negative
 
 
-def kernel(Z: NDArray[np.float64], Y: NDArray[np.float64], amplitude: float) -> NDArray[np.float64]:
-    """Gives the (q, n) Gaussian kernel a² exp(-½ ‖z - y‖²) in whitened coordinates."""
-    return amplitude**2 * np.exp(-0.5 * squared_distances(Z, Y))  # Sec. II-A kernel, W = I
+def kernel(
+    Z: NDArray[np.float64], Y: NDArray[np.float64], amplitude: float, name: str = "gaussian"
+) -> NDArray[np.float64]:
+    """Gives the (q, n) kernel in whitened coordinates: a² exp(-½ ‖z - y‖²) for the Gaussian."""
+    return kernel_of(name, squared_distances(Z, Y), amplitude**2)
 
 
 def cholesky_with_jitter(K: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -117,6 +122,7 @@ class GaussianProcess:
     noise_var: NDArray[np.float64] = field(repr=False)  # (n,)
     L: NDArray[np.float64] = field(repr=False)  # (n, n)
     alpha: NDArray[np.float64] = field(repr=False)  # (n,)
+    kernel: str = "gaussian"  # see _kernels
 
     @classmethod
     def condition(
@@ -126,6 +132,7 @@ class GaussianProcess:
         amplitude: float,
         noise: float,
         noise_var: NDArray[np.float64] | None = None,
+        kernel_name: str = "gaussian",
     ) -> GaussianProcess:
         """Gives the posterior after conditioning the zero-mean prior on (Y, t).
 
@@ -134,13 +141,20 @@ class GaussianProcess:
         Y = np.atleast_2d(np.asarray(Y, dtype=float))
         t = np.asarray(t, dtype=float)
         n = len(t)
-        K = kernel(Y, Y, amplitude)  # (n, n)
+        K = kernel(Y, Y, amplitude, kernel_name)  # (n, n)
         nv = np.full(n, float(noise) ** 2) if noise_var is None else np.asarray(noise_var, float)
         K[np.diag_indices(n)] += nv  # K + σs² I
         L = cholesky_with_jitter(K)
         alpha = scipy.linalg.cho_solve((L, True), t, check_finite=False)  # α = (K + σs² I)⁻¹ t
         return cls(
-            Y=Y, t=t, amplitude=float(amplitude), noise=float(noise), noise_var=nv, L=L, alpha=alpha
+            Y=Y,
+            t=t,
+            amplitude=float(amplitude),
+            noise=float(noise),
+            noise_var=nv,
+            L=L,
+            alpha=alpha,
+            kernel=kernel_name,
         )
 
     def extend(
@@ -167,10 +181,12 @@ class GaussianProcess:
         nv_new = np.asarray(noise_var_new, dtype=float)
         n = self.n
         if n == 0:
-            return GaussianProcess.condition(Y_new, t_new, self.amplitude, self.noise, nv_new)
-        K12 = kernel(self.Y, Y_new, self.amplitude)  # (n, m)
+            return GaussianProcess.condition(
+                Y_new, t_new, self.amplitude, self.noise, nv_new, self.kernel
+            )
+        K12 = kernel(self.Y, Y_new, self.amplitude, self.kernel)  # (n, m)
         B = scipy.linalg.solve_triangular(self.L, K12, lower=True, check_finite=False).T  # (m, n)
-        schur = kernel(Y_new, Y_new, self.amplitude) - B @ B.T  # (m, m)
+        schur = kernel(Y_new, Y_new, self.amplitude, self.kernel) - B @ B.T  # (m, m)
         schur[np.diag_indices(m)] += nv_new
         C = cholesky_with_jitter(schur)
         L = np.zeros((n + m, n + m))
@@ -187,6 +203,7 @@ class GaussianProcess:
             noise_var=np.concatenate([self.noise_var, nv_new]),
             L=L,
             alpha=alpha,
+            kernel=self.kernel,
         )
 
     @property
@@ -217,7 +234,7 @@ class GaussianProcess:
                 var=np.full(q, a2),
             )
         sq_dist = squared_distances(Z, self.Y, self._row_sq)  # (q, n)
-        Ks = a2 * np.exp(-0.5 * sq_dist)  # (q, n) Sec. II-A kernel, W = I
+        Ks = kernel_of(self.kernel, sq_dist, a2)  # (q, n) Sec. II-A kernel, W = I
         mean = Ks @ self.alpha  # μ = k(z)ᵀ α
         V = scipy.linalg.solve_triangular(self.L, Ks.T, lower=True, check_finite=False)  # (n, q)
         var = a2 - np.einsum("nq,nq->q", V, V)  # v = a² - k(z)ᵀ (K + σs² I)⁻¹ k(z)
@@ -256,10 +273,12 @@ class GaussianProcess:
         W = scipy.linalg.solve_triangular(
             self.L, v.V, lower=True, trans="T", check_finite=False
         ).T  # (q, n)
-        # ∂k(z, y_j)/∂z = k(z, y_j) (y_j - z), so Σ_j c_j ∂k_j = (Ks∘c) Y - (Σ_j Ks∘c) z.
-        Ka = Ks * self.alpha  # (q, n)
+        # ∂k(z, y_j)/∂z = G_j (y_j - z), G = k for the Gaussian kernel (_kernels), so
+        # Σ_j c_j ∂k_j = (G∘c) Y - (Σ_j G∘c) z.
+        G = gradient_weights(self.kernel, v.sq_dist, Ks, a2)  # (q, n)
+        Ka = G * self.alpha  # (q, n)
         grad_mean = Ka @ self.Y - Ka.sum(1)[:, None] * Z  # Eq. 2's ∂μ (W = I)
-        Kw = Ks * W  # (q, n)
+        Kw = G * W  # (q, n)
         grad_var = -2.0 * (Kw @ self.Y - Kw.sum(1)[:, None] * Z)  # ∂v = -2 (∂k)ᵀ A k
         grad_std = grad_var / (2.0 * std[:, None])  # ∂σ = ∂v / (2σ)
         return Gradients(

@@ -49,6 +49,11 @@ and with clustered data and little noise the signed coefficients cancel in μ an
 the bounds (measured: q(v) = 1410 for 10 points in 1-D with σs = 0.1, against 1.7 for the
 data-free σ bound), and Eq. 2's steps shrink to 1e-4 widths: the data-free bounds keep them usable.
 
+The derivation of the data-free bounds needs of the kernel only Var g'' = λ4 a² (its fourth
+spectral moment): with the Matérn 5/2 kernel of ``_kernels`` (λ4 = 25) they hold with 5a for
+√3 a. The superposition bounds are sums of Gaussians and hold for the Gaussian kernel only, so
+with any other kernel every step uses the data-free ones (``BoundTerms.superposition``).
+
 Step (Eq. 2): s = ∂M / (q(μ) + κ q(v) / √p(v)), each term the smaller of the superposition and
 the data-free bound, truncated to ‖s‖ ≤ r. With many data the data-free bounds win almost
 everywhere; where two kernel sums per start (cheap lower bounds of the superposition ones, kept
@@ -72,6 +77,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._gp import GaussianProcess, Values, squared_distances
+from ._kernels import FOURTH_MOMENT
 from ._merit import merit, merit_gradient
 
 # Exponents β of the Gaussian envelopes; the tightest wins per start. Small β has a small
@@ -144,8 +150,12 @@ class BoundTerms:
         # Data-free curvature bounds (derivation at the top): -∂²σ ≤ √3 a along any direction,
         # and |∂²μ| ≤ √3 a ‖μ‖_H with ‖μ‖_H² = αᵀKα = tᵀα - Σ σ_j² α_j².
         rkhs_sq = float(gp.t @ gp.alpha - gp.alpha @ (gp.noise_var * gp.alpha)) if n else 0.0
-        self.q_std_global = float(np.sqrt(3.0) * gp.amplitude)
-        self.q_mean_global = float(np.sqrt(3.0) * gp.amplitude * np.sqrt(max(rkhs_sq, 0.0)))
+        # (√3 is √λ4 of the Gaussian kernel; other kernels have their own, see _kernels.)
+        root = np.sqrt(FOURTH_MOMENT[gp.kernel])
+        self.q_std_global = float(root * gp.amplitude)
+        self.q_mean_global = float(root * gp.amplitude * np.sqrt(max(rkhs_sq, 0.0)))
+        # The superposition bounds are sums of Gaussians: other kernels use the data-free ones.
+        self.superposition = gp.kernel == "gaussian"
         self._diag_lower = _diagonal_lower(gp)  # (n,)
         self._shortcut_terms(gp)
         self._G: list[tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None
@@ -208,6 +218,8 @@ class BoundTerms:
         Both are all-or-nothing: ``bounds`` on a subset of the rows could round differently
         (its matrix products depend on the batch), so the shortcut holds for all or for none.
         """
+        if not self.superposition:
+            return True  # no superposition bounds to compare with: the data-free ones hold
         if self.gp.n == 0 or not (kernel_sums >= self._shortcut_floor).all():
             return False
         if not (kernel_sums[:, 0] >= self._mean_threshold).all():  # q(μ) ≥ a² Σ_j |α_j| x_j

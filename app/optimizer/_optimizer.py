@@ -291,11 +291,11 @@ class Optimizer:
 
         Without earlier picks (`chosen` empty) it is the search's best mode, as suggest gives.
         Else it is the candidate of highest merit under the model, which has the earlier picks
-        as believers, climbed again (RECLIMB_ITERATIONS steps, on that merit) when it is an
-        earlier pick's own mode (closer than the search's tolerance, in widths: σ collapsed
-        there, and the best point is beside it). When even the best candidate is below the
-        merit at an earlier pick by more than BATCH_SLACK σa (every start climbed to modes now
-        covered by believers), the climb starts from that pick instead.
+        as believers, climbed again (RECLIMB_ITERATIONS steps, on that merit) when it is on an
+        earlier pick's hill (closer to it than the merge radius or the search's tolerance, in
+        widths: σ collapsed there, and the best point is beside it). When even the best
+        candidate is below the merit at an earlier pick by more than BATCH_SLACK σa (every start
+        climbed to modes now covered by believers), the climb starts from that pick instead.
         """
         if chosen.shape[0] == 0:
             return candidates[0], candidates[1:]
@@ -309,7 +309,10 @@ class Optimizer:
             return self._modes(model, chosen[known][None, :], RECLIMB_ITERATIONS)[0], candidates
         rest = np.delete(candidates, best, axis=0)
         u = candidates[best]
-        if np.min(np.linalg.norm((chosen - u) / widths, axis=1)) < self.settings.tolerance:
+        # Within the merge radius of an earlier pick a candidate is on that pick's hill (as a
+        # merged start is), where the believer collapsed σ: climb it away from there.
+        same_hill = max(self.settings.tolerance, self.settings.merge_radius)
+        if np.min(np.linalg.norm((chosen - u) / widths, axis=1)) < same_hill:
             u = self._modes(model, u[None, :], RECLIMB_ITERATIONS)[0]
         return u, rest
 
@@ -476,6 +479,7 @@ class Optimizer:
             rng=rng,
             restarts=s.fit_restarts,
             max_width=s.max_width,
+            kernel=s.kernel,
         )
 
     def _model(self) -> _Model:
@@ -500,7 +504,12 @@ class Optimizer:
         key = (self.n_told, hyper.amplitude, hyper.noise, hyper.widths.tobytes())
         if self._told_gp is None or self._told_gp[0] != key:
             # Every pick of a batch, and every ask while no trial is told, reuses this one.
-            self._told_gp = (key, GaussianProcess.condition(Y, t, hyper.amplitude, hyper.noise))
+            self._told_gp = (
+                key,
+                GaussianProcess.condition(
+                    Y, t, hyper.amplitude, hyper.noise, kernel_name=self.settings.kernel
+                ),
+            )
         gp = self._told_gp[1]
         if self._P.shape[0]:
             Yp = self._P / hyper.widths  # (P, d)

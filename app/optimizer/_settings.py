@@ -7,6 +7,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+from ._kernels import KERNELS
+
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
 
@@ -34,6 +36,7 @@ class Settings:
     initial_design: str = "sobol"
     standardize: bool = True
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
+    kernel: str = "matern52"  # Matérn 5/2, or the paper's "gaussian" (see _kernels.py)
     max_width: float = 1.0  # fitted widths ≤ this many box lengths (20 in the paper presets)
     expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
     merge_radius: float = 0.01  # a start this close (widths) behind another stops (0: never)
@@ -132,6 +135,8 @@ def _check(s: Settings) -> None:
         )
     if s.prior_mean not in PRIOR_MEANS:
         raise ValueError(f"setting 'prior_mean' must be one of {PRIOR_MEANS}, got {s.prior_mean!r}")
+    if s.kernel not in KERNELS:
+        raise ValueError(f"setting 'kernel' must be one of {KERNELS}, got {s.kernel!r}")
     _number("max_width", s.max_width)
     if s.max_width < 0.05:
         raise ValueError(f"setting 'max_width' must be >= 0.05 box lengths, got {s.max_width!r}")
@@ -161,6 +166,7 @@ PRESETS: dict[str, Settings] = {
     # equispaced initial points, the plain Eq. 2 step.
     "paper-1d": Settings(
         preset="paper-1d",
+        kernel="gaussian",
         amplitude=0.5,
         noise=0.05,
         widths=0.1,
@@ -174,6 +180,7 @@ PRESETS: dict[str, Settings] = {
     # Every start climbs to its end in the paper presets (merge_radius 0), as in Alg. 1.
     "pd": Settings(
         preset="pd",
+        kernel="gaussian",
         amplitude=math.sqrt(0.5),
         standardize=False,
         max_width=20.0,
@@ -182,6 +189,7 @@ PRESETS: dict[str, Settings] = {
     # Sec. III-C: widths fitted once on the demonstrations (the first 25 trials); σa, σs fixed.
     "grasp": Settings(
         preset="grasp",
+        kernel="gaussian",
         amplitude=0.6,
         noise=0.1,
         standardize=False,

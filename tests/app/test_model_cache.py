@@ -62,7 +62,8 @@ def test_an_ask_does_not_wait_for_a_refit_and_the_refit_lands_afterwards(
     cache.wait_for_fits()
     landed = cache.hyperparameters(VIEW, _data(X))
     assert landed["fitted_trials"] == 44 and landed["final"]
-    assert landed["widths"] != waiting["widths"]
+    fitted = ("amplitude", "noise", "widths")  # (widths alone can sit at their cap in both)
+    assert [landed[k] for k in fitted] != [waiting[k] for k in fitted]
     # Once it has landed, the model and the next suggestion are a fresh optimizer's.
     fresh = _fresh(X)
     expected = fresh.hyperparameters

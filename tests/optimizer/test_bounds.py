@@ -138,13 +138,19 @@ def test_bounds_hold_over_the_ball(seed: int, d: int, n: int, noise: float, leve
 
 
 @FAST
-@given(seed=st.integers(0, 10_000), d=st.integers(1, 6), n=st.integers(1, 30))
-def test_data_free_curvature_bounds_hold(seed: int, d: int, n: int) -> None:
-    # -σ'' ≤ √3 a and |μ''| ≤ √3 a ‖μ‖_H along any direction, however clustered the data.
+@given(
+    seed=st.integers(0, 10_000),
+    d=st.integers(1, 6),
+    n=st.integers(1, 30),
+    kernel=st.sampled_from(["gaussian", "matern52"]),
+)
+def test_data_free_curvature_bounds_hold(seed: int, d: int, n: int, kernel: str) -> None:
+    # -σ'' ≤ √λ4 a and |μ''| ≤ √λ4 a ‖μ‖_H along any direction, however clustered the data
+    # (λ4 = 3 for the Gaussian kernel, 25 for the Matérn 5/2).
     rng = np.random.default_rng(seed)
     Y = rng.random((n, d)) * rng.choice([0.2, 3.0])  # sometimes nearly duplicate points
     t = rng.standard_normal(n)
-    gp = GaussianProcess.condition(Y, t, 0.9, 0.02)
+    gp = GaussianProcess.condition(Y, t, 0.9, 0.02, kernel_name=kernel)
     terms = BoundTerms(gp, 0.5)
     for _ in range(10):
         z = rng.random(d) * 3

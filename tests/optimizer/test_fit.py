@@ -3,20 +3,24 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.optimize import approx_fprime
 
 from app.optimizer._fit import fit_hyperparameters, negative_log_likelihood
 
 
-def test_likelihood_gradient_matches_finite_differences() -> None:
+@pytest.mark.parametrize("kernel", ["gaussian", "matern52"])
+def test_likelihood_gradient_matches_finite_differences(kernel: str) -> None:
     rng = np.random.default_rng(0)
     U = rng.random((20, 3))
     t = np.sin(5 * U[:, 0]) + 0.1 * rng.standard_normal(20)
     fixed = np.log(np.array([0.3, 0.5, 0.8, 1.2, 0.1]))
     free = np.ones(5, dtype=bool)
     theta = fixed + 0.1 * rng.standard_normal(5)
-    _, grad = negative_log_likelihood(theta, U, t, free, fixed)
-    numeric = approx_fprime(theta, lambda th: negative_log_likelihood(th, U, t, free, fixed)[0])
+    _, grad = negative_log_likelihood(theta, U, t, free, fixed, kernel)
+    numeric = approx_fprime(
+        theta, lambda th: negative_log_likelihood(th, U, t, free, fixed, kernel)[0]
+    )
     np.testing.assert_allclose(grad, numeric, rtol=1e-4, atol=1e-4)
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import approx_fprime
 from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, WhiteKernel
 
 from app.optimizer._gp import GaussianProcess, cholesky_with_jitter
 from app.optimizer._merit import merit, merit_gradient
@@ -14,17 +14,17 @@ from app.optimizer._merit import merit, merit_gradient
 from .conftest import random_gp
 
 
+@pytest.mark.parametrize("kernel_name", ["gaussian", "matern52"])
 @pytest.mark.parametrize("d", [1, 3])
-def test_posterior_equals_scikit_learn_with_the_same_fixed_kernel(d: int) -> None:
+def test_posterior_equals_scikit_learn_with_the_same_fixed_kernel(d: int, kernel_name: str) -> None:
     rng = np.random.default_rng(d)
     widths = rng.uniform(0.2, 0.6, d)
     amplitude, noise = 0.8, 0.15
     U = rng.random((12, d))
     t = np.cos(4 * U).sum(1)
-    gp = GaussianProcess.condition(U / widths, t, amplitude, noise)
-    kernel = ConstantKernel(amplitude**2, "fixed") * RBF(widths, "fixed") + WhiteKernel(
-        noise**2, "fixed"
-    )
+    gp = GaussianProcess.condition(U / widths, t, amplitude, noise, kernel_name=kernel_name)
+    shape = RBF(widths, "fixed") if kernel_name == "gaussian" else Matern(widths, "fixed", nu=2.5)
+    kernel = ConstantKernel(amplitude**2, "fixed") * shape + WhiteKernel(noise**2, "fixed")
     sk = GaussianProcessRegressor(kernel, optimizer=None, normalize_y=False).fit(U, t)
     Q = rng.random((30, d))
     mean, var = gp.mean_var(Q / widths)
@@ -51,9 +51,12 @@ def test_far_from_data_the_prior_returns() -> None:
     assert var[0] == pytest.approx(1.0)
 
 
+@pytest.mark.parametrize("kernel", ["gaussian", "matern52"])
 @pytest.mark.parametrize(("d", "seed"), [(1, 0), (2, 1), (5, 2), (8, 3)])
-def test_gradients_of_mean_std_and_merit_match_finite_differences(d: int, seed: int) -> None:
-    gp = random_gp(seed, 15, d)
+def test_gradients_of_mean_std_and_merit_match_finite_differences(
+    d: int, seed: int, kernel: str
+) -> None:
+    gp = random_gp(seed, 15, d, kernel=kernel)
     rng = np.random.default_rng(seed + 100)
     for z in rng.random((4, d)) * 3:
         g = gp.gradients(z[None, :])
@@ -91,15 +94,19 @@ def test_no_data_gives_the_prior() -> None:
     assert np.all(g.grad_mean == 0.0)
 
 
+@pytest.mark.parametrize("kernel", ["gaussian", "matern52"])
 @pytest.mark.parametrize("n, m", [(0, 3), (12, 1), (40, 7)])
-def test_extending_a_posterior_equals_conditioning_on_all_the_data(n: int, m: int) -> None:
+def test_extending_a_posterior_equals_conditioning_on_all_the_data(
+    n: int, m: int, kernel: str
+) -> None:
     rng = np.random.default_rng(n + m)
     Y = rng.uniform(0, 3, (n + m, 2))
     t = np.sin(Y).sum(1)
     noise_var = np.concatenate([np.full(n, 0.1**2), np.full(m, 0.005**2)])  # believers
-    base = GaussianProcess.condition(Y[:n], t[:n], 1.3, 0.1)
+    base = GaussianProcess.condition(Y[:n], t[:n], 1.3, 0.1, kernel_name=kernel)
     grown = base.extend(Y[n:], t[n:], noise_var[n:])
-    whole = GaussianProcess.condition(Y, t, 1.3, 0.1, noise_var)
+    whole = GaussianProcess.condition(Y, t, 1.3, 0.1, noise_var, kernel)
+    assert grown.kernel == kernel
     np.testing.assert_allclose(grown.L, whole.L, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(grown.alpha, whole.alpha, rtol=1e-8, atol=1e-10)
     np.testing.assert_array_equal(grown.noise_var, whole.noise_var)

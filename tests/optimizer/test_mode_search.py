@@ -20,16 +20,17 @@ from app.optimizer._mode_search import mode_search
     noise=st.sampled_from([1e-3, 0.05, 0.3]),
     kappa=st.sampled_from([0.0, 1.0, 3.0]),
     expansions=st.sampled_from([0, 6]),
+    kernel=st.sampled_from(["gaussian", "matern52"]),
 )
 def test_merit_never_decreases_along_any_trajectory(
-    seed: int, d: int, n: int, noise: float, kappa: float, expansions: int
+    seed: int, d: int, n: int, noise: float, kappa: float, expansions: int, kernel: str
 ) -> None:
     rng = np.random.default_rng(seed)
     upper = np.full(d, rng.uniform(1.0, 6.0))
     Y = rng.random((n, d)) * upper
     t = rng.standard_normal(n) * rng.choice([0.1, 1.0, 10.0])
     amplitude = rng.uniform(0.3, 3.0)
-    gp = GaussianProcess.condition(Y, t, amplitude, noise)
+    gp = GaussianProcess.condition(Y, t, amplitude, noise, kernel_name=kernel)
     starts = np.vstack([Y[:10], rng.random((4, d)) * upper])
     history: list[np.ndarray] = []
     modes = mode_search(

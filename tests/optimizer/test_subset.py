@@ -75,19 +75,24 @@ def test_above_the_threshold_the_model_uses_the_subset_and_replays_the_same() ->
     np.testing.assert_array_equal(a.ask(), b.ask())
 
 
-def test_near_the_incumbent_the_subset_gp_agrees_with_the_exact_one() -> None:
+@pytest.mark.parametrize(("kernel", "tolerance"), [("gaussian", 0.1), ("matern52", 0.25)])
+def test_near_the_incumbent_the_subset_gp_agrees_with_the_exact_one(
+    kernel: str, tolerance: float
+) -> None:
     # Measured on seeds 0-2 (N = 200, d = 2, K = 60): within a quarter width of the incumbent
-    # |Δμ| ≤ 0.063 and |Δσ| ≤ 0.038 reward standard deviations; the subset's suggestion has an
-    # exact-model merit within 6e-5 of the exact suggestion's (relative).
+    # |Δμ| ≤ 0.063 and |Δσ| ≤ 0.038 reward standard deviations with the Gaussian kernel, and
+    # ≤ 0.17 and ≤ 0.20 with the Matérn 5/2 one, whose correlations reach farther, so the
+    # dropped trials matter more; the subset's suggestion has an exact-model merit within 6e-5
+    # of the exact suggestion's (relative) with either.
     X, y = _data(0, 200, 2)
-    exact = _told(X, y, 0, max_exact=10**6)
-    subset = _told(X, y, 0, max_exact=60)
+    exact = _told(X, y, 0, max_exact=10**6, kernel=kernel)
+    subset = _told(X, y, 0, max_exact=60, kernel=kernel)
     widths = exact._model().hyper.widths
     rng = np.random.default_rng(1)
     Q = np.clip(X[np.argmax(y)] + 0.25 * widths * rng.standard_normal((200, 2)), 0.0, 1.0)
     pe, ps = exact.predict(Q), subset.predict(Q)
-    assert np.max(np.abs(pe.mean - ps.mean)) <= 0.1 * y.std()
-    assert np.max(np.abs(pe.std - ps.std)) <= 0.1 * y.std()
+    assert np.max(np.abs(pe.mean - ps.mean)) <= tolerance * y.std()
+    assert np.max(np.abs(pe.std - ps.std)) <= tolerance * y.std()
     best = exact.suggest().merit
     merit_of_subset_choice = float(exact.predict(subset.suggest().x[None]).merit[0])
     assert merit_of_subset_choice == pytest.approx(best, rel=1e-3)
