@@ -7,12 +7,20 @@ import subprocess
 import sys
 from pathlib import Path
 
+from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from fastapi.testclient import TestClient
 from sqlalchemy import text
 
-from app.db import Database, current_revision, head_revision, upgrade_database
+from app.db import (
+    Database,
+    _alembic_config,
+    current_revision,
+    head_revision,
+    make_engine,
+    upgrade_database,
+)
 from app.main import create_app
 from app.models import Base
 from app.settings import ServerSettings
@@ -46,6 +54,51 @@ def test_a_database_made_by_the_first_revision_upgrades_with_its_data(db_url: st
         assert study["metadata"] == {} and study["counts"]["complete"] == 1
         trials = api.get("/v1/studies/old/trials").json()
         assert [(t["params"], t["reward"]) for t in trials] == [({"x": 0.5}, 0.25)]
+
+
+def test_studies_from_before_the_matern_default_keep_the_gaussian_kernel(db_url: str) -> None:
+    upgrade_database(db_url, "0002")
+    db = Database(db_url)
+    params = json.dumps([{"name": "x", "low": 0.0, "high": 1.0}])
+    with db.engine.begin() as connection:
+        for name, settings in [
+            ("defaults", {}),
+            ("tuned", {"kappa": 2.0}),
+            ("chosen", {"kernel": "matern52"}),
+        ]:
+            connection.execute(
+                text(
+                    "INSERT INTO studies (name, parameters, settings, seed, created_at) "
+                    "VALUES (:name, :params, :settings, 0, '2026-01-01 00:00:00')"
+                ),
+                {"name": name, "params": params, "settings": json.dumps(settings)},
+            )
+    upgrade_database(db_url)
+    db.dispose()
+    with TestClient(create_app(ServerSettings(db=db_url))) as api:
+        got = {n: api.get(f"/v1/studies/{n}").json()["settings"] for n in ("defaults", "tuned")}
+        assert got == {
+            "defaults": {"kernel": "gaussian"},
+            "tuned": {"kappa": 2.0, "kernel": "gaussian"},
+        }
+        assert api.get("/v1/studies/chosen").json()["settings"] == {"kernel": "matern52"}
+        made = api.post(
+            "/v1/studies", json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]}
+        )
+        assert made.status_code == 201, made.text
+        assert "kernel" not in made.json()["settings"]  # a new study gets today's default
+    config = _alembic_config(db_url)
+    engine = make_engine(db_url)
+    with engine.begin() as connection:
+        config.attributes["connection"] = connection
+        command.downgrade(config, "0002")
+    engine.dispose()
+    db = Database(db_url)
+    with db.engine.connect() as connection:
+        rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
+    db.dispose()
+    decoded = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
+    assert decoded["defaults"] == {} and decoded["tuned"] == {"kappa": 2.0}
 
 
 def test_the_models_match_the_migrated_schema(db_url: str) -> None:
