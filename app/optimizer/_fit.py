@@ -101,12 +101,13 @@ def negative_log_likelihood(
     alpha = scipy.linalg.cho_solve((L, True), t, check_finite=False)
     nll = 0.5 * t @ alpha + np.log(np.diag(L)).sum() + 0.5 * n * np.log(2.0 * np.pi)
     B = np.outer(alpha, alpha) - _inverse_from_cholesky(L)
-    BG = B * gradient_weights(kernel, D2, Kf, a2)  # (n, n); G = Kf for the Gaussian kernel
+    BK = B * Kf  # (n, n)
+    BG = BK if kernel == "gaussian" else B * gradient_weights(kernel, D2, Kf, a2)  # G = Kf there
     grad = np.empty(d + 2)
     # ∂K/∂log ℓ_k = G ∘ (Δ_k / ℓ_k)², summed with B via Σ_ij M_ij (x_ik - x_jk)².
     row = BG.sum(1)
     grad[:d] = -0.5 * (2.0 * (row @ (X * X)) - 2.0 * ((BG @ X) * X).sum(0))
-    grad[d] = -0.5 * 2.0 * (BG.sum() if kernel == "gaussian" else (B * Kf).sum())  # ∂/∂log σa: 2 Kf
+    grad[d] = -0.5 * 2.0 * BK.sum()  # ∂K/∂log σa = 2 Kf
     grad[d + 1] = -0.5 * 2.0 * noise**2 * np.trace(B)  # ∂K/∂log σs = 2 σs² I
     # Priors (negative log densities up to constants) in the same log-parameters.
     width_mean = _WIDTH_PRIOR_LOCATION + 0.5 * np.log(d)
