@@ -52,11 +52,12 @@ def test_merit_never_decreases_along_any_trajectory(
     np.testing.assert_allclose(modes.merit, mean + kappa * np.sqrt(var), atol=1e-8 * amplitude**2)
 
 
-def test_the_paper_step_converges_to_a_stationary_point() -> None:
+@pytest.mark.parametrize("kernel", ["gaussian", "matern52"])
+def test_the_paper_step_converges_to_a_stationary_point(kernel: str) -> None:
     rng = np.random.default_rng(0)
     Y = rng.random((12, 2)) * 4
     t = np.sin(Y).sum(1)
-    gp = GaussianProcess.condition(Y, t, 1.0, 0.1)
+    gp = GaussianProcess.condition(Y, t, 1.0, 0.1, kernel_name=kernel)
     upper = np.full(2, 50.0)  # far walls: the modes are interior
     modes = mode_search(gp, Y, upper, kappa=1.0, max_step=0.5, tolerance=1e-6, max_iterations=2000)
     assert modes.converged.all()
