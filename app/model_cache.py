@@ -27,10 +27,12 @@ import multiprocessing
 import os
 import threading
 from collections import OrderedDict
+from collections.abc import Callable
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import datetime
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -54,6 +56,50 @@ def _start_fitter(parent_pid: int) -> None:
     with contextlib.suppress(AttributeError, OSError):  # no nice: the same priority, then
         os.nice(FIT_NICENESS)
     watch_parent(parent_pid)
+
+
+def spawned_worker(initializer: Callable[[int], None]) -> ProcessPoolExecutor:
+    """Gives a pool of one worker process, started with spawn (forking a process that runs
+    threads is unsafe) and initialised with initializer(pid of this, its parent, process)."""
+    return ProcessPoolExecutor(
+        max_workers=1,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=initializer,
+        initargs=(os.getpid(),),
+    )
+
+
+class LazyExecutor:
+    """An executor made on first use, and made again after its worker process died.
+
+    A caller that meets BrokenProcessPool (the process was killed, or ran out of memory)
+    calls `discard` with the executor it used, so that the next `get` starts another.
+    """
+
+    def __init__(self, make: Callable[[], Executor]) -> None:
+        self._make = make
+        self._executor: Executor | None = None
+        self._guard = threading.Lock()
+
+    def get(self) -> Executor:
+        """Gives the executor, making it if there is none."""
+        with self._guard:
+            if self._executor is None:
+                self._executor = self._make()
+            return self._executor
+
+    def discard(self, executor: Executor) -> None:
+        """Drops `executor` if it is still the current one (another caller may have already)."""
+        with self._guard:
+            if self._executor is executor:
+                self._executor = None
+
+    def close(self, wait: bool = False) -> None:
+        """Stops the executor, if one was made (`wait`: until it has), cancelling queued work."""
+        with self._guard:
+            executor, self._executor = self._executor, None
+        if executor is not None:
+            executor.shutdown(wait=wait, cancel_futures=True)
 
 
 @dataclass(frozen=True)
@@ -128,7 +174,11 @@ class ModelCache:
         self._guard = threading.Lock()
         self._background_fits = background_fits
         self._fit_process = fit_process
-        self._fitter: Executor | None = None
+        self._fitter = LazyExecutor(
+            partial(spawned_worker, _start_fitter)
+            if fit_process
+            else partial(ThreadPoolExecutor, max_workers=1, thread_name_prefix="merit-fit")
+        )
 
     def optimizer(self, view: StudyView, data: TrialData) -> Any:
         """Gives the study's optimizer with exactly `data`'s told trials and pending points."""
@@ -174,39 +224,18 @@ class ModelCache:
         if job is None:
             return
         for attempt in range(2):
-            fitter = self._fitting_process()
+            fitter = self._fitter.get()
             try:
                 entry.fit = (job[0], fitter.submit(job[1]))
                 return
             except BrokenProcessPool:  # the fitting process died: start another, once
-                with self._guard:
-                    if self._fitter is fitter:
-                        self._fitter = None
+                self._fitter.discard(fitter)
                 if attempt == 1:
                     raise
 
-    def _fitting_process(self) -> Executor:
-        with self._guard:
-            if self._fitter is None:
-                self._fitter = (
-                    ProcessPoolExecutor(
-                        max_workers=1,
-                        # spawn: forking a process that runs threads is unsafe.
-                        mp_context=multiprocessing.get_context("spawn"),
-                        initializer=_start_fitter,
-                        initargs=(os.getpid(),),
-                    )
-                    if self._fit_process
-                    else ThreadPoolExecutor(max_workers=1, thread_name_prefix="merit-fit")
-                )
-            return self._fitter
-
     def close(self, wait: bool = False) -> None:
         """Stops the fitting process or thread, if one was started (`wait`: until it has)."""
-        with self._guard:
-            fitter, self._fitter = self._fitter, None
-        if fitter is not None:
-            fitter.shutdown(wait=wait, cancel_futures=True)
+        self._fitter.close(wait)
 
     def wait_for_fits(self) -> None:
         """Waits for the background fits running now and installs them (tests, shutdown)."""
@@ -234,7 +263,7 @@ class ModelCache:
         if self._background_fits and self._fit_process:
             # The fitting process too (not waited for: it imports while the first asks run), so
             # the first refit does not wait for its start.
-            self._fitting_process().submit(_load_fit)
+            self._fitter.get().submit(_load_fit)
 
     def predict(
         self, view: StudyView, data: TrialData, X: list[list[float]]

@@ -15,12 +15,19 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from datetime import datetime
+from functools import partial
 from typing import Any, TypeVar
 
-from app.model_cache import ModelCache, StudyView, Suggested, TrialData
+from app.model_cache import (
+    LazyExecutor,
+    ModelCache,
+    StudyView,
+    Suggested,
+    TrialData,
+    spawned_worker,
+)
 
 T = TypeVar("T")
 _child_cache: ModelCache | None = None
@@ -68,8 +75,7 @@ class ModelRunner:
     def __init__(self, in_child_process: bool = True) -> None:
         self._in_child = in_child_process
         self._local = ModelCache()
-        self._pool: ProcessPoolExecutor | None = None
-        self._pool_guard = threading.Lock()
+        self._pool = LazyExecutor(partial(spawned_worker, watch_parent))
         self._locks: dict[int, threading.Lock] = {}
         self._guard = threading.Lock()
         # The last hyperparameters given per study, with the told sequence they belong to.
@@ -85,24 +91,13 @@ class ModelRunner:
             call: Callable[..., Any] = getattr(self._local, method)
             return call(*args)
         for attempt in range(2):
-            with self._pool_guard:
-                if self._pool is None:
-                    # spawn: forking a process that runs threads (uvicorn's pool) is unsafe.
-                    self._pool = ProcessPoolExecutor(
-                        max_workers=1,
-                        mp_context=multiprocessing.get_context("spawn"),
-                        initializer=watch_parent,
-                        initargs=(os.getpid(),),
-                    )
-                pool = self._pool
+            pool = self._pool.get()  # a spawned child: uvicorn's threads make forking unsafe
             try:
                 return pool.submit(_in_child, method, *args).result()
             except BrokenProcessPool:
                 # The child died (killed, out of memory): start a new one, whose cache rebuilds
                 # from the trials passed in, and try once more.
-                with self._pool_guard:
-                    if self._pool is pool:
-                        self._pool = None
+                self._pool.discard(pool)
                 if attempt == 1:
                     raise
         raise AssertionError("unreachable")
@@ -154,7 +149,4 @@ class ModelRunner:
         done by then, so the child is idle or finishing one computation). Also stops the local
         cache's fitting thread."""
         self._local.close()
-        with self._pool_guard:
-            pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+        self._pool.close(wait=True)
