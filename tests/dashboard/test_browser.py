@@ -35,7 +35,7 @@ CHROMIUM_FLAGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-# Generous: on a loaded 2-core machine the page's first connection took over 30 s once.
+# Generous: on a loaded 2-core machine the page's first connection can take tens of seconds.
 PAGE_TIMEOUT_MS = 120_000
 
 pytestmark = [
@@ -94,7 +94,11 @@ def test_page_shows_the_study_and_follows_a_new_trial(merit_server, dashboard_ur
             page = browser.new_page(viewport={"width": 1500, "height": 940})
             page.set_default_timeout(PAGE_TIMEOUT_MS)
             page.goto(dashboard_url)
-            page.get_by_text("Connected", exact=True).first.wait_for()
+            # Not viser's "Connected": that label shows only until the replayed panel label
+            # ("Merit") replaces it, and a loaded machine can apply both in one frame, so a
+            # wait for it can miss it forever (CI did, twice). The status line is the
+            # dashboard's own, arrives over the websocket, and stays.
+            page.get_by_text(re.compile(r"REST server \S+: reachable")).wait_for()
             page.get_by_text(f"{count} complete").wait_for()
             for title in (TITLE_RETURN, TITLE_SHIFT, TITLE_CONFIDENCE):
                 page.get_by_text(title, exact=True).wait_for()
