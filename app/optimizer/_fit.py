@@ -141,31 +141,34 @@ def fit_hyperparameters(
 ) -> Hyperparameters:
     """Gives the maximum-marginal-likelihood hyperparameters; the given ones stay fixed.
 
-    Starts from the defaults and from ``restarts`` random perturbations of them (drawn from
-    ``rng``); fitted widths stay in [SHORTEST_WIDTH, max_width]. Results are cached by their
-    inputs, so rebuilding an optimizer from the same
-    trials (as a server does) costs no second fit and gives the same answer.
+    ``widths`` fixes every width, or, where it holds NaN, only the others (a profile of the
+    objective over some widths, as `merit bench replay` draws). Starts from the defaults and
+    from ``restarts`` random perturbations of them (drawn from ``rng``); fitted widths stay in
+    [SHORTEST_WIDTH, max_width]. Results are cached by their inputs, so rebuilding an
+    optimizer from the same trials (as a server does) costs no second fit and gives the same
+    answer.
     """
     d = U.shape[1]
     scale = float(np.sqrt(np.mean(t**2))) or 1.0
     start = default_hyperparameters(d, scale, max_width)
+    width_free = np.ones(d, dtype=bool) if widths is None else np.isnan(widths)
     fixed = np.log(
         np.concatenate(
             [
-                widths if widths is not None else start.widths,
+                np.where(width_free, start.widths, widths if widths is not None else 1.0),
                 [amplitude if amplitude is not None else start.amplitude],
                 [noise if noise is not None else start.noise],
             ]
         )
     )
-    free = np.array([widths is None] * d + [amplitude is None, noise is None])
+    free = np.concatenate([width_free, [amplitude is None, noise is None]])
 
     def assemble(full: NDArray[np.float64]) -> Hyperparameters:
         # The given values exactly (not exp(log(x))), the fitted ones from θ.
         return Hyperparameters(
             amplitude if amplitude is not None else float(np.exp(full[d])),
             noise if noise is not None else float(np.exp(full[d + 1])),
-            widths.copy() if widths is not None else np.exp(full[:d]),
+            np.where(width_free, np.exp(full[:d]), widths if widths is not None else 1.0),
         )
 
     if not free.any():

@@ -48,6 +48,36 @@ def test_fixed_values_stay_fixed() -> None:
     assert h.widths.shape == (2,)
 
 
+@pytest.mark.parametrize("kernel", ["gaussian", "matern52"])
+def test_a_partial_fit_keeps_its_width_and_ends_where_the_rest_are_stationary(kernel: str) -> None:
+    # NaN widths are fitted, the others kept: the profile of `merit bench replay`.
+    rng = np.random.default_rng(3)
+    U = rng.random((40, 3))
+    t = np.sin(5 * U[:, 0]) + U[:, 1] ** 2 + 0.05 * rng.standard_normal(40)
+    t = (t - t.mean()) / t.std()
+    partial = np.array([np.nan, 0.25, np.nan])
+    h = fit_hyperparameters(
+        U, t, amplitude=None, noise=None, widths=partial, rng=np.random.default_rng(0),
+        restarts=2, max_width=1.0, kernel=kernel,
+    )  # fmt: skip
+    assert h.widths[1] == 0.25  # exactly the given value
+    full = np.log(np.concatenate([h.widths, [h.amplitude, h.noise]]))
+    free = np.array([True, False, True, True, True])
+    value, grad = negative_log_likelihood(full[free], U, t, free, full, kernel)
+    inside = full[free] < np.log(1.0) - 1e-6  # the widths' upper bound; the others are inside
+    inside[2:] = True
+    assert np.all(np.abs(grad[inside]) < 2e-3 * max(1.0, abs(value))), grad
+    # ... and it is no worse than the start of the fit with that width.
+    start = np.log(np.array([0.3 * np.sqrt(3), 0.25, 0.3 * np.sqrt(3), 1.0, 0.1]))
+    assert value <= negative_log_likelihood(start[free], U, t, free, start, kernel)[0]
+    # Every width given is a full fit of the rest: bit-identical to the fixed-widths call.
+    fixed = fit_hyperparameters(
+        U, t, amplitude=None, noise=None, widths=np.array([0.2, 0.25, 0.5]),
+        rng=np.random.default_rng(0), restarts=1, kernel=kernel,
+    )  # fmt: skip
+    np.testing.assert_array_equal(fixed.widths, [0.2, 0.25, 0.5])
+
+
 def test_targets_that_underflow_when_squared_give_a_finite_likelihood_without_warnings() -> None:
     import warnings
 
