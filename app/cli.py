@@ -28,6 +28,7 @@ BENCHMARKS = {
     "service": "benchmarks.service",
     "peers": "benchmarks.peers",
     "fuzz": "benchmarks.fuzz",
+    "replay": "benchmarks.replay",
 }
 
 

@@ -75,6 +75,11 @@ class MeritPeer:
             bounds.tolist(), seed=seed, initial_points=initial_points, settings=merit_settings()
         )
 
+    @property
+    def optimizer(self) -> Any:
+        """Gives the `app.optimizer.Optimizer` this peer drives (`merit bench replay`)."""
+        return self._opt
+
     def ask(self) -> np.ndarray:
         """Gives Merit's next point: the best mode of the merit."""
         return np.asarray(self._opt.ask(), dtype=float)

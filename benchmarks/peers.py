@@ -40,6 +40,7 @@ from benchmarks._common import environment, save_figure, say, stream, write_json
 from benchmarks.peer_adapters import (
     MERIT_SETTINGS_ENV,
     PEERS,
+    Peer,
     make_peer,
     merit_settings,
     peer_version,
@@ -120,31 +121,45 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     return record
 
 
-def _trials(spec: RunSpec, instance: Instance) -> dict[str, Any]:
-    """Gives the points, observed and scored rewards and suggestion times of one run."""
-    noise = stream(spec.seed, PROBLEMS[spec.problem].key, _NOISE_KEY)
-    peer = make_peer(spec.peer, instance.bounds, spec.seed, instance.initial_points)
+def noise_stream(problem: str, seed: int) -> np.random.Generator:
+    """Gives the observation noise of a (problem, seed): every peer sees the same draws."""
+    return stream(seed, PROBLEMS[problem].key, _NOISE_KEY)
+
+
+def play(
+    name: str, peer: Peer, instance: Instance, trials: int, noise: np.random.Generator
+) -> tuple[list[np.ndarray], list[float], list[float]]:
+    """Gives the points, observed rewards and suggestion times (ask + tell, per ask) of `trials`
+    trials of a peer on an instance: the initial points told first, then the peer's asks."""
     low, high = instance.bounds[:, 0], instance.bounds[:, 1]
     points: list[np.ndarray] = []
     observed: list[float] = []
     seconds: list[float] = []
-    for x in instance.initial_points[: spec.trials]:
+    for x in instance.initial_points[:trials]:
         reward = instance.observe(x, noise)
         peer.tell(x, reward)
         points.append(x)
         observed.append(reward)
-    while len(points) < spec.trials:
+    while len(points) < trials:
         start = time.perf_counter()
         x = np.asarray(peer.ask(), dtype=float)
         asked = time.perf_counter() - start
         if x.shape != low.shape or not np.all((x >= low) & (x <= high)):
-            raise ValueError(f"{spec.peer} asked for {x.tolist()}, outside the bounds")
+            raise ValueError(f"{name} asked for {x.tolist()}, outside the bounds")
         reward = instance.observe(x, noise)
         start = time.perf_counter()
         peer.tell(x, reward)
         seconds.append(asked + time.perf_counter() - start)
         points.append(x)
         observed.append(reward)
+    return points, observed, seconds
+
+
+def _trials(spec: RunSpec, instance: Instance) -> dict[str, Any]:
+    """Gives the points, observed and scored rewards and suggestion times of one run."""
+    peer = make_peer(spec.peer, instance.bounds, spec.seed, instance.initial_points)
+    noise = noise_stream(spec.problem, spec.seed)
+    points, observed, seconds = play(spec.peer, peer, instance, spec.trials, noise)
     X = np.array(points)  # (trials, d)
     scored = instance.expected(X) if instance.expected is not None else np.array(observed)
     return {
