@@ -21,7 +21,7 @@ from ._fit import Hyperparameters, default_hyperparameters, fit_hyperparameters
 from ._gp import GaussianProcess
 from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
-from ._settings import Settings
+from ._settings import Settings, default_max_width
 from ._space import ParameterSpace
 from ._subset import select_subset
 
@@ -187,6 +187,12 @@ class Optimizer:
         return s.x.copy()
 
     # ---- model ---------------------------------------------------------------------------
+
+    @property
+    def max_width(self) -> float:
+        """Gives the cap of the fitted widths in box lengths: the setting, else min(1, √(d/6))."""
+        width = self.settings.max_width
+        return default_max_width(self.dim) if width is None else width
 
     @property
     def hyperparameters(self) -> dict[str, Any]:
@@ -429,7 +435,7 @@ class Optimizer:
             offset, scale = self._targets(self._r)
             t = (self._r - offset) / scale
             rms = float(np.sqrt(np.mean(t**2))) if t.size else 0.0
-            guess = default_hyperparameters(d, rms if rms > 0.0 else 1.0, s.max_width)
+            guess = default_hyperparameters(d, rms if rms > 0.0 else 1.0, self.max_width)
             return Hyperparameters(
                 amplitude=s.amplitude if s.amplitude is not None else guess.amplitude,
                 noise=s.noise if s.noise is not None else guess.noise,
@@ -478,7 +484,7 @@ class Optimizer:
             widths=fixed_widths,
             rng=rng,
             restarts=s.fit_restarts,
-            max_width=s.max_width,
+            max_width=self.max_width,
             kernel=s.kernel,
         )
 

@@ -20,7 +20,8 @@ class Settings:
     Units: ``amplitude`` (σa) and ``noise`` (σs) are in reward units when ``standardize`` is
     false (the paper: prior mean zero, returns in [0, 1]) and in units of the told rewards'
     standard deviation when it is true. ``widths`` are the kernel's length scales ℓ in the unit
-    box (W = diag(ℓ⁻²)); fitted ones stay at most ``max_width`` box lengths. ``max_step`` (m)
+    box (W = diag(ℓ⁻²)); fitted ones stay at most ``max_width`` box lengths, by default
+    ``default_max_width(d)`` = min(1, √(d/6)) (20 in the paper presets). ``max_step`` (m)
     is in widths. ``prior_mean`` says where the standardised GP's prior mean sits: at the
     lowest told reward ("worst": pessimistic, as the paper's zero is the worst return, so
     untried regions attract only by σ) or at their mean ("mean").
@@ -37,7 +38,7 @@ class Settings:
     standardize: bool = True
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
     kernel: str = "matern52"  # Matérn 5/2, or the paper's "gaussian" (see _kernels.py)
-    max_width: float = 1.0  # fitted widths ≤ this many box lengths (20 in the paper presets)
+    max_width: float | None = None  # fitted widths ≤ this (box lengths); None: default_max_width
     expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
     merge_radius: float = 0.01  # a start this close (widths) behind another stops (0: never)
     max_starts: int = 32  # every stored point up to this many, then the best by merit
@@ -97,6 +98,17 @@ class Settings:
         return out
 
 
+def default_max_width(dim: int) -> float:
+    """Gives the fitted widths' default cap in box lengths: min(1, √(d/6)).
+
+    √(d/6) is the root-mean-square distance between two uniform points of the unit box
+    (E‖x - y‖² = d/6): a width beyond it says the reward barely changes between two typical
+    trials, which a few trials cannot tell from a feature they missed. One box length caps it
+    from d = 6 on, so μ does not extrapolate trends far past the data (README, peers).
+    """
+    return min(1.0, math.sqrt(dim / 6.0))
+
+
 def _number(name: str, value: Any, *, positive: bool = True, allow_none: bool = False) -> None:
     if value is None and allow_none:
         return
@@ -137,8 +149,8 @@ def _check(s: Settings) -> None:
         raise ValueError(f"setting 'prior_mean' must be one of {PRIOR_MEANS}, got {s.prior_mean!r}")
     if s.kernel not in KERNELS:
         raise ValueError(f"setting 'kernel' must be one of {KERNELS}, got {s.kernel!r}")
-    _number("max_width", s.max_width)
-    if s.max_width < 0.05:
+    _number("max_width", s.max_width, allow_none=True)
+    if s.max_width is not None and s.max_width < 0.05:
         raise ValueError(f"setting 'max_width' must be >= 0.05 box lengths, got {s.max_width!r}")
     if not isinstance(s.standardize, bool):
         raise ValueError(f"setting 'standardize' must be true or false, got {s.standardize!r}")

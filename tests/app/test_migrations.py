@@ -56,16 +56,22 @@ def test_a_database_made_by_the_first_revision_upgrades_with_its_data(db_url: st
         assert [(t["params"], t["reward"]) for t in trials] == [({"x": 0.5}, 0.25)]
 
 
-def test_studies_from_before_the_matern_default_keep_the_gaussian_kernel(db_url: str) -> None:
+def test_studies_from_before_the_new_defaults_keep_the_kernel_and_width_cap_they_ran_with(
+    db_url: str,
+) -> None:
+    # 0003 pins the Gaussian kernel, 0004 the cap of one box length, where a study did not
+    # choose them; a preset with its own cap (pd: 20) keeps it.
+    before = {
+        "defaults": {},
+        "tuned": {"kappa": 2.0},
+        "chosen": {"kernel": "matern52", "max_width": 0.5},
+        "pd": {"preset": "pd"},
+    }
     upgrade_database(db_url, "0002")
     db = Database(db_url)
     params = json.dumps([{"name": "x", "low": 0.0, "high": 1.0}])
     with db.engine.begin() as connection:
-        for name, settings in [
-            ("defaults", {}),
-            ("tuned", {"kappa": 2.0}),
-            ("chosen", {"kernel": "matern52"}),
-        ]:
+        for name, settings in before.items():
             connection.execute(
                 text(
                     "INSERT INTO studies (name, parameters, settings, seed, created_at) "
@@ -76,29 +82,36 @@ def test_studies_from_before_the_matern_default_keep_the_gaussian_kernel(db_url:
     upgrade_database(db_url)
     db.dispose()
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
-        got = {n: api.get(f"/v1/studies/{n}").json()["settings"] for n in ("defaults", "tuned")}
+        got = {n: api.get(f"/v1/studies/{n}").json()["settings"] for n in before}
         assert got == {
-            "defaults": {"kernel": "gaussian"},
-            "tuned": {"kappa": 2.0, "kernel": "gaussian"},
+            "defaults": {"kernel": "gaussian", "max_width": 1.0},
+            "tuned": {"kappa": 2.0, "kernel": "gaussian", "max_width": 1.0},
+            "chosen": {"kernel": "matern52", "max_width": 0.5},
+            "pd": {"preset": "pd", "kernel": "gaussian"},
         }
-        assert api.get("/v1/studies/chosen").json()["settings"] == {"kernel": "matern52"}
         made = api.post(
             "/v1/studies", json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]}
         )
         assert made.status_code == 201, made.text
-        assert "kernel" not in made.json()["settings"]  # a new study gets today's default
+        assert made.json()["settings"] == {}  # a new study gets today's defaults
     config = _alembic_config(db_url)
     engine = make_engine(db_url)
-    with engine.begin() as connection:
-        config.attributes["connection"] = connection
-        command.downgrade(config, "0002")
+    at_0003 = {
+        "defaults": {"kernel": "gaussian"},
+        "tuned": {"kappa": 2.0, "kernel": "gaussian"},
+        "chosen": {"kernel": "matern52", "max_width": 0.5},
+        "pd": {"preset": "pd", "kernel": "gaussian"},
+    }
+    for revision, expected in [("0003", at_0003), ("0002", before)]:
+        with engine.begin() as connection:
+            config.attributes["connection"] = connection
+            command.downgrade(config, revision)
+        with engine.connect() as connection:
+            rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
+        decoded = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
+        del decoded["new"]
+        assert decoded == expected, revision
     engine.dispose()
-    db = Database(db_url)
-    with db.engine.connect() as connection:
-        rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
-    db.dispose()
-    decoded = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
-    assert decoded["defaults"] == {} and decoded["tuned"] == {"kappa": 2.0}
 
 
 def test_the_models_match_the_migrated_schema(db_url: str) -> None:

@@ -47,8 +47,9 @@ def test_fitted_widths_stop_at_max_width() -> None:
         return np.array(opt.hyperparameters["widths"])
 
     default = fitted(None)
-    assert np.all(default <= 1.0 + 1e-12)
-    assert np.all(default[1:] >= 0.99)  # the irrelevant dimensions sit at the cap
+    cap = np.sqrt(3 / 6)  # min(1, √(d/6)) in 3-D: the RMS distance of two points of the box
+    assert np.all(default <= cap + 1e-12)
+    assert np.all(default[1:] >= cap - 0.01)  # the irrelevant dimensions sit at the cap
     assert np.all(fitted(0.5)[1:] == pytest.approx(0.5))
     assert np.all(fitted(20.0)[1:] > 1.5)  # the paper presets' bound lets them run on
 
@@ -56,7 +57,22 @@ def test_fitted_widths_stop_at_max_width() -> None:
 def test_the_paper_presets_keep_their_wide_width_bound() -> None:
     assert PRESETS["pd"].max_width == 20.0
     assert PRESETS["grasp"].max_width == 20.0
-    assert PRESETS["default"].max_width == 1.0
+    assert PRESETS["default"].max_width is None  # min(1, √(d/6)), below
+
+
+@pytest.mark.parametrize("dim", [1, 2, 4, 6, 8, 10])
+def test_the_default_width_cap_is_the_rms_distance_of_two_points_up_to_one_box_length(
+    dim: int,
+) -> None:
+    # E‖x - y‖² = d/6 for x, y uniform in the unit box: checked on samples, then the cap.
+    rng = np.random.default_rng(dim)
+    x, y = rng.random((2, 200_000, dim))
+    rms = float(np.sqrt(np.mean(np.sum((x - y) ** 2, axis=1))))
+    assert rms == pytest.approx(np.sqrt(dim / 6), rel=0.01)
+    opt = Optimizer([(0.0, 10.0)] * dim, seed=0)
+    assert opt.max_width == pytest.approx(min(1.0, np.sqrt(dim / 6)), rel=1e-12)
+    assert Optimizer([(0.0, 1.0)] * dim, settings={"max_width": 0.3}).max_width == 0.3
+    assert Optimizer([(0.0, 1.0)] * dim, settings={"preset": "pd"}).max_width == 20.0
 
 
 def test_every_start_climbs_to_its_end_only_in_the_paper_presets() -> None:

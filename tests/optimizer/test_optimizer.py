@@ -288,7 +288,8 @@ def test_deferred_fits_keep_the_last_fit_until_the_wanted_one_is_installed() -> 
         eager.tell(x, float(np.sin(4 * x).sum()))
     assert opt.hyperparameters == eager.hyperparameters
     np.testing.assert_array_equal(opt.suggest().x, eager.suggest().x)
-    assert before["widths"] != opt.hyperparameters["widths"]
+    fitted = ("amplitude", "noise", "widths")  # (here the widths sit at their cap in both)
+    assert [before[k] for k in fitted] != [opt.hyperparameters[k] for k in fitted]
     assert first.x.shape == (3,)
 
 
