@@ -226,10 +226,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--at",
         nargs="+",
+        action="extend",
         default=None,
         metavar="X1,X2,...",
         help="points to predict at, in the problem's units (default: its optimum where known, "
-        "and the best trial)",
+        "and the best trial); repeatable; write --at=-3.1,12.3 for a point that starts with -",
     )
     parser.add_argument(
         "--grid",

@@ -62,6 +62,12 @@ def test_the_command_writes_its_report_and_rejects_bad_points(
     written = json.loads((tmp_path / "replay-splines1d-seed2-8.json").read_text())
     assert written["trials"] == 8 and len(written["runs"]) == 8
     assert "profile of the fit's objective" in capsys.readouterr().out
+    # --at repeats, and takes a point that starts with a minus sign in its --at=X form.
+    assert replay.main(["--problem", "branin", "--seed", "0", "--trials", "7", "--at", "1,2",
+                        "--at=-3,12", "--grid", "0.5", "--out", str(tmp_path)]) == 0  # fmt: skip
+    written = json.loads((tmp_path / "replay-branin-seed0-7.json").read_text())
+    assert [p["x"] for p in written["predictions"]] == [[1.0, 2.0], [-3.0, 12.0]]
+    capsys.readouterr()
     assert replay.main(["--problem", "branin", "--seed", "0", "--at", "1,2,3",
                         "--out", str(tmp_path)]) == 2  # fmt: skip
     assert "has 3 coordinates" in capsys.readouterr().err
