@@ -61,6 +61,19 @@ def merit_settings() -> dict[str, Any]:
     return settings
 
 
+def set_merit_settings(text: str) -> None:
+    """Makes Merit run with the settings of a JSON object (`--merit-settings`), or with its
+    defaults when text is empty; raises ValueError when they are not valid Merit settings."""
+    if not text:
+        os.environ.pop(MERIT_SETTINGS_ENV, None)
+        return
+    from app.optimizer import Settings
+
+    variant = json.loads(text)  # json.JSONDecodeError is a ValueError
+    Settings.from_dict(variant)
+    os.environ[MERIT_SETTINGS_ENV] = json.dumps(variant)
+
+
 class MeritPeer:
     """Merit's `Optimizer` with its default settings (or merit_settings()), the shared design
     as initial points."""

@@ -38,12 +38,12 @@ import numpy as np
 
 from benchmarks._common import environment, save_figure, say, stream, write_json
 from benchmarks.peer_adapters import (
-    MERIT_SETTINGS_ENV,
     PEERS,
     Peer,
     make_peer,
     merit_settings,
     peer_version,
+    set_merit_settings,
 )
 from benchmarks.problems import PROBLEMS, Instance
 
@@ -554,18 +554,11 @@ def main(argv: list[str]) -> int:
     if args.seeds < 1 or args.trials < 1:
         say("--seeds and --trials must be at least 1")
         return 2
-    if args.merit_settings:
-        from app.optimizer import Settings
-
-        try:
-            variant = json.loads(args.merit_settings)
-            Settings.from_dict(variant)
-        except ValueError as error:  # json.JSONDecodeError is a ValueError
-            say(f"--merit-settings is not valid Merit settings: {error}")
-            return 2
-        os.environ[MERIT_SETTINGS_ENV] = json.dumps(variant)
-    else:
-        os.environ.pop(MERIT_SETTINGS_ENV, None)  # the defaults unless asked for
+    try:
+        set_merit_settings(args.merit_settings)  # the defaults unless asked for
+    except ValueError as error:
+        say(f"--merit-settings is not valid Merit settings: {error}")
+        return 2
     peer_version.cache_clear()  # Merit's version names its settings
     problems, peers = _available(args.problems, args.peers)
     if not problems or not peers:

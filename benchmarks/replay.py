@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from benchmarks._common import environment, say, write_json
-from benchmarks.peer_adapters import MERIT_SETTINGS_ENV, MeritPeer, merit_settings
+from benchmarks.peer_adapters import MeritPeer, merit_settings, set_merit_settings
 from benchmarks.peers import noise_stream, play
 from benchmarks.problems import PROBLEMS
 
@@ -263,15 +262,8 @@ def main(argv: list[str]) -> int:
         return 2
     try:
         at = None if args.at is None else _points(args.at, instance.bounds.shape[0])
-        if args.merit_settings:
-            from app.optimizer import Settings
-
-            variant = json.loads(args.merit_settings)
-            Settings.from_dict(variant)
-            os.environ[MERIT_SETTINGS_ENV] = json.dumps(variant)
-        else:
-            os.environ.pop(MERIT_SETTINGS_ENV, None)
-    except ValueError as error:  # json.JSONDecodeError is a ValueError
+        set_merit_settings(args.merit_settings)
+    except ValueError as error:
         say(f"invalid option: {error}")
         return 2
     if at is not None and not np.all((at >= instance.bounds[:, 0]) & (at <= instance.bounds[:, 1])):

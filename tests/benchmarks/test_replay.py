@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import peers, replay
+from benchmarks import peer_adapters, peers, replay
 from benchmarks.problems import PROBLEMS
 
 
@@ -47,7 +47,7 @@ def test_the_profile_fixes_each_width_at_its_grid_value_and_includes_the_fitted_
 
 def test_fixed_hyperparameters_have_no_profile(monkeypatch: pytest.MonkeyPatch) -> None:
     settings = json.dumps({"widths": 0.3, "amplitude": 1.0, "noise": 0.1})
-    monkeypatch.setenv(peers.MERIT_SETTINGS_ENV, settings)
+    monkeypatch.setenv(peer_adapters.MERIT_SETTINGS_ENV, settings)
     report = replay.replay("branin", 0, 10, np.array([[0.0, 5.0]]), (0.5,))
     assert report["profile"] is None
     assert report["merit_settings"] == json.loads(settings)
