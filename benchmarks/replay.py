@@ -252,11 +252,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str]) -> int:
     """Runs the replay and gives the process exit code."""
     args = build_parser().parse_args(argv)
+    if args.seed < 0 or args.trials < 1:
+        say("--seed must be at least 0 and --trials at least 1")
+        return 2
     instance = PROBLEMS[args.problem].make(args.seed)
     n_initial = len(instance.initial_points)
-    if args.trials < 1:
-        say("--trials must be at least 1")
-        return 2
     if any(w <= 0 for w in args.grid):
         say("--grid widths must be positive")
         return 2

@@ -76,3 +76,6 @@ def test_the_command_writes_its_report_and_rejects_bad_points(
     assert replay.main(["--problem", "branin", "--seed", "0", "--merit-settings", "{\"kapa\": 1}",
                         "--out", str(tmp_path)]) == 2  # fmt: skip
     assert "unknown setting" in capsys.readouterr().err
+    assert replay.main(["--problem", "branin", "--seed", "-1", "--out", str(tmp_path)]) == 2
+    assert replay.main(["--problem", "branin", "--seed", "0", "--trials", "0"]) == 2
+    assert "--seed must be at least 0" in capsys.readouterr().err
