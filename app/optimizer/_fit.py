@@ -25,10 +25,12 @@ from ._kernels import gradient_weights, kernel_of
 
 # Sane bounds, relative to the targets' root-mean-square (1 when standardised): length scales
 # from a hundredth of the box to `max_width` box lengths (Settings; far beyond the box, 20, in
-# the paper's presets), noise from nearly noiseless to twice the signal.
+# the paper's presets), noise from `min_noise` (Settings: nearly noiseless, 1e-5, a floor for
+# the arithmetic, not a model of the noise) to twice the signal.
 SHORTEST_WIDTH = 0.01
 AMPLITUDE_BOUNDS = (0.05, 20.0)
-NOISE_BOUNDS = (1e-3, 2.0)
+MIN_NOISE = 1e-5
+LARGEST_NOISE = 2.0
 # Weak log-normal priors (the fit is a maximum a posteriori, which is the marginal likelihood
 # plus these terms): with few trials in several dimensions the likelihood alone favours tiny
 # widths that explain everything as noise. Widths follow the dimension-scaled prior of
@@ -138,13 +140,15 @@ def fit_hyperparameters(
     restarts: int,
     max_width: float = 20.0,
     kernel: str = "gaussian",
+    min_noise: float = MIN_NOISE,
 ) -> Hyperparameters:
     """Gives the maximum-marginal-likelihood hyperparameters; the given ones stay fixed.
 
     ``widths`` fixes every width, or, where it holds NaN, only the others (a profile of the
     objective over some widths, as `merit bench replay` draws). Starts from the defaults and
     from ``restarts`` random perturbations of them (drawn from ``rng``); fitted widths stay in
-    [SHORTEST_WIDTH, max_width]. Results are cached by their inputs, so rebuilding an
+    [SHORTEST_WIDTH, max_width] and the fitted noise in [min_noise, LARGEST_NOISE] times the
+    targets' root-mean-square. Results are cached by their inputs, so rebuilding an
     optimizer from the same trials (as a server does) costs no second fit and gives the same
     answer.
     """
@@ -174,19 +178,19 @@ def fit_hyperparameters(
     if not free.any():
         return assemble(fixed)
     draws = rng.standard_normal((restarts, int(free.sum())))
-    parts = [U, t, fixed, free, draws, np.float64(max_width)]
+    parts = [U, t, fixed, free, draws, np.float64(max_width), np.float64(min_noise)]
     key = b"".join(part.tobytes() for part in parts) + kernel.encode()
     with _cache_lock:
         if key in _cache:
             return _cache[key]
     lower = np.log(
         np.concatenate(
-            [np.full(d, SHORTEST_WIDTH), [AMPLITUDE_BOUNDS[0] * scale], [NOISE_BOUNDS[0] * scale]]
+            [np.full(d, SHORTEST_WIDTH), [AMPLITUDE_BOUNDS[0] * scale], [min_noise * scale]]
         )
     )[free]
     upper = np.log(
         np.concatenate(
-            [np.full(d, max_width), [AMPLITUDE_BOUNDS[1] * scale], [NOISE_BOUNDS[1] * scale]]
+            [np.full(d, max_width), [AMPLITUDE_BOUNDS[1] * scale], [LARGEST_NOISE * scale]]
         )
     )[free]
     theta0 = np.clip(fixed[free], lower, upper)

@@ -486,6 +486,7 @@ class Optimizer:
             restarts=s.fit_restarts,
             max_width=self.max_width,
             kernel=s.kernel,
+            min_noise=s.min_noise,
         )
 
     def _model(self) -> _Model:

@@ -22,9 +22,12 @@ class Settings:
     standard deviation when it is true. ``widths`` are the kernel's length scales ℓ in the unit
     box (W = diag(ℓ⁻²)); fitted ones stay at most ``max_width`` box lengths, by default
     ``default_max_width(d)`` = min(1, √(d/6)) (20 in the paper presets). ``max_step`` (m)
-    is in widths. ``prior_mean`` says where the standardised GP's prior mean sits: at the
-    lowest told reward ("worst": pessimistic, as the paper's zero is the worst return, so
-    untried regions attract only by σ) or at their mean ("mean").
+    is in widths. A fitted ``noise`` stays at least ``min_noise`` times the root-mean-square of
+    the targets in model units: a floor for the arithmetic (1e-5), low enough that a
+    deterministic reward is not blurred, so the data decide the noise. ``prior_mean`` says
+    where the standardised GP's prior mean sits: at the lowest told reward ("worst":
+    pessimistic, as the paper's zero is the worst return, so untried regions attract only by
+    σ) or at their mean ("mean").
     """
 
     preset: str | None = None
@@ -39,6 +42,7 @@ class Settings:
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
     kernel: str = "matern52"  # Matérn 5/2, or the paper's "gaussian" (see _kernels.py)
     max_width: float | None = None  # fitted widths ≤ this (box lengths); None: default_max_width
+    min_noise: float = 1e-5  # fitted σs ≥ this × the targets' root-mean-square (model units)
     expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
     merge_radius: float = 0.01  # a start this close (widths) behind another stops (0: never)
     max_starts: int = 32  # every stored point up to this many, then the best by merit
@@ -152,6 +156,9 @@ def _check(s: Settings) -> None:
     _number("max_width", s.max_width, allow_none=True)
     if s.max_width is not None and s.max_width < 0.05:
         raise ValueError(f"setting 'max_width' must be >= 0.05 box lengths, got {s.max_width!r}")
+    _number("min_noise", s.min_noise)
+    if s.min_noise > 1.0:
+        raise ValueError(f"setting 'min_noise' must be <= 1, got {s.min_noise!r}")
     if not isinstance(s.standardize, bool):
         raise ValueError(f"setting 'standardize' must be true or false, got {s.standardize!r}")
     _integer("expansions", s.expansions, 0)

@@ -56,17 +56,18 @@ def test_a_database_made_by_the_first_revision_upgrades_with_its_data(db_url: st
         assert [(t["params"], t["reward"]) for t in trials] == [({"x": 0.5}, 0.25)]
 
 
-def test_studies_from_before_the_new_defaults_keep_the_kernel_and_width_cap_they_ran_with(
+def test_studies_from_before_the_new_defaults_keep_the_kernel_width_cap_and_noise_floor(
     db_url: str,
 ) -> None:
-    # 0003 pins the Gaussian kernel, 0004 the cap of one box length, where a study did not
-    # choose them; a preset with its own cap (pd: 20) keeps it.
+    # 0003 pins the Gaussian kernel, 0004 the cap of one box length, 0005 the noise floor of
+    # 1e-3, where a study did not choose them; a preset with its own cap (pd: 20) keeps it.
     before = {
         "defaults": {},
         "tuned": {"kappa": 2.0},
         "chosen": {"kernel": "matern52", "max_width": 0.5},
         "pd": {"preset": "pd"},
     }
+    floor = {"min_noise": 1e-3}
     upgrade_database(db_url, "0002")
     db = Database(db_url)
     params = json.dumps([{"name": "x", "low": 0.0, "high": 1.0}])
@@ -83,12 +84,13 @@ def test_studies_from_before_the_new_defaults_keep_the_kernel_and_width_cap_they
     db.dispose()
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
         got = {n: api.get(f"/v1/studies/{n}").json()["settings"] for n in before}
-        assert got == {
+        at_0004 = {
             "defaults": {"kernel": "gaussian", "max_width": 1.0},
             "tuned": {"kappa": 2.0, "kernel": "gaussian", "max_width": 1.0},
             "chosen": {"kernel": "matern52", "max_width": 0.5},
             "pd": {"preset": "pd", "kernel": "gaussian"},
         }
+        assert got == {name: {**settings, **floor} for name, settings in at_0004.items()}
         made = api.post(
             "/v1/studies", json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]}
         )
@@ -102,7 +104,7 @@ def test_studies_from_before_the_new_defaults_keep_the_kernel_and_width_cap_they
         "chosen": {"kernel": "matern52", "max_width": 0.5},
         "pd": {"preset": "pd", "kernel": "gaussian"},
     }
-    for revision, expected in [("0003", at_0003), ("0002", before)]:
+    for revision, expected in [("0004", at_0004), ("0003", at_0003), ("0002", before)]:
         with engine.begin() as connection:
             config.attributes["connection"] = connection
             command.downgrade(config, revision)

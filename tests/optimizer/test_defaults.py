@@ -90,6 +90,10 @@ def test_every_start_climbs_to_its_end_only_in_the_paper_presets() -> None:
         ({"max_width": float("nan")}, "max_width"),
         ({"merge_radius": -0.1}, "merge_radius"),
         ({"merge_radius": "near"}, "merge_radius"),
+        ({"min_noise": 0.0}, "min_noise"),
+        ({"min_noise": -1e-5}, "min_noise"),
+        ({"min_noise": 1.5}, "min_noise"),
+        ({"min_noise": float("inf")}, "min_noise"),
     ],
 )
 def test_bad_prior_mean_or_max_width_raise_a_clear_value_error(

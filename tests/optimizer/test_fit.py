@@ -37,6 +37,28 @@ def test_fit_recovers_an_irrelevant_dimension_and_the_noise() -> None:
     assert h.noise < 0.3
 
 
+def test_on_a_deterministic_reward_the_noise_falls_below_the_old_floor_and_stops_at_min_noise() -> (
+    None
+):
+    # A smooth reward without noise, which the Gaussian kernel fits exactly: the likelihood wants
+    # σs → 0, so the fitted noise ends at the floor (the old 1e-3 of the targets' rms blurred
+    # differences far above the data's own precision; the default 1e-5 is for the arithmetic).
+    U = np.random.default_rng(3).random((80, 2))
+    t = np.sin(4 * U[:, 0]) * np.cos(3 * U[:, 1])
+    t = (t - t.min()) / t.std()  # as the optimizer standardises (prior mean: the worst reward)
+    rms = float(np.sqrt(np.mean(t**2)))
+
+    def fitted_noise(**floor: float) -> float:
+        rng = np.random.default_rng(0)
+        return fit_hyperparameters(
+            U, t, amplitude=None, noise=None, widths=None, rng=rng, restarts=2, **floor
+        ).noise
+
+    assert fitted_noise(min_noise=1e-3) == pytest.approx(1e-3 * rms, rel=1e-6)  # it binds
+    new = fitted_noise()
+    assert 1e-5 * rms * (1 - 1e-9) <= new < 1e-4 * rms  # far below it, never below the floor
+
+
 def test_fixed_values_stay_fixed() -> None:
     rng = np.random.default_rng(2)
     U = rng.random((15, 2))
