@@ -12,9 +12,9 @@ Create Date: 2026-12-14
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
-import sqlalchemy as sa
-from alembic import op
+from app.migration_tools import rewrite_study_settings
 
 revision: str = "0003"
 down_revision: str | None = "0002"
@@ -24,30 +24,26 @@ depends_on: str | Sequence[str] | None = None
 KERNEL = "kernel"
 PINNED = "gaussian"
 
-_studies = sa.table("studies", sa.column("id", sa.Integer), sa.column("settings", sa.JSON))
+
+def _pin(settings: dict[str, Any]) -> bool:
+    if KERNEL in settings:
+        return False
+    settings[KERNEL] = PINNED
+    return True
 
 
-def _rewrite(change: str) -> None:
-    connection = op.get_bind()
-    rows = connection.execute(sa.select(_studies.c.id, _studies.c.settings)).all()
-    for study_id, settings in rows:
-        settings = dict(settings or {})
-        if change == "pin" and KERNEL not in settings:
-            settings[KERNEL] = PINNED
-        elif change == "unpin" and settings.get(KERNEL) == PINNED:
-            del settings[KERNEL]  # revision 0002's code knows no kernel setting
-        else:
-            continue
-        connection.execute(
-            sa.update(_studies).where(_studies.c.id == study_id).values(settings=settings)
-        )
+def _unpin(settings: dict[str, Any]) -> bool:
+    if settings.get(KERNEL) != PINNED:
+        return False
+    del settings[KERNEL]  # revision 0002's code knows no kernel setting
+    return True
 
 
 def upgrade() -> None:
-    _rewrite("pin")
+    rewrite_study_settings(_pin)
 
 
 def downgrade() -> None:
     # A study made after the upgrade with "matern52" keeps it: the older code will refuse its
     # settings rather than silently run it with another kernel.
-    _rewrite("unpin")
+    rewrite_study_settings(_unpin)

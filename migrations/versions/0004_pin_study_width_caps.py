@@ -13,11 +13,10 @@ Create Date: 2026-12-14
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
-import sqlalchemy as sa
-from alembic import op
+from app.migration_tools import rewrite_study_settings
 
 revision: str = "0004"
 down_revision: str | None = "0003"
@@ -28,8 +27,6 @@ MAX_WIDTH = "max_width"
 PINNED = 1.0
 # The presets of revision 0003 that leave the cap to the default (pd and grasp set 20).
 DEFAULT_CAP_PRESETS = (None, "default", "paper-1d", "quick")
-
-_studies = sa.table("studies", sa.column("id", sa.Integer), sa.column("settings", sa.JSON))
 
 
 def _pin(settings: dict[str, Any]) -> bool:
@@ -46,20 +43,9 @@ def _unpin(settings: dict[str, Any]) -> bool:
     return True
 
 
-def _rewrite(change: Callable[[dict[str, Any]], bool]) -> None:
-    connection = op.get_bind()
-    rows = connection.execute(sa.select(_studies.c.id, _studies.c.settings)).all()
-    for study_id, stored in rows:
-        settings = dict(stored or {})
-        if change(settings):
-            connection.execute(
-                sa.update(_studies).where(_studies.c.id == study_id).values(settings=settings)
-            )
-
-
 def upgrade() -> None:
-    _rewrite(_pin)
+    rewrite_study_settings(_pin)
 
 
 def downgrade() -> None:
-    _rewrite(_unpin)
+    rewrite_study_settings(_unpin)
