@@ -34,6 +34,29 @@ VARIANCE_FLOOR = 1e-12
 # Jitter added to the diagonal only when a Cholesky fails, relative to the mean diagonal.
 _FIRST_JITTER = 1e-10
 _MAX_JITTER = 1e-2
+_TRTRS = scipy.linalg.lapack.dtrtrs
+
+
+def solve_lower(
+    L: NDArray[np.float64], B: NDArray[np.float64], *, transpose: bool = False
+) -> NDArray[np.float64]:
+    """Gives L⁻¹ B (or L⁻ᵀ B) for a lower-triangular float64 L (n, n) and B (n, k).
+
+    The LAPACK call ``scipy.linalg.solve_triangular(L, B, lower=True, check_finite=False)``
+    makes, with the same arguments (so the same numbers to the bit), without its per-call
+    validation and batching wrapper: the mode search solves about 90 times per ask, and at
+    N = 200 that wrapper was a tenth of an ask.
+    """
+    if B.size == 0:
+        return np.zeros(B.shape)
+    trans = 1 if transpose else 0
+    if L.flags.f_contiguous:
+        x, info = _TRTRS(L, B, lower=1, trans=trans)
+    else:  # trtrs expects Fortran order: solve the transposed system, as scipy does
+        x, info = _TRTRS(L.T, B, lower=0, trans=1 - trans)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"triangular solve failed (LAPACK trtrs info {info})")
+    return x
 
 
 def squared_distances(
@@ -185,7 +208,7 @@ class GaussianProcess:
                 Y_new, t_new, self.amplitude, self.noise, nv_new, self.kernel
             )
         K12 = kernel(self.Y, Y_new, self.amplitude, self.kernel)  # (n, m)
-        B = scipy.linalg.solve_triangular(self.L, K12, lower=True, check_finite=False).T  # (m, n)
+        B = solve_lower(self.L, K12).T  # (m, n)
         schur = kernel(Y_new, Y_new, self.amplitude, self.kernel) - B @ B.T  # (m, m)
         schur[np.diag_indices(m)] += nv_new
         C = cholesky_with_jitter(schur)
@@ -236,7 +259,7 @@ class GaussianProcess:
         sq_dist = squared_distances(Z, self.Y, self._row_sq)  # (q, n)
         Ks = kernel_of(self.kernel, sq_dist, a2)  # (q, n) Sec. II-A kernel, W = I
         mean = Ks @ self.alpha  # μ = k(z)ᵀ α
-        V = scipy.linalg.solve_triangular(self.L, Ks.T, lower=True, check_finite=False)  # (n, q)
+        V = solve_lower(self.L, Ks.T)  # (n, q)
         var = a2 - np.einsum("nq,nq->q", V, V)  # v = a² - k(z)ᵀ (K + σs² I)⁻¹ k(z)
         return Values(
             sq_dist=sq_dist, Ks=Ks, V=V, mean=mean, var=np.maximum(var, VARIANCE_FLOOR * a2)
@@ -270,9 +293,7 @@ class GaussianProcess:
         mean, var, Ks = v.mean, v.var, v.Ks
         std = np.sqrt(var)
         # A k(z) = L⁻ᵀ (L⁻¹ k(z)): the second half of a Cholesky solve.
-        W = scipy.linalg.solve_triangular(
-            self.L, v.V, lower=True, trans="T", check_finite=False
-        ).T  # (q, n)
+        W = solve_lower(self.L, v.V, transpose=True).T  # (q, n)
         # ∂k(z, y_j)/∂z = G_j (y_j - z), G = k for the Gaussian kernel (_kernels), so
         # Σ_j c_j ∂k_j = (G∘c) Y - (Σ_j G∘c) z.
         G = gradient_weights(self.kernel, v.sq_dist, Ks, a2)  # (q, n)

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 from scipy.optimize import approx_fprime
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, WhiteKernel
 
-from app.optimizer._gp import GaussianProcess, cholesky_with_jitter
+from app.optimizer._gp import GaussianProcess, cholesky_with_jitter, solve_lower
 from app.optimizer._merit import merit, merit_gradient
 
 from .conftest import random_gp
@@ -114,3 +115,21 @@ def test_extending_a_posterior_equals_conditioning_on_all_the_data(
     for got, expected in zip(grown.mean_var(Z), whole.mean_var(Z), strict=True):
         np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
     assert base.extend(Y[:0], t[:0], noise_var[:0]) is base
+
+
+@pytest.mark.parametrize("order", ["C", "F"])
+@pytest.mark.parametrize("transpose", [False, True])
+def test_solve_lower_is_scipys_triangular_solve_to_the_bit(order: str, transpose: bool) -> None:
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((30, 30))
+    L = np.asarray(np.linalg.cholesky(A @ A.T + 30 * np.eye(30)), order=order)
+    B = rng.standard_normal((7, 30)).T  # (30, 7) F-ordered, as the GP's Ks.T
+    got = solve_lower(L, B, transpose=transpose)
+    want = scipy.linalg.solve_triangular(
+        L, B, lower=True, trans="T" if transpose else "N", check_finite=False
+    )
+    assert np.array_equal(got, want)
+    np.testing.assert_allclose((L.T if transpose else L) @ got, B, atol=1e-10)
+    assert solve_lower(L, np.zeros((30, 0))).shape == (30, 0)
+    with pytest.raises(np.linalg.LinAlgError):
+        solve_lower(np.zeros((3, 3)), np.ones((3, 1)))
