@@ -7,6 +7,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+from ._fit import MIN_NOISE
 from ._kernels import KERNELS
 
 INITIAL_DESIGNS = ("sobol", "equispaced")
@@ -42,7 +43,7 @@ class Settings:
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
     kernel: str = "matern52"  # Matérn 5/2, or the paper's "gaussian" (see _kernels.py)
     max_width: float | None = None  # fitted widths ≤ this (box lengths); None: default_max_width
-    min_noise: float = 1e-5  # fitted σs ≥ this × the targets' root-mean-square (model units)
+    min_noise: float = MIN_NOISE  # fitted σs ≥ this × the targets' rms (model units): 1e-5
     expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
     merge_radius: float = 0.01  # a start this close (widths) behind another stops (0: never)
     max_starts: int = 32  # every stored point up to this many, then the best by merit
