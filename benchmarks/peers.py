@@ -16,6 +16,12 @@ Measures, mean and standard error over seeds, at 25, 50 and 100 trials:
 - best reward found so far, and simple regret where the optimum is known;
 - both also normalised to [0, 1] (see benchmarks.problems), so they average across problems;
 - time per suggestion: the wall time of one ask plus one tell, the episode excluded.
+
+Every seed's values at each budget are kept too ("per_seed"), so Merit's standing against the
+best other peer is also a paired comparison: the mean over seeds of Merit's value minus the
+peer's on the same seed (same instance, initial points and noise), its standard error, and a
+verdict, "ahead" or "behind" where a two-sided paired t-test at 5 % says the difference is not
+zero, "tied" where it cannot tell.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.stats
 
 from benchmarks._common import environment, save_figure, say, stream, write_json
 from benchmarks.peer_adapters import (
@@ -48,6 +55,8 @@ from benchmarks.peer_adapters import (
 from benchmarks.problems import PROBLEMS, Instance
 
 BUDGETS = (25, 50, 100)
+# The paired comparison's test: two-sided, at this level (see merit_standing).
+SIGNIFICANCE = 0.05
 # Colours fixed per peer so that every figure reads the same; Merit in black, as the paper
 # draws its proposed method.
 COLOURS = {
@@ -195,9 +204,15 @@ def summarise(records: list[dict[str, Any]], trials: int) -> dict[str, Any]:
     norm_mean = np.cumsum(normalised, axis=1) / np.arange(1, trials + 1)
     norm_best = np.maximum.accumulate(normalised, axis=1)
     best = records[0]["best"]
+    order = np.argsort([r["seed"] for r in records])  # per-seed values in seed order
     at: dict[str, Any] = {}
+    per_seed: dict[str, Any] = {}
     for budget in sorted({b for b in BUDGETS if b <= trials} | {trials}):
         i = budget - 1
+        per_seed[str(budget)] = {
+            "mean_reward": running_mean[order, i].tolist(),
+            "best_reward": running_best[order, i].tolist(),
+        }
         entry = {
             "mean_reward": _mean_se(running_mean[:, i]),
             "best_reward": _mean_se(running_best[:, i]),
@@ -219,6 +234,7 @@ def summarise(records: list[dict[str, Any]], trials: int) -> dict[str, Any]:
     return {
         "seeds": sorted(r["seed"] for r in records),
         "at": at,
+        "per_seed": per_seed,
         "suggestion_seconds": {
             "mean": float(np.mean(per_run)) if per_run else math.nan,
             "median": float(np.median(every)),
@@ -228,8 +244,31 @@ def summarise(records: list[dict[str, Any]], trials: int) -> dict[str, Any]:
     }
 
 
+def paired_difference(ours: Sequence[float], theirs: Sequence[float]) -> dict[str, Any]:
+    """Gives the mean of ours - theirs over seeds (paired: index i is seed i in both), its
+    standard error, the two-sided paired t-test's p-value and the verdict at SIGNIFICANCE:
+    "ahead" (> 0), "behind" (< 0) or "tied" (not distinguishable from 0)."""
+    diff = np.asarray(ours, dtype=float) - np.asarray(theirs, dtype=float)
+    n = diff.size
+    mean = float(np.mean(diff))
+    se = float(np.std(diff, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    if n < 2 or not math.isfinite(se):
+        p_value = math.nan
+    elif se == 0.0:  # every seed the same difference: exact, unless that difference is 0
+        p_value = 1.0 if mean == 0.0 else 0.0
+    else:
+        p_value = float(2.0 * scipy.stats.t.sf(abs(mean) / se, df=n - 1))
+    # A nan p-value (one seed) is not a distinguishable difference either.
+    distinct = bool(p_value < SIGNIFICANCE)
+    verdict = ("ahead" if mean > 0 else "behind") if distinct else "tied"
+    return {"difference": mean, "se": se, "p_value": p_value, "seeds": n, "verdict": verdict}
+
+
 def merit_standing(peers: dict[str, Any]) -> dict[str, Any]:
-    """Gives, per budget and measure, whether Merit is at least as good as the best other peer."""
+    """Gives, per budget and measure, whether Merit's mean over seeds is at least as good as the
+    best other peer's and, where both summaries hold per-seed values of the same seeds, the
+    paired difference (see paired_difference; None otherwise: a summary carried from before
+    per-seed values were kept)."""
     if "merit" not in peers:
         return {}
     standing: dict[str, Any] = {}
@@ -244,13 +283,40 @@ def merit_standing(peers: dict[str, Any]) -> dict[str, Any]:
                 continue
             rival = max(others, key=lambda n: others[n])
             ours = merit[measure]["mean"]
+            paired = None
+            mine, theirs = peers["merit"].get("per_seed"), peers[rival].get("per_seed")
+            if mine and theirs and peers["merit"]["seeds"] == peers[rival]["seeds"]:
+                paired = paired_difference(mine[budget][measure], theirs[budget][measure])
             standing[f"{measure}@{budget}"] = {
                 "merit": ours,
                 "best_peer": rival,
                 "best_peer_value": others[rival],
                 "merit_at_least_as_good": bool(ours >= others[rival]),
+                "paired": paired,
             }
     return standing
+
+
+def _standing_table(summary: dict[str, Any]) -> str:
+    """Gives the README's second table: per problem and measure, Merit minus the best other
+    peer, paired over seeds, with the verdict."""
+    lines = [
+        "| problem | measure | best other peer | Merit − peer (paired) | p | verdict |",
+        "|---|---|---|---|---|---|",
+    ]
+    for problem, result in summary["problems"].items():
+        for key, entry in result.get("merit_standing", {}).items():
+            paired = entry["paired"]
+            if paired is None:
+                cells = [f"{entry['merit'] - entry['best_peer_value']:+.3g} (means)", "", "n/a"]
+            else:
+                cells = [
+                    f"{paired['difference']:+.3g} ± {paired['se']:.2g}",
+                    f"{paired['p_value']:.2g}",
+                    paired["verdict"],
+                ]
+            lines.append("| " + " | ".join([problem, key, entry["best_peer"], *cells]) + " |")
+    return "\n".join(lines)
 
 
 def _table(summary: dict[str, Any], trials: int) -> str:
@@ -541,6 +607,16 @@ def build_parser() -> argparse.ArgumentParser:
         "(a variant: its runs are kept apart by version; use its own --out)",
     )
     parser.add_argument(
+        "--rerun",
+        nargs="*",
+        choices=list(PEERS),
+        default=None,
+        metavar="NAME",
+        help="run these peers (all of --peers when no name follows) even where the earlier "
+        "peers.json holds a summary that still stands, e.g. to have the per-seed values of a "
+        "summary carried from before they were kept; checkpoints there are still used",
+    )
+    parser.add_argument(
         "--summarise-only",
         action="store_true",
         help="run nothing: rebuild peers.json and the figures from the checkpoints there are",
@@ -585,6 +661,9 @@ def main(argv: list[str]) -> int:
     )
     if not args.summarise_only:
         standing = _standing(args.out, problems, peers, args.seeds, args.trials)
+        if args.rerun is not None:
+            rerun = set(args.rerun or peers)
+            standing = {(problem, peer) for problem, peer in standing if peer not in rerun}
         run_all([s for s in specs if (s.problem, s.peer) not in standing], args.jobs)
     summary = collect(args.out, problems, peers, args.seeds, args.trials)
     summary["settings"] = {
@@ -606,8 +685,9 @@ def main(argv: list[str]) -> int:
     for problem, result in summary["problems"].items():
         if result["peers"]:
             plot_problem(problem, result, args.out / f"peers-{problem}.png")
-    table = _table(summary, args.trials)
-    print(table)
+    print(_table(summary, args.trials))
+    print()
+    print(_standing_table(summary))
     carried = sorted({p for r in summary["problems"].values() for p in r.get("carried_over", [])})
     if carried:
         say(

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.stats
 from scipy.optimize import minimize
 
 from benchmarks import peer_adapters, peers, problems
@@ -185,6 +186,29 @@ def test_the_measures_match_a_hand_computation() -> None:
     assert summary["suggestion_seconds"]["mean"] == pytest.approx(0.2)
     assert summary["curves"]["best_reward"]["mean"] == pytest.approx([1.5, 2.5, 4.0])
     assert summary["curves"]["mean_reward"]["mean"] == pytest.approx([1.5, 2.0, 2.5])
+    # Per seed, in seed order whatever the records' order: the paired comparison's input.
+    swapped = peers.summarise(records[::-1], trials=3)
+    assert swapped["per_seed"]["3"] == {"mean_reward": [2.0, 3.0], "best_reward": [3.0, 5.0]}
+
+
+def test_the_paired_difference_is_scipys_paired_t_test() -> None:
+    rng = np.random.default_rng(3)
+    ours, theirs = rng.normal(1.0, 1.0, 12), rng.normal(0.2, 1.0, 12)
+    paired = peers.paired_difference(ours, theirs)
+    reference = scipy.stats.ttest_rel(ours, theirs)
+    assert paired["difference"] == pytest.approx(np.mean(ours - theirs))
+    assert paired["p_value"] == pytest.approx(reference.pvalue)
+    assert paired["se"] == pytest.approx(np.std(ours - theirs, ddof=1) / math.sqrt(12))
+    assert paired["verdict"] == ("ahead" if reference.pvalue < 0.05 else "tied")
+    assert peers.paired_difference(theirs - 5.0, theirs)["verdict"] == "behind"
+    # A constant shift is exact: no spread, so any nonzero difference is told apart...
+    assert peers.paired_difference(theirs + 1e-9, theirs)["verdict"] == "ahead"
+    # ...while equal values (every seed at the optimum) and a single seed are ties.
+    assert peers.paired_difference(theirs, theirs)["verdict"] == "tied"
+    assert peers.paired_difference([1.0], [0.0])["verdict"] == "tied"
+    # A difference smaller than the seeds' spread is not a loss.
+    noisy = theirs + rng.normal(-0.01, 1.0, 12)
+    assert peers.paired_difference(noisy, theirs)["verdict"] == "tied"
 
 
 def test_merit_standing_names_the_best_other_peer() -> None:
@@ -198,6 +222,32 @@ def test_merit_standing_names_the_best_other_peer() -> None:
     assert standing["mean_reward@3"]["merit_at_least_as_good"] is True
     assert standing["best_reward@3"]["best_peer"] == "a"
     assert standing["best_reward@3"]["merit_at_least_as_good"] is False
+    assert standing["best_reward@3"]["paired"] is None  # no per-seed values: means only
+
+
+def test_merit_standing_pairs_the_seeds_where_both_summaries_have_them() -> None:
+    def entry(means: list[float], bests: list[float]) -> dict:
+        return {
+            "seeds": list(range(len(means))),
+            "at": {
+                "3": {
+                    "mean_reward": {"mean": np.mean(means)},
+                    "best_reward": {"mean": np.mean(bests)},
+                }
+            },
+            "per_seed": {"3": {"mean_reward": means, "best_reward": bests}},
+        }
+
+    standing = peers.merit_standing(
+        {
+            "merit": entry([2.0, 3.0, 4.0], [5.0, 5.0, 5.0]),
+            "a": entry([1.0, 1.1, 0.9], [5.0, 6.0, 4.0]),
+        }
+    )
+    mean = standing["mean_reward@3"]["paired"]
+    assert mean["difference"] == pytest.approx(2.0) and mean["seeds"] == 3
+    assert standing["best_reward@3"]["paired"]["verdict"] == "tied"
+    assert standing["best_reward@3"]["merit_at_least_as_good"] is True
 
 
 def test_a_peer_that_asks_outside_the_bounds_fails_its_run_not_the_benchmark(
@@ -288,6 +338,13 @@ def test_a_peer_without_checkpoints_keeps_its_summary_only_while_it_still_stands
         again = json.loads((tmp_path / "peers.json").read_text())["problems"]["branin"]
         assert "optuna-tpe" not in again["peers"] and "carried_over" not in again
         (tmp_path / "peers.json").write_text(json.dumps({**first, "problems": first["problems"]}))
+    # --rerun runs a peer whose summary stands, and gives the same measures (seeded runs).
+    assert peers.main([*argv, "--rerun", "optuna-tpe"]) == 0
+    assert peers.checkpoint_path(tmp_path, "branin", "optuna-tpe", 1).exists()
+    third = json.loads((tmp_path / "peers.json").read_text())["problems"]["branin"]
+    assert "carried_over" not in third
+    assert third["peers"]["optuna-tpe"]["at"] == tpe["at"]
+    assert third["merit_standing"] == {}  # Merit did not run here
 
 
 def test_a_merit_variant_runs_with_its_settings_and_is_kept_apart_by_version(
