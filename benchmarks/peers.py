@@ -565,7 +565,9 @@ def build_parser() -> argparse.ArgumentParser:
             "GP, bayesian-optimization and random search: every peer gets the same problems, "
             "seeds, initial points and trial budget. Writes OUT/peers.json, one figure "
             "OUT/peers-PROBLEM.png per problem, and a checkpoint per (problem, peer, seed) under "
-            "OUT/peers-runs/ so that a stopped run resumes. Prints the README table."
+            "OUT/peers-runs/ so that a stopped run resumes. Prints the README's two tables: the "
+            "measures per peer, and Merit against the best other peer, paired over seeds (a "
+            "paired t-test at 5 %: ahead, tied or behind)."
         ),
     )
     parser.add_argument(
