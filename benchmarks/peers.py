@@ -250,9 +250,9 @@ def paired_difference(ours: Sequence[float], theirs: Sequence[float]) -> dict[st
     "ahead" (> 0), "behind" (< 0) or "tied" (not distinguishable from 0)."""
     diff = np.asarray(ours, dtype=float) - np.asarray(theirs, dtype=float)
     n = diff.size
-    mean = float(np.mean(diff))
-    se = float(np.std(diff, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-    if n < 2 or not math.isfinite(se):
+    spread = _mean_se(diff)
+    mean, se = spread["mean"], spread["se"]
+    if not math.isfinite(se):  # one seed (nan)
         p_value = math.nan
     elif se == 0.0:  # every seed the same difference: exact, unless that difference is 0
         p_value = 1.0 if mean == 0.0 else 0.0
