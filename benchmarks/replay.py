@@ -62,10 +62,10 @@ def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | N
     on the inputs of the fit the model uses; None when nothing is fitted (all fixed)."""
     from app.optimizer._fit import fit_hyperparameters
 
-    size = optimizer._fit_in_use()
-    if size is None:
+    current = optimizer.current_fit()
+    if current is None:
         return None
-    call = optimizer._fit_call(size)
+    size, call = current
     U, t = call.args
     options = dict(call.keywords)
     kernel = options["kernel"]

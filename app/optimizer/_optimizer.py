@@ -232,6 +232,19 @@ class Optimizer:
         assert size is not None
         return size, functools.partial(_capped, self.settings.blas_threads, self._fit_call(size))
 
+    def current_fit(self) -> tuple[int, functools.partial[Hyperparameters]] | None:
+        """Gives (size, work) of the fit the model uses now, or None when nothing is fitted.
+
+        ``work()`` recomputes that fit (the cache makes it the same answer); its ``args`` are
+        the fit's inputs (the unit-box points and the targets in model units) and its
+        ``keywords`` the fit's options, so a diagnostic (`merit bench replay`) can evaluate the
+        fit's objective around it without the optimizer's internals.
+        """
+        size = self._fit_in_use()
+        if size is None:
+            return None
+        return size, self._fit_call(size)
+
     def install_fit(self, size: int, hyper: Hyperparameters) -> None:
         """Stores a fit that `fit_job` gave the work of; the next model uses it when it is the
         newest installed fit the schedule allows."""
@@ -465,7 +478,7 @@ class Optimizer:
             return None
         return np.broadcast_to(np.asarray(widths, dtype=float), (self.dim,)).copy()
 
-    def _fit_call(self, size: int) -> Callable[[], Hyperparameters]:
+    def _fit_call(self, size: int) -> functools.partial[Hyperparameters]:
         """Gives the fit on the first `size` told trials as a call on copies of its inputs."""
         s = self.settings
         fixed_widths = self._fixed_widths()

@@ -299,3 +299,38 @@ def test_fixed_hyperparameters_have_no_fit_to_defer() -> None:
     for x in (0.1, 0.5, 0.9, 0.3):
         opt.tell([x], x)
     assert opt.fit_job() is None and opt.hyperparameters["fitted_trials"] is None
+
+
+def test_current_fit_names_the_fit_in_use_and_recomputes_it() -> None:
+    opt, rng = _told_optimizer(40, defer=True)
+    assert opt.current_fit() is None  # deferred: no fit is computed yet
+    opt.suggest()  # the first one is, inside suggest
+    for x in rng.random((4, 3)):  # the schedule wants 44, the model still uses 40
+        opt.tell(x, float(np.sin(4 * x).sum()))
+    current = opt.current_fit()
+    assert current is not None
+    size, work = current
+    assert size == opt.hyperparameters["fitted_trials"] == 40
+    U, t = work.args
+    assert U.shape == (40, 3) and t.shape == (40,)
+    hyper = work()
+    h = opt.hyperparameters
+    assert hyper.widths.tolist() == h["widths"]
+    # Reward units are model units times the told rewards' spread (the first 44 now).
+    assert np.isclose(hyper.noise / hyper.amplitude, h["noise"] / h["amplitude"])
+
+
+def test_current_fit_is_none_without_fitted_hyperparameters() -> None:
+    fixed = Optimizer(
+        [(0.0, 1.0)], seed=0, settings={"amplitude": 1.0, "noise": 0.1, "widths": 0.3}
+    )
+    fitted = Optimizer([(0.0, 1.0)], seed=0)
+    for x in (0.1, 0.5):  # fewer than fit_start (3) trials
+        fixed.tell([x], x)
+        fitted.tell([x], x)
+    assert fixed.current_fit() is None and fitted.current_fit() is None
+    fixed.tell([0.9], 0.9)
+    fitted.tell([0.9], 0.9)
+    assert fixed.current_fit() is None
+    current = fitted.current_fit()
+    assert current is not None and current[0] == 3
