@@ -6,8 +6,9 @@ the benchmark, so the same trials) up to a number of trials and reports
 
 - the trials, each with its observed and noise-free reward,
 - the hyperparameters in use, and what the model predicts (μ, σ, merit) at chosen points (by
-  default the problem's known optimum and the best trial) beside their true reward,
-- the next suggestion,
+  default the problem's known optimum and the best trial) beside their true reward (on a
+  problem without a known expected reward, the PD task, the mean of a few fresh episodes there),
+- the next suggestion, likewise,
 - the profile of the fit's objective (the negative log marginal likelihood plus the weak
   priors of ``app/optimizer/_fit.py``) over each width: the other hyperparameters refitted at
   every width of a grid. A profile that is flat says the data leave the width open (a prior or
@@ -25,12 +26,16 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._common import environment, say, write_json
+from benchmarks._common import environment, say, stream, write_json
 from benchmarks.peer_adapters import MeritPeer, merit_settings, set_merit_settings
 from benchmarks.peers import noise_stream, play
 from benchmarks.problems import PROBLEMS
 
 DEFAULT_GRID = (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 2.0, 5.0)
+DEFAULT_EPISODES = 5
+# The episodes that measure the truth where no expected reward is known: a stream apart from
+# the run's observation noise (peers._NOISE_KEY), so a replay's trials stay the run's.
+_TRUTH_KEY = 1001
 
 
 def _points(text: list[str], dim: int) -> np.ndarray:
@@ -104,10 +109,31 @@ def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | N
     }
 
 
+def measured(
+    instance: Any, X: np.ndarray, episodes: int, rng: np.random.Generator
+) -> list[dict[str, Any]]:
+    """Gives, per row of X (q, d), the mean and standard deviation of `episodes` fresh
+    observations there: the truth of a problem whose expected reward is unknown."""
+    out = []
+    for x in X:
+        values = np.array([instance.observe(x, rng) for _ in range(episodes)])
+        std = float(values.std(ddof=1)) if episodes > 1 else 0.0
+        out.append({"mean": float(values.mean()), "std": std, "episodes": episodes})
+    return out
+
+
 def replay(
-    problem: str, seed: int, trials: int, at: np.ndarray | None, grid: tuple[float, ...]
+    problem: str,
+    seed: int,
+    trials: int,
+    at: np.ndarray | None,
+    grid: tuple[float, ...],
+    episodes: int = DEFAULT_EPISODES,
 ) -> dict[str, Any]:
-    """Gives the report of Merit's run (as `merit bench peers` makes it) after `trials`."""
+    """Gives the report of Merit's run (as `merit bench peers` makes it) after `trials`.
+
+    Where the problem's expected reward is unknown, the truth at the predicted points and the
+    next suggestion is measured: `episodes` fresh observations each (``"measured"``)."""
     instance = PROBLEMS[problem].make(seed)
     peer = MeritPeer(instance.bounds, seed, instance.initial_points)
     points, observed, _ = play("merit", peer, instance, trials, noise_stream(problem, seed))
@@ -123,6 +149,10 @@ def replay(
     posterior = optimizer.predict(at)
     nxt = optimizer.suggest()
     truth = instance.expected(at) if instance.expected is not None else None
+    observed_at: list[dict[str, Any] | None] = [None] * (len(at) + 1)
+    if instance.expected is None and episodes > 0:
+        rng = stream(seed, PROBLEMS[problem].key, _TRUTH_KEY)
+        observed_at = [*measured(instance, np.vstack([at, nxt.x[None, :]]), episodes, rng)]
     return {
         "problem": problem,
         "seed": seed,
@@ -145,6 +175,7 @@ def replay(
                 "std": posterior.std[i],
                 "merit": posterior.merit[i],
                 "expected": None if truth is None else truth[i],
+                "measured": observed_at[i],
             }
             for i in range(len(at))
         ],
@@ -155,10 +186,21 @@ def replay(
             "merit": nxt.merit,
             "shift": nxt.shift,
             "expected": None if instance.expected is None else instance.expected(nxt.x[None, :])[0],
+            "measured": observed_at[-1],
         },
         "profile": width_profile(optimizer, grid),
         "environment": environment(),
     }
+
+
+def _truth(point: dict[str, Any]) -> str:
+    """Gives the printed truth of a prediction: its expected reward, or what was measured."""
+    if point.get("expected") is not None:
+        return f"  (true {point['expected']:.6g})"
+    m = point.get("measured")
+    if m is None:
+        return ""
+    return f"  (measured {m['mean']:.6g} ± {m['std']:.2g} over {m['episodes']} episodes)"
 
 
 def _format(report: dict[str, Any]) -> str:
@@ -173,16 +215,14 @@ def _format(report: dict[str, Any]) -> str:
         "predictions (reward units):",
     ]
     for p in report["predictions"]:
-        truth = "" if p["expected"] is None else f"  (true {p['expected']:.6g})"
         lines.append(
             f"  at {fmt(p['x'])}: μ {p['mean']:.6g} ± {p['std']:.4g}, merit {p['merit']:.6g}"
-            + truth
+            + _truth(p)
         )
     n = report["next"]
-    truth = "" if n["expected"] is None else f"  (true {n['expected']:.6g})"
     lines.append(
         f"next: {fmt(n['x'])}: μ {n['mean']:.6g} ± {n['std']:.4g}, merit {n['merit']:.6g}, "
-        f"shift {n['shift']:.4g}" + truth
+        f"shift {n['shift']:.4g}" + _truth(n)
     )
     profile = report["profile"]
     if profile is None:
@@ -213,8 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
             "Replay one of Merit's `merit bench peers` runs (same instance, initial points, "
             "noise and settings, hence the same trials) up to --trials, and report the "
             "model it ends with: hyperparameters, predictions at chosen points beside the "
-            "truth, the next suggestion, and the profile of the fit's objective over each "
-            "width. Writes OUT/replay-PROBLEM-seedS-N.json."
+            "truth (on pd, whose expected return is unknown, the mean of --episodes fresh "
+            "episodes there), the next suggestion, and the profile of the fit's objective over "
+            "each width. Writes OUT/replay-PROBLEM-seedS-N.json."
         ),
     )
     parser.add_argument("--problem", required=True, choices=list(PROBLEMS), help="the problem")
@@ -240,6 +281,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="widths (box lengths) of the profile (default: %(default)s, and the fitted one)",
     )
     parser.add_argument(
+        "--episodes",
+        type=int,
+        default=DEFAULT_EPISODES,
+        metavar="K",
+        help="where the expected reward is unknown (pd): fresh episodes that measure the truth "
+        "at each --at point and at the next suggestion, 0 for none (default: %(default)s)",
+    )
+    parser.add_argument(
         "--merit-settings",
         default="",
         metavar="JSON",
@@ -252,8 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str]) -> int:
     """Runs the replay and gives the process exit code."""
     args = build_parser().parse_args(argv)
-    if args.seed < 0 or args.trials < 1:
-        say("--seed must be at least 0 and --trials at least 1")
+    if args.seed < 0 or args.trials < 1 or args.episodes < 0:
+        say("--seed and --episodes must be at least 0 and --trials at least 1")
         return 2
     instance = PROBLEMS[args.problem].make(args.seed)
     n_initial = len(instance.initial_points)
@@ -271,7 +320,7 @@ def main(argv: list[str]) -> int:
         return 2
     if args.trials <= n_initial:
         say(f"note: the first {n_initial} trials are the shared initial points")
-    report = replay(args.problem, args.seed, args.trials, at, tuple(args.grid))
+    report = replay(args.problem, args.seed, args.trials, at, tuple(args.grid), args.episodes)
     path = write_json(
         args.out / f"replay-{args.problem}-seed{args.seed}-{args.trials}.json", report
     )

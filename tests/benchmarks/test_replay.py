@@ -28,6 +28,24 @@ def test_a_replay_makes_the_trials_of_the_peers_run() -> None:
     assert second["std"] >= 0 and second["merit"] >= second["mean"]
 
 
+def test_without_an_expected_reward_the_truth_is_measured_in_fresh_episodes() -> None:
+    # pd's expected return is unknown: the truth at a point is the mean of fresh episodes.
+    report = replay.replay("pd", 0, 31, None, (1.0,), episodes=3)
+    (best,) = report["predictions"]
+    assert best["expected"] is None and report["next"]["expected"] is None
+    for point in (best, report["next"]):
+        measured = point["measured"]
+        assert measured["episodes"] == 3 and measured["std"] >= 0.0
+        assert 0.0 <= measured["mean"] <= 1.0
+    # At the best trial the episodes return what that trial returned, up to the encoder noise.
+    assert best["measured"]["mean"] == pytest.approx(report["best_trial"]["reward"], abs=0.01)
+    # The truth's episodes draw from their own stream: the replayed trials stay the run's.
+    quiet = replay.replay("pd", 0, 31, None, (1.0,), episodes=0)
+    assert quiet["predictions"][0]["measured"] is None and quiet["next"]["measured"] is None
+    assert [r["observed"] for r in quiet["runs"]] == [r["observed"] for r in report["runs"]]
+    assert "measured" in replay._format(report) and "measured" not in replay._format(quiet)
+
+
 def test_the_profile_fixes_each_width_at_its_grid_value_and_includes_the_fitted_one() -> None:
     report = replay.replay("branin", 1, 14, None, (0.1, 0.5, 2.0))
     profile = report["profile"]
@@ -78,4 +96,5 @@ def test_the_command_writes_its_report_and_rejects_bad_points(
     assert "unknown setting" in capsys.readouterr().err
     assert replay.main(["--problem", "branin", "--seed", "-1", "--out", str(tmp_path)]) == 2
     assert replay.main(["--problem", "branin", "--seed", "0", "--trials", "0"]) == 2
-    assert "--seed must be at least 0" in capsys.readouterr().err
+    assert "--seed and --episodes must be at least 0" in capsys.readouterr().err
+    assert replay.main(["--problem", "pd", "--seed", "0", "--episodes", "-1"]) == 2
