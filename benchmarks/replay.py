@@ -148,11 +148,14 @@ def replay(
         at = np.array(rows)
     posterior = optimizer.predict(at)
     nxt = optimizer.suggest()
-    truth = instance.expected(at) if instance.expected is not None else None
-    observed_at: list[dict[str, Any] | None] = [None] * (len(at) + 1)
+    # The truth of the predicted points, then of the next suggestion (the last row): the
+    # expected reward where it is known, else fresh episodes.
+    judged = np.vstack([at, nxt.x[None, :]])
+    truth = instance.expected(judged) if instance.expected is not None else None
+    observed_at: list[dict[str, Any] | None] = [None] * len(judged)
     if instance.expected is None and episodes > 0:
         rng = stream(seed, PROBLEMS[problem].key, _TRUTH_KEY)
-        observed_at = [*measured(instance, np.vstack([at, nxt.x[None, :]]), episodes, rng)]
+        observed_at = [*measured(instance, judged, episodes, rng)]
     return {
         "problem": problem,
         "seed": seed,
@@ -185,7 +188,7 @@ def replay(
             "std": nxt.std,
             "merit": nxt.merit,
             "shift": nxt.shift,
-            "expected": None if instance.expected is None else instance.expected(nxt.x[None, :])[0],
+            "expected": None if truth is None else truth[-1],
             "measured": observed_at[-1],
         },
         "profile": width_profile(optimizer, grid),
