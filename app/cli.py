@@ -29,6 +29,8 @@ BENCHMARKS = {
     "peers": "benchmarks.peers",
     "fuzz": "benchmarks.fuzz",
     "replay": "benchmarks.replay",
+    "gym": "benchmarks.gym",
+    "bbob": "benchmarks.bbob",
 }
 
 

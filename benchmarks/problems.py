@@ -236,6 +236,77 @@ def _pd(seed: int) -> Instance:
     return Instance(bounds, initial, observe, None, None, 0.0, 1.0)
 
 
+def _boundary(dim: int, key: int) -> Callable[[int], Instance]:
+    """Gives a factory of a family built to break a method that favours the interior: the
+    optimum sits on a face or corner of [0, 1]^dim, in a narrow region beside the bound.
+
+    Instance `seed`: three interior bumps of heights U(0.2, 0.7) and widths U(0.06, 0.2) with
+    centres in [0.15, 0.85]^d, a gentle random linear trend, and one bump a quarter higher than
+    all the rest, of width U(0.04, 0.12), centred just outside the box (0 to 0.05 beyond a face
+    point, or a corner in half of the 2-D instances), so its peak inside the box lies on the
+    bound; a floor at the
+    reward's 30th percentile adds plateaus. Min-max scaled to [0, 1] on a grid; trials carry the
+    splines' noise (uniform, width 0.1, clipped to [0, 1]) and are scored by the expected reward.
+    """
+    from benchmarks.splines import NOISE_WIDTH, expected_reward
+
+    def make(seed: int) -> Instance:
+        rng = stream(seed, key)
+        centres = rng.uniform(0.15, 0.85, (3, dim))
+        heights = rng.uniform(0.2, 0.7, 3)
+        widths = rng.uniform(0.06, 0.2, 3)
+        slope = rng.uniform(-0.1, 0.1, dim)
+        edge = rng.uniform(0.1, 0.9, dim)
+        sides = rng.integers(0, 2, dim).astype(float)  # which bound, per coordinate
+        on_bound = (
+            np.ones(dim, dtype=bool)
+            if dim == 1 or rng.random() < 0.5
+            else np.eye(dim)[rng.integers(dim)].astype(bool)
+        )
+        peak = np.where(on_bound, sides, edge)
+        outward = np.where(on_bound, 2.0 * sides - 1.0, 0.0) * rng.uniform(0.0, 0.05)
+        peak_centre, peak_width = peak + outward, rng.uniform(0.04, 0.12)
+
+        def interior(X: np.ndarray) -> np.ndarray:
+            X = np.atleast_2d(X)
+            bumps = heights * np.exp(
+                -0.5 * np.sum((X[:, None, :] - centres) ** 2, axis=2) / widths**2
+            )
+            return np.sum(bumps, axis=1) + (X - 0.5) @ slope
+
+        axis = np.linspace(0.0, 1.0, 2001 if dim == 1 else 161)
+        grid = np.stack(np.meshgrid(*[axis] * dim, indexing="ij"), -1).reshape(-1, dim)
+        # The bound's bump stands at least a quarter above everything inside.
+        top_height = 1.25 * float(np.max(interior(grid))) + 0.2
+
+        def raw(X: np.ndarray) -> np.ndarray:
+            X = np.atleast_2d(X)
+            top = np.exp(-0.5 * np.sum((X - peak_centre) ** 2, axis=1) / peak_width**2)
+            return interior(X) + top_height * top
+
+        values = raw(grid)
+        floor = float(np.quantile(values, 0.3))
+        low, high = floor, float(np.max(values))
+        argmax = grid[int(np.argmax(values))]
+
+        def level(X: np.ndarray) -> np.ndarray:
+            return (np.maximum(raw(X), floor) - low) / (high - low)
+
+        def expected(X: np.ndarray) -> np.ndarray:
+            return expected_reward(level(X), NOISE_WIDTH)
+
+        def observe(x: np.ndarray, noise: np.random.Generator) -> float:
+            u = noise.uniform(-NOISE_WIDTH / 2.0, NOISE_WIDTH / 2.0)
+            return float(np.clip(level(np.atleast_2d(x))[0] + u, 0.0, 1.0))
+
+        bounds = np.array([[0.0, 1.0]] * dim)
+        initial = sobol_design(bounds, n_initial_for(dim), rng)
+        best = float(expected(argmax[None, :])[0])
+        return Instance(bounds, initial, observe, expected, best, 0.0, 1.0, argmax)
+
+    return make
+
+
 PROBLEMS: dict[str, Problem] = {
     p.name: p
     for p in [
@@ -300,6 +371,22 @@ PROBLEMS: dict[str, Problem] = {
             "the worker's PD task: 8 gains of a 4-DoF arm in MuJoCo, reward in [0, 1]",
             "the episodes' own (encoder noise)",
             _pd,
+        ),
+        Problem(
+            "boundary1d",
+            7,
+            1,
+            "optimum on the bound of [0, 1], beside plateaus (benchmarks.problems._boundary)",
+            "uniform, width 0.1, clipped to [0, 1]",
+            _boundary(1, 7),
+        ),
+        Problem(
+            "boundary2d",
+            8,
+            2,
+            "optimum on an edge or corner of [0, 1]^2, beside plateaus",
+            "uniform, width 0.1, clipped to [0, 1]",
+            _boundary(2, 8),
         ),
     ]
 }

@@ -1,0 +1,87 @@
+"""`merit bench bbob` end to end on a tiny grid, its measures on hand-made runs, and the
+boundary family of `merit bench peers` against its own promise (the optimum on a bound)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import bbob
+from benchmarks.problems import PROBLEMS
+
+
+def _record(precision: list[float], x: list[list[float]], n_initial: int = 1) -> dict:
+    return {"precision": precision, "x": x, "n_initial": n_initial, "function": 1, "instance": 1}
+
+
+def test_run_measures_count_targets_precision_learning_and_repeats() -> None:
+    record = _record([100.0, 0.5, 1e-4, 1e-4], [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [2.0, 2.0]])
+    m = bbob.run_measures(record, 4)
+    # best 1e-4 reaches 1e2, 1e1, 1e0, 1e-1, 1e-2, 1e-3 (6 of 8); 1e-5 and 1e-8 not.
+    assert m["targets_reached"] == pytest.approx(6 / 8)
+    assert m["final_precision"] == 1e-4
+    assert m["log_mean_precision"] == pytest.approx(np.log10(np.mean([100.0, 0.5, 1e-4, 1e-4])))
+    assert m["repeats"] == pytest.approx(1 / 3)  # of the three asked points, the last repeats
+    assert bbob.run_measures(record, 2)["targets_reached"] == pytest.approx(3 / 8)
+
+
+def test_ecdf_rises_to_the_share_of_targets_reached() -> None:
+    records = [_record([50.0, 5.0, 0.05], [[0.0]] * 3), _record([1e-9, 1e-9, 1e-9], [[0.0]] * 3)]
+    curve = bbob.ecdf(records, 3)
+    assert curve == sorted(curve)
+    assert curve[0] == pytest.approx((1 / 8 + 1.0) / 2)
+    assert curve[-1] == pytest.approx((4 / 8 + 1.0) / 2)
+
+
+def test_groups_cover_the_24_functions_once() -> None:
+    members = sorted(f for group in bbob.GROUPS.values() for f in group)
+    assert members == list(range(1, 25))
+    assert bbob.group_of(10) == "ill-conditioned"
+
+
+def test_bench_bbob_runs_resumes_and_writes_its_summary(tmp_path: Path) -> None:
+    pytest.importorskip("cocoex", reason="merit bench bbob needs the peers extra (cocoex)")
+    argv = ["--dims", "2", "--functions", "1,5", "--instances", "1", "--budgets", "5", "10",
+            "--optimizers", "merit", "random", "--jobs", "1", "--quiet",
+            "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache")]  # fmt: skip
+    assert bbob.main(argv) == 0
+    data = json.loads((tmp_path / "out" / "bbob.json").read_text())
+    assert set(data["results"]) == {"d2-5d", "d2-10d"}
+    entry = data["results"]["d2-10d"]
+    assert entry["budget"] == 20
+    assert set(entry["optimizers"]) == {"merit", "random"}
+    merit = entry["optimizers"]["merit"]
+    assert merit["runs"] == 2 and len(merit["ecdf"]) == 20
+    assert set(merit["per_problem"]) == {"1-1", "5-1"}
+    assert 0.0 <= merit["all"]["targets_reached"] <= 1.0
+    assert (tmp_path / "out" / "bbob-ecdf.png").stat().st_size > 0
+    checkpoint = tmp_path / "cache" / "merit" / "d2" / "f05-i1.json"
+    record = json.loads(checkpoint.read_text())
+    assert record["error"] is None and len(record["precision"]) == 20
+    # f - f_opt is never below zero, and the shared design comes first for both optimizers.
+    assert min(record["precision"]) >= 0.0
+    other = json.loads((tmp_path / "cache" / "random" / "d2" / "f05-i1.json").read_text())
+    n0 = record["n_initial"]
+    assert other["x"][:n0] == record["x"][:n0]
+    before = checkpoint.stat().st_mtime_ns
+    assert bbob.main(argv) == 0  # resumes: nothing runs again
+    assert checkpoint.stat().st_mtime_ns == before
+
+
+@pytest.mark.parametrize("name", ["boundary1d", "boundary2d"])
+def test_the_boundary_family_has_its_optimum_on_a_bound(name: str) -> None:
+    for seed in range(12):
+        instance = PROBLEMS[name].make(seed)
+        assert instance.argmax is not None and instance.best is not None
+        on_bound = np.isclose(instance.argmax, 0.0) | np.isclose(instance.argmax, 1.0)
+        assert on_bound.any(), (seed, instance.argmax)
+        rng = np.random.default_rng(seed)
+        X = rng.random((4000, instance.bounds.shape[0]))
+        values = instance.expected(X)
+        assert values.max() <= instance.best + 1e-12
+        assert values.min() >= 0.0 and values.max() <= 1.0
+        # The plateau: at least a fifth of the box sits on the floor.
+        assert np.mean(values <= values.min() + 1e-12) > 0.2
