@@ -41,6 +41,16 @@ BATCH_SLACK = 1e-3
 # Steps of a batch pick's climb out of the dip a believer made in σ (M never decreases, so any
 # number of steps gives a point at least as good as where it starts).
 RECLIMB_ITERATIONS = 3
+# The search "exploits one mode" when the merit far from the data is below the best told reward
+# and the last EXPLOIT_WINDOW trials lie within one width of each other (search_state).
+EXPLOIT_WINDOW = 5
+EXPLORING = "exploring"
+EXPLOITING = "exploiting one mode"
+# With no_repeats, a mode within SAME_MODE widths of a told point is not asked: the best
+# different point is sought on rings of these radii (widths) around it (_distinct).
+SAME_MODE = 1e-3
+RING_RADII = (0.01, 0.03, 0.1, 0.3)
+RING_DIRECTIONS = 16
 
 
 _controller: Any = None
@@ -195,6 +205,44 @@ class Optimizer:
         return default_max_width(self.dim) if width is None else width
 
     @property
+    def kappa(self) -> float:
+        """Gives κ of the merit M = μ + κσ now: the setting, grown with the told trials when
+        ``kappa_growth`` > 0 as κ √(1 + g log(N / n0)), N ≥ n0 the told trials and n0 the
+        initial design's size (at least 1), so σ counts for more the longer a search runs."""
+        s = self.settings
+        if s.kappa_growth == 0.0:
+            return s.kappa
+        n0 = max(1, self._initial.shape[0])
+        return s.kappa * math.sqrt(1.0 + s.kappa_growth * math.log(max(1.0, self.n_told / n0)))
+
+    def search_state(self) -> tuple[str, str]:
+        """Gives (state, sentence): EXPLOITING when the merit far from the data (the prior mean
+        plus κσa) is below the best told reward and the last EXPLOIT_WINDOW told trials lie
+        within one width of each other, so no unexplored point can win until σ grows there;
+        else EXPLORING. The sentence says why, in reward units."""
+        if self.n_told < self._initial.shape[0] + EXPLOIT_WINDOW or self.n_told < 2:
+            return EXPLORING, "too few trials told to tell"
+        with _blas_threads(self.settings.blas_threads):
+            model = self._model()
+        far = model.offset + self.kappa * model.hyper.amplitude * model.scale
+        best = float(np.max(self._r))
+        Z = self._U[-EXPLOIT_WINDOW:] / model.hyper.widths  # (w, d) whitened
+        spread = float(np.max(np.linalg.norm(Z[:, None, :] - Z[None, :, :], axis=2)))
+        if far < best and spread <= 1.0:
+            return EXPLOITING, (
+                f"the merit far from the data ({far:.4g}) is below the best told reward "
+                f"({best:.4g}) and the last {EXPLOIT_WINDOW} trials lie within {spread:.2g} "
+                "widths of each other: the search refines one mode, and no unexplored region "
+                "can win until its σ grows"
+            )
+        return EXPLORING, (
+            f"the merit far from the data ({far:.4g}) "
+            + ("reaches" if far >= best else "is below")
+            + f" the best told reward ({best:.4g}); the last {EXPLOIT_WINDOW} trials span "
+            f"{spread:.2g} widths"
+        )
+
+    @property
     def hyperparameters(self) -> dict[str, Any]:
         """Gives the model's σa, σs (reward units), widths (unit box), m, κ and M at infinity."""
         with _blas_threads(self.settings.blas_threads):
@@ -205,8 +253,8 @@ class Optimizer:
             "noise": model.hyper.noise * model.scale,
             "widths": [float(w) for w in model.hyper.widths],
             "max_step": self.settings.max_step,
-            "kappa": self.settings.kappa,
-            "merit_at_infinity": model.offset + self.settings.kappa * a,
+            "kappa": self.kappa,
+            "merit_at_infinity": model.offset + self.kappa * a,
             "fitted_trials": self._fit_in_use(),
         }
 
@@ -261,9 +309,7 @@ class Optimizer:
         with _blas_threads(self.settings.blas_threads):
             model = self._model()
             mean, var = model.gp.mean_var(U / model.hyper.widths)
-        return posterior(
-            model.offset + model.scale * mean, model.scale * np.sqrt(var), self.settings.kappa
-        )
+        return posterior(model.offset + model.scale * mean, model.scale * np.sqrt(var), self.kappa)
 
     def suggest(self) -> Suggestion:
         """Gives the next trial: an initial point, else the best mode of the merit (Alg. 1)."""
@@ -294,7 +340,10 @@ class Optimizer:
                         model = self._model()
                         chosen = self._P[saved.shape[0] :]
                         if candidates.shape[0] == 0:
-                            candidates = self._modes(model, self._starts(model, self._rng()))
+                            rng = self._rng()
+                            candidates = self._modes(model, self._starts(model, rng))
+                            best = self._distinct(model, candidates, rng)
+                            candidates = np.vstack([best[None, :], candidates[1:]])
                             chosen = chosen[:0]  # a new search: its best mode is the pick
                         u, candidates = self._pick(model, candidates, chosen)
                     picks.append(self._explain(u, initial=initial is not None))
@@ -320,7 +369,7 @@ class Optimizer:
             return candidates[0], candidates[1:]
         widths = model.hyper.widths
         mean, var = model.gp.mean_var(np.vstack([candidates, chosen]) / widths)
-        values = merit(mean, np.sqrt(var), self.settings.kappa)
+        values = merit(mean, np.sqrt(var), self.kappa)
         n = candidates.shape[0]
         best, known = int(np.argmax(values[:n])), int(np.argmax(values[n:]))
         if values[best] < values[n + known] - BATCH_SLACK * model.gp.amplitude:
@@ -346,7 +395,7 @@ class Optimizer:
             model.gp,
             starts / widths,
             1.0 / widths,  # the unit box in whitened coordinates
-            kappa=s.kappa,
+            kappa=self.kappa,
             max_step=s.max_step,
             tolerance=s.tolerance,
             max_iterations=s.max_iterations if iterations is None else iterations,
@@ -365,7 +414,51 @@ class Optimizer:
         if initial is not None:
             return self._explain(initial, initial=True)
         model = self._model()
-        return self._explain(self._modes(model, self._starts(model, self._rng()))[0], initial=False)
+        rng = self._rng()
+        return self._explain(
+            self._distinct(model, self._modes(model, self._starts(model, rng)), rng), initial=False
+        )
+
+    def _distinct(
+        self, model: _Model, modes: NDArray[np.float64], rng: np.random.Generator
+    ) -> NDArray[np.float64]:
+        """Gives the first of the modes (S, d), best first, unless it repeats a told point
+        (``no_repeats``): then the best, by merit, of the other modes and of the points on
+        rings of RING_RADII widths around it (axis and random directions, clipped to the box)
+        that repeat none.
+
+        A mode within SAME_MODE widths of a told point is a repeat. On deterministic rewards a
+        repeat teaches nothing; on noisy ones a point 0.01 widths away teaches the model as much
+        as a repeat would (the kernel barely tells them apart), so nothing is lost either way.
+        """
+        if not self.settings.no_repeats:
+            return modes[0]
+        widths = model.hyper.widths
+        told = self._U / widths  # (N, d) whitened
+
+        def fresh(points: NDArray[np.float64]) -> NDArray[np.bool_]:
+            Z = points / widths
+            gaps = np.sqrt(
+                np.maximum(
+                    (Z * Z).sum(1)[:, None] + (told * told).sum(1)[None, :] - 2.0 * Z @ told.T, 0.0
+                )
+            )  # (S, N)
+            return np.min(gaps, axis=1) > SAME_MODE
+
+        ok = fresh(modes)
+        if ok[0]:
+            return modes[0]
+        d = self.dim
+        directions = np.vstack([np.eye(d), -np.eye(d), rng.standard_normal((RING_DIRECTIONS, d))])
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        ring = np.vstack(
+            [np.clip(modes[0] + r * directions * widths, 0.0, 1.0) for r in RING_RADII]
+        )
+        candidates = np.vstack([modes[ok], ring[fresh(ring)]])
+        if candidates.shape[0] == 0:
+            return modes[0]
+        mean, var = model.gp.mean_var(candidates / widths)
+        return candidates[int(np.argmax(merit(mean, np.sqrt(var), self.kappa)))]
 
     # ---- Algorithm 1's pieces ----------------------------------------------------------
 
@@ -551,7 +644,20 @@ class Optimizer:
             told = told[self._best_stored(model, s.max_starts)]
         # With no told point and no extra start requested, one random start still answers.
         extra = rng.random((max(s.extra_starts, 1 if told.shape[0] == 0 else 0), self.dim))
-        return np.vstack([told, extra])
+        if not s.face_starts or self.n_told == 0:
+            return np.vstack([told, extra])
+        return np.vstack([told, extra, self._face_points(self._U[int(np.argmax(self._r))])])
+
+    @staticmethod
+    def _face_points(u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Gives u's projections onto the 2d faces of the unit box and its nearest corner
+        (2d + 1, d): optima on a bound are common in robot tasks, and a climb from inside stops
+        at the first mode on its way."""
+        d = u.shape[0]
+        faces = np.repeat(u[None, :], 2 * d, axis=0)
+        faces[np.arange(d), np.arange(d)] = 0.0
+        faces[d + np.arange(d), np.arange(d)] = 1.0
+        return np.vstack([faces, np.round(u)[None, :]])
 
     def _best_stored(self, model: _Model, k: int) -> NDArray[np.intp]:
         """Gives the indices (into model.stored) of the k stored points of highest merit.
@@ -562,7 +668,7 @@ class Optimizer:
         """
         gp = model.gp
         n = model.stored.shape[0]
-        kappa = self.settings.kappa
+        kappa = self.kappa
         s2 = gp.noise_var[:n]
         a2 = gp.amplitude**2
         mean = gp.t[:n] - s2 * gp.alpha[:n]
@@ -576,7 +682,7 @@ class Optimizer:
     def _explain(self, u: NDArray[np.float64], *, initial: bool) -> Suggestion:
         """Gives the Suggestion of the unit-box point u with its μ, σ, merit and shift."""
         x = self.space.from_unit(u[None, :])[0]
-        kappa = self.settings.kappa
+        kappa = self.kappa
         if self.n_told == 0 and self._P.shape[0] == 0:
             mean, std, merit_value, share = math.nan, math.nan, math.nan, math.nan
             widths = self._hyperparameters().widths

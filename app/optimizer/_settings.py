@@ -10,6 +10,11 @@ from typing import Any
 from ._fit import MIN_NOISE
 from ._kernels import KERNELS
 
+# The version of the defaults (and presets) that Settings() resolves with. A study stores its
+# settings resolved at creation, with this number, so a change of defaults never changes a study
+# that exists: 1 until the exploration defaults of issue 19 (kappa_growth, face_starts,
+# no_repeats), 2 from them (docs: the history of the defaults).
+SETTINGS_VERSION = 1
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
 
@@ -37,6 +42,9 @@ class Settings:
     widths: float | tuple[float, ...] | None = None
     max_step: float = 0.5
     kappa: float = 1.0
+    kappa_growth: float = 0.0  # κ grows as κ √(1 + g log(N / n0)) (Optimizer.kappa); 0: fixed
+    face_starts: bool = False  # mode-search starts on the box's faces beside the best trial
+    no_repeats: bool = False  # never ask a told point again when the fitted noise is tiny
     n_initial: int | None = None  # None: 4 in 1-D, else min(10, 2d + 2) Sobol points
     initial_design: str = "sobol"
     standardize: bool = True
@@ -145,6 +153,13 @@ def _check(s: Settings) -> None:
     _number("kappa", s.kappa, positive=False)
     if s.kappa < 0:
         raise ValueError(f"setting 'kappa' must be >= 0, got {s.kappa!r}")
+    _number("kappa_growth", s.kappa_growth, positive=False)
+    if s.kappa_growth < 0:
+        raise ValueError(f"setting 'kappa_growth' must be >= 0, got {s.kappa_growth!r}")
+    if not isinstance(s.face_starts, bool):
+        raise ValueError(f"setting 'face_starts' must be true or false, got {s.face_starts!r}")
+    if not isinstance(s.no_repeats, bool):
+        raise ValueError(f"setting 'no_repeats' must be true or false, got {s.no_repeats!r}")
     _integer("n_initial", s.n_initial, 0, allow_none=True)
     if s.initial_design not in INITIAL_DESIGNS:
         raise ValueError(

@@ -1,0 +1,121 @@
+"""What keeps the search exploring: κ's growth, starts on the faces, no repeats of known
+points, and the state that says when the search exploits one mode."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.optimizer import Optimizer
+from app.optimizer._optimizer import EXPLOITING, EXPLORING
+
+
+def _slope(x: np.ndarray) -> float:
+    """A noise-free linear slope with its maximum at the corner (1, 1), as BBOB's f5."""
+    return float(x[0] + 2.0 * x[1])
+
+
+def _run(settings: dict, asks: int, seed: int = 0) -> np.ndarray:
+    opt = Optimizer([(0.0, 1.0), (0.0, 1.0)], seed=seed, settings=settings)
+    points = []
+    for _ in range(asks):
+        x = opt.ask()
+        opt.tell(x, _slope(x))
+        points.append(x)
+    return np.array(points)
+
+
+def _repeats(points: np.ndarray) -> int:
+    return sum(
+        bool(np.any(np.max(np.abs(points[:k] - points[k]), axis=1) <= 1e-9))
+        for k in range(1, len(points))
+    )
+
+
+def test_kappa_grows_as_the_square_root_of_the_log_of_the_trials_per_design_point() -> None:
+    opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings={"kappa": 1.5, "kappa_growth": 2.0})
+    n0 = opt._initial.shape[0]
+    values = []
+    for k in range(40):
+        values.append(opt.kappa)
+        expected = 1.5 * math.sqrt(1.0 + 2.0 * math.log(max(1.0, k / n0)))
+        assert opt.kappa == pytest.approx(expected, rel=1e-12)
+        opt.tell([k / 40, 0.5], 0.0)
+    assert values == sorted(values) and values[-1] > 1.5
+    fixed = Optimizer([(0.0, 1.0)], seed=0, settings={"kappa": 1.5, "kappa_growth": 0.0})
+    for k in range(20):
+        fixed.tell([k / 20], 0.0)
+    assert fixed.kappa == 1.5
+
+
+def test_face_points_lie_on_every_face_and_the_nearest_corner() -> None:
+    u = np.array([0.2, 0.7, 0.4])
+    faces = Optimizer._face_points(u)
+    assert faces.shape == (7, 3)
+    for k in range(3):
+        assert faces[k, k] == 0.0 and faces[3 + k, k] == 1.0
+        others = [j for j in range(3) if j != k]
+        assert np.array_equal(faces[k, others], u[others])
+    assert np.array_equal(faces[6], [0.0, 1.0, 0.0])
+
+
+def test_no_repeats_keeps_a_noise_free_search_off_the_points_it_knows() -> None:
+    # On the slope a search that may repeat asks the corner again and again; one that may not
+    # asks a new point every time, and still climbs to the corner's neighbourhood.
+    repeating = _run({"no_repeats": False, "face_starts": True}, 30)
+    assert _repeats(repeating) >= 5
+    fresh = _run({"no_repeats": True, "face_starts": True}, 30)
+    assert _repeats(fresh) == 0
+    assert max(_slope(x) for x in fresh) > 3.0 - 0.02
+
+
+def test_no_repeats_changes_nothing_while_no_mode_repeats_a_told_point() -> None:
+    def bump(x: np.ndarray) -> float:
+        return float(np.exp(-8.0 * np.sum((x - 0.6) ** 2)))
+
+    runs = []
+    for flag in (True, False):
+        opt = Optimizer([(0.0, 1.0), (0.0, 1.0)], seed=3, settings={"no_repeats": flag})
+        points = []
+        for k in range(16):
+            x = opt.ask()
+            opt.tell(x, bump(x) + 0.05 * np.sin(7.0 * k))  # a deterministic "noise"
+            points.append(x)
+        runs.append(np.array(points))
+    assert _repeats(runs[1]) == 0  # the premise: left alone, this search repeats nothing
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_face_starts_find_the_corner_of_a_slope() -> None:
+    best = max(_slope(x) for x in _run({"face_starts": True, "no_repeats": True}, 20))
+    assert best > 3.0 - 1e-6
+
+
+def _told(points: list[float], rewards: list[float]) -> Optimizer:
+    settings = {
+        "amplitude": 0.3,
+        "noise": 0.01,
+        "widths": 0.1,
+        "standardize": False,
+        "n_initial": 2,
+    }
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings=settings)
+    for x, r in zip(points, rewards, strict=True):
+        opt.tell([x], r)
+    return opt
+
+
+def test_the_search_state_says_when_it_exploits_one_mode() -> None:
+    # Far from the data the merit is κσa = 0.3 below the best reward 1.0, and the last five
+    # trials sit within 0.2 widths of each other: exploiting.
+    cluster = [0.1, 0.9, 0.50, 0.51, 0.49, 0.505, 0.495]
+    state, note = _told(cluster, [0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0]).search_state()
+    assert state == EXPLOITING and "below the best told reward" in note
+    # The same rewards spread over the box: exploring.
+    spread = [0.1, 0.9, 0.2, 0.4, 0.6, 0.8, 0.3]
+    assert _told(spread, [0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0]).search_state()[0] == EXPLORING
+    # A merit far away that reaches the best reward: exploring, wherever the trials sit.
+    assert _told(cluster, [0.0, 0.0, 0.2, 0.2, 0.2, 0.2, 0.2]).search_state()[0] == EXPLORING
+    assert _told(cluster[:4], [0.0, 0.0, 1.0, 1.0]).search_state()[0] == EXPLORING  # too few
