@@ -288,6 +288,7 @@ class ModelCache:
         }
         plain["fitted_trials"] = None if fitted is None else int(fitted)
         plain["final"] = optimizer.fit_job() is None
+        plain["search"], plain["search_note"] = optimizer.search_state()
         return plain
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Index, Integer, String
+from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Index, Integer, String, text
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 PENDING, COMPLETE, FAILED, EXPIRED = "pending", "complete", "failed", "expired"
@@ -27,7 +27,12 @@ class Study(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     name: Mapped[str] = mapped_column(String(100), unique=True, nullable=False)
     parameters: Mapped[list[dict[str, Any]]] = mapped_column(JSON, nullable=False)
+    # Resolved at creation: every optimizer key (defaults of `settings_version` filled in), plus
+    # the server's `lease_seconds` when the study set one.
     settings: Mapped[dict[str, Any]] = mapped_column(JSON, nullable=False)
+    settings_version: Mapped[int] = mapped_column(
+        Integer, nullable=False, default=1, server_default=text("1")
+    )
     initial_points: Mapped[list[dict[str, float]] | None] = mapped_column(JSON, nullable=True)
     seed: Mapped[int] = mapped_column(Integer, nullable=False, default=0)
     # `metadata` is taken by SQLAlchemy's declarative base, hence the attribute name.

@@ -204,6 +204,15 @@ class Model(BaseModel):
             "so right after a tell this can lag the schedule's refit"
         ),
     )
+    search: Literal["exploring", "exploiting one mode"] = Field(
+        default="exploring",
+        description=(
+            "'exploiting one mode' when the merit far from the data is below the best told "
+            "reward and the last 5 trials lie within one width of each other: no unexplored "
+            "region can win until its σ grows"
+        ),
+    )
+    search_note: str = Field(default="", description="why the search is in that state")
 
 
 class StudyPublic(BaseModel):
@@ -211,7 +220,16 @@ class StudyPublic(BaseModel):
 
     name: str
     parameters: list[Parameter]
-    settings: dict[str, Any]
+    settings: dict[str, Any] = Field(
+        description=(
+            "the settings the study runs with, resolved when it was created: every optimizer "
+            "key with the defaults of `settings_version` and its preset filled in, plus "
+            "`lease_seconds` when the study set one"
+        )
+    )
+    settings_version: int = Field(
+        description="the version of the defaults the settings were resolved with"
+    )
     initial_points: list[dict[str, float]] | None
     metadata: dict[str, Any]
     seed: int

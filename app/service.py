@@ -193,6 +193,7 @@ class Service:
                     f"with GET /v1/studies/{body.name}"
                 )
             study = _study_row(body)
+            study.settings, study.settings_version = _resolved(body.settings)
             session.add(study)
             try:
                 session.flush()
@@ -273,6 +274,7 @@ class Service:
             name=study.name,
             parameters=_study_parameters(study),
             settings=study.settings,
+            settings_version=study.settings_version,
             initial_points=study.initial_points,
             metadata=study.meta,
             seed=study.seed,
@@ -294,6 +296,8 @@ class Service:
             kappa=float(hyper["kappa"]),
             merit_at_infinity=float(hyper["merit_at_infinity"]),
             fitted_trials=hyper["fitted_trials"],
+            search=hyper["search"],
+            search_note=hyper["search_note"],
         )
 
     # ---- trials --------------------------------------------------------------------------
@@ -709,6 +713,17 @@ def _no_study(name: str) -> NotFoundError:
         f"no study named {name!r}; list the studies with GET /v1/studies or create it with "
         "POST /v1/studies"
     )
+
+
+def _resolved(settings: dict[str, Any]) -> tuple[dict[str, Any], int]:
+    """Gives the settings a new study stores, every optimizer key filled in from today's
+    defaults and its preset (the server's lease as given), and the defaults' version."""
+    from app.optimizer import SETTINGS_VERSION, Settings
+
+    full = Settings.from_dict(_optimizer_settings(settings)).to_dict()
+    if LEASE_SETTING in settings:
+        full[LEASE_SETTING] = settings[LEASE_SETTING]
+    return full, SETTINGS_VERSION
 
 
 def _study_row(body: StudyCreate) -> Study:

@@ -277,6 +277,9 @@ def summary_markdown(study: Study, trials: Sequence[Trial]) -> str:
             f"merit at ∞ {_fmt(merit_at_infinity(study))}"
         )
         lines += ["", f"**Widths (unit box):** {width_text}"]
+        if model.get("search"):
+            # The server's own words, so the page and GET /v1/studies/{name} say the same.
+            lines += ["", f"**Search:** {model['search']}: {model.get('search_note') or ''}"]
     else:
         lines.append("**Model:** none yet (no trial told)")
     return "\n".join(lines)

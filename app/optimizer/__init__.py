@@ -8,7 +8,15 @@ opt.tell(x, reward)
 
 from ._merit import Posterior
 from ._optimizer import Optimizer, Suggestion
-from ._settings import PRESETS, Settings
+from ._settings import PRESETS, SETTINGS_VERSION, Settings
 from ._space import ParameterSpace
 
-__all__ = ["PRESETS", "Optimizer", "ParameterSpace", "Posterior", "Settings", "Suggestion"]
+__all__ = [
+    "PRESETS",
+    "SETTINGS_VERSION",
+    "Optimizer",
+    "ParameterSpace",
+    "Posterior",
+    "Settings",
+    "Suggestion",
+]

@@ -56,7 +56,7 @@ def test_a_database_made_by_the_first_revision_upgrades_with_its_data(db_url: st
         assert [(t["params"], t["reward"]) for t in trials] == [({"x": 0.5}, 0.25)]
 
 
-def test_studies_from_before_the_new_defaults_keep_the_kernel_width_cap_and_noise_floor(
+def test_revisions_0003_to_0005_pin_the_kernel_width_cap_and_noise_floor_of_old_studies(
     db_url: str,
 ) -> None:
     # 0003 pins the Gaussian kernel, 0004 the cap of one box length, 0005 the noise floor of
@@ -80,24 +80,20 @@ def test_studies_from_before_the_new_defaults_keep_the_kernel_width_cap_and_nois
                 ),
                 {"name": name, "params": params, "settings": json.dumps(settings)},
             )
-    upgrade_database(db_url)
+    upgrade_database(db_url, "0005")
     db.dispose()
-    with TestClient(create_app(ServerSettings(db=db_url))) as api:
-        got = {n: api.get(f"/v1/studies/{n}").json()["settings"] for n in before}
-        at_0004 = {
-            "defaults": {"kernel": "gaussian", "max_width": 1.0},
-            "tuned": {"kappa": 2.0, "kernel": "gaussian", "max_width": 1.0},
-            "chosen": {"kernel": "matern52", "max_width": 0.5},
-            "pd": {"preset": "pd", "kernel": "gaussian"},
-        }
-        assert got == {name: {**settings, **floor} for name, settings in at_0004.items()}
-        made = api.post(
-            "/v1/studies", json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]}
-        )
-        assert made.status_code == 201, made.text
-        assert made.json()["settings"] == {}  # a new study gets today's defaults
-    config = _alembic_config(db_url)
     engine = make_engine(db_url)
+    with engine.connect() as connection:
+        rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
+    got = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
+    at_0004 = {
+        "defaults": {"kernel": "gaussian", "max_width": 1.0},
+        "tuned": {"kappa": 2.0, "kernel": "gaussian", "max_width": 1.0},
+        "chosen": {"kernel": "matern52", "max_width": 0.5},
+        "pd": {"preset": "pd", "kernel": "gaussian"},
+    }
+    assert got == {name: {**settings, **floor} for name, settings in at_0004.items()}
+    config = _alembic_config(db_url)
     at_0003 = {
         "defaults": {"kernel": "gaussian"},
         "tuned": {"kappa": 2.0, "kernel": "gaussian"},
@@ -111,9 +107,93 @@ def test_studies_from_before_the_new_defaults_keep_the_kernel_width_cap_and_nois
         with engine.connect() as connection:
             rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
         decoded = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
-        del decoded["new"]
         assert decoded == expected, revision
     engine.dispose()
+
+
+def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_defaults(
+    db_url: str,
+) -> None:
+    # 0006 fills in every key of a study made before it, with the defaults it ran with
+    # (version 1); a new study stores today's defaults and their version; the downgrade gives
+    # the short form back.
+    from app.optimizer import SETTINGS_VERSION, Settings
+
+    version_1 = _revision_module("0006").VERSION_1
+    before = {
+        "defaults": {"kernel": "gaussian", "max_width": 1.0, "min_noise": 1e-3},
+        "leased": {"kappa": 2.0, "lease_seconds": 30},
+        "pd": {"preset": "pd", "kernel": "gaussian", "min_noise": 1e-3},
+    }
+    upgrade_database(db_url, "0005")
+    db = Database(db_url)
+    params = json.dumps([{"name": "x", "low": 0.0, "high": 1.0}])
+    with db.engine.begin() as connection:
+        for name, settings in before.items():
+            connection.execute(
+                text(
+                    "INSERT INTO studies (name, parameters, settings, seed, created_at) "
+                    "VALUES (:name, :params, :settings, 0, '2026-01-01 00:00:00')"
+                ),
+                {"name": name, "params": params, "settings": json.dumps(settings)},
+            )
+    upgrade_database(db_url)
+    db.dispose()
+    pd_preset = {"amplitude": 0.7071067811865476, "standardize": False, "max_width": 20.0}
+    with TestClient(create_app(ServerSettings(db=db_url))) as api:
+        got = {n: api.get(f"/v1/studies/{n}").json() for n in before}
+        assert got["defaults"]["settings"] == {**version_1, **before["defaults"]}
+        assert got["leased"]["settings"] == {**version_1, **before["leased"]}
+        assert got["pd"]["settings"] == {
+            **version_1,
+            **pd_preset,
+            "merge_radius": 0.0,
+            **before["pd"],
+        }
+        assert {s["settings_version"] for s in got.values()} == {1}
+        made = api.post(
+            "/v1/studies",
+            json={
+                "name": "new",
+                "parameters": [{"name": "x", "low": 0, "high": 1}],
+                "settings": {"kappa": 1.5, "lease_seconds": 60},
+            },
+        )
+        assert made.status_code == 201, made.text
+        assert made.json()["settings"] == {
+            **Settings(kappa=1.5).to_dict(),
+            "lease_seconds": 60,
+        }
+        assert made.json()["settings_version"] == SETTINGS_VERSION
+        assert api.post("/v1/studies/pd/ask", json={}).status_code == 200  # still usable
+    config = _alembic_config(db_url)
+    engine = make_engine(db_url)
+    with engine.begin() as connection:
+        config.attributes["connection"] = connection
+        command.downgrade(config, "0005")
+    with engine.connect() as connection:
+        rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
+    decoded = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
+    engine.dispose()
+    # The short form drops what the preset sets anyway (pd's Gaussian kernel): the same settings.
+    assert {k: decoded[k] for k in before} == {
+        **before,
+        "pd": {"preset": "pd", "min_noise": 1e-3},
+    }
+    assert decoded["new"] == {"kappa": 1.5, "lease_seconds": 60}
+
+
+def _revision_module(revision: str) -> object:
+    """Gives the module of an Alembic revision file (its constants are part of its contract)."""
+    import importlib.util
+
+    folder = Path(__file__).resolve().parents[2] / "migrations" / "versions"
+    (path,) = folder.glob(f"{revision}_*.py")
+    spec = importlib.util.spec_from_file_location(f"revision_{revision}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def test_the_models_match_the_migrated_schema(db_url: str) -> None:

@@ -7,6 +7,7 @@ from typing import Any
 import httpx
 import pytest
 
+from app.optimizer import SETTINGS_VERSION, Settings
 from tests.app.helpers import FAST, INITIAL, PARAMETERS, ask_tell, make_study
 
 
@@ -24,7 +25,9 @@ def test_created_study_is_given_back_listed_and_read(api: httpx.Client) -> None:
     assert created["parameters"] == PARAMETERS
     assert created["initial_points"] == INITIAL
     assert created["metadata"] == {"task": "pd"}
-    assert created["settings"] == {**FAST, "n_initial": 2}
+    # Stored resolved: every key, today's defaults where the study named none.
+    assert created["settings"] == Settings.from_dict({**FAST, "n_initial": 2}).to_dict()
+    assert created["settings_version"] == SETTINGS_VERSION
     assert created["counts"] == {"pending": 0, "complete": 0, "failed": 0, "expired": 0}
     assert created["best"] is None and created["model"] is None
     assert created["created_at"].endswith("Z")

@@ -137,6 +137,14 @@ def test_summary_shows_counts_best_and_hyperparameters():
     assert "a 0.2, b 0.3" in text
 
 
+def test_summary_says_when_the_search_exploits_one_mode_in_the_servers_words():
+    note = "the merit far from the data (0.2) is below the best told reward (0.9) and ..."
+    study = {**STUDY, "model": {**STUDY["model"], "search": "exploiting one mode",
+                                "search_note": note}}  # fmt: skip
+    assert f"**Search:** exploiting one mode: {note}" in views.summary_markdown(study, [])
+    assert "**Search:**" not in views.summary_markdown(STUDY, [])
+
+
 def test_recent_table_lists_newest_first_and_only_the_last_ones():
     trials = [_trial(i, reward=i / 100, merit=0.5, confidence_share=0.25, shift=1.0)
               for i in range(1, 31)]  # fmt: skip
