@@ -1,4 +1,5 @@
-"""DESIGN.md's import rules: the optimizer stands alone, the server loads no robot or viewer."""
+"""The package boundaries (docs/architecture.md): the optimizer stands alone, the server loads
+no robot or viewer."""
 
 from __future__ import annotations
 
