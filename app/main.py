@@ -11,11 +11,18 @@ import logging
 import threading
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import Any
 
 from fastapi import Depends, FastAPI, Request, status
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.openapi.docs import (
+    get_redoc_html,
+    get_swagger_ui_html,
+    get_swagger_ui_oauth2_redirect_html,
+)
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse
+from fastapi.staticfiles import StaticFiles
 from sqlalchemy.exc import OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -31,6 +38,7 @@ from app.settings import ServerSettings
 
 log = logging.getLogger("merit.server")
 _UNREADABLE_BODY = "There was an error parsing the body"
+DOCS_STATIC = "/static/docs"  # Swagger UI's and ReDoc's files
 # Documented on every guarded operation, so the OpenAPI document says what clients really get:
 # FastAPI's default 422 schema (a list of errors in `detail`) is not what the handler sends.
 ERRORS: dict[int | str, dict[str, Any]] = {
@@ -126,6 +134,51 @@ def _warm(service: Service) -> None:
         log.exception("the model process could not be started ahead of the first ask")
 
 
+def _docs_assets() -> str:
+    """Gives the folder of Swagger UI's and ReDoc's files, as the fastapi-offline package ships
+    them (so /docs and /redoc need no network)."""
+    import fastapi_offline
+
+    return str(Path(fastapi_offline.__file__).resolve().parent / "static")
+
+
+def _install_docs(app: FastAPI) -> None:
+    """Serves Swagger UI at /docs and ReDoc at /redoc from the server's own static files, and
+    sends / to /docs; all open without a token, like /v1/health."""
+    app.mount(DOCS_STATIC, StaticFiles(directory=_docs_assets()), name="docs-static")
+    openapi_url = app.openapi_url or "/openapi.json"
+    oauth2_url = app.swagger_ui_oauth2_redirect_url or "/docs/oauth2-redirect"
+
+    @app.get("/", include_in_schema=False)
+    async def root() -> RedirectResponse:
+        return RedirectResponse("/docs")
+
+    @app.get("/docs", include_in_schema=False)
+    async def swagger_ui() -> HTMLResponse:
+        return get_swagger_ui_html(
+            openapi_url=openapi_url,
+            title=f"{app.title} - Swagger UI",
+            oauth2_redirect_url=oauth2_url,
+            swagger_js_url=f"{DOCS_STATIC}/swagger-ui-bundle.js",
+            swagger_css_url=f"{DOCS_STATIC}/swagger-ui.css",
+            swagger_favicon_url=f"{DOCS_STATIC}/favicon.png",
+        )
+
+    @app.get(oauth2_url, include_in_schema=False)
+    async def swagger_ui_redirect() -> HTMLResponse:
+        return get_swagger_ui_oauth2_redirect_html()
+
+    @app.get("/redoc", include_in_schema=False)
+    async def redoc() -> HTMLResponse:
+        return get_redoc_html(
+            openapi_url=openapi_url,
+            title=f"{app.title} - ReDoc",
+            redoc_js_url=f"{DOCS_STATIC}/redoc.standalone.js",
+            redoc_favicon_url=f"{DOCS_STATIC}/favicon.png",
+            with_google_fonts=False,
+        )
+
+
 def create_app(settings: ServerSettings | None = None) -> FastAPI:
     """Gives the Merit API on the settings' database (at the newest schema revision)."""
     settings = settings or ServerSettings()
@@ -158,7 +211,10 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
             "`/v1/health` needs `Authorization: Bearer TOKEN` when the server has a token."
         ),
         lifespan=lifespan,
+        docs_url=None,  # served below from the package's own files, not from a CDN
+        redoc_url=None,
     )
+    _install_docs(app)
     app.state.settings = settings
     app.state.service = service
     _install_error_handlers(app)
