@@ -187,6 +187,16 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="save a PNG of the best episode in DIR (offscreen: MUJOCO_GL=egl, or osmesa)",
     )
+    worker.add_argument(
+        "--pace",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="wait this long after each tell, for people watching (default: %(default)s)",
+    )
+    worker.add_argument(
+        "--quiet", action="store_true", help="no progress bar, only the final summary"
+    )
     worker.set_defaults(handler=_worker)
 
     dash = sub.add_parser(
@@ -216,15 +226,23 @@ def build_parser() -> argparse.ArgumentParser:
     dash.add_argument(
         "--interval", type=float, default=1.0, help="seconds between polls (default: %(default)s)"
     )
+    dash.add_argument(
+        "--follow",
+        action="store_true",
+        help="show each study created after the page started, as soon as it appears",
+    )
     dash.set_defaults(handler=_dashboard)
 
     demo = sub.add_parser(
         "demo",
-        help="server + dashboard + a worker on the embedded default",
+        help="server + dashboard + a worker learning, until Ctrl-C",
         description=(
             "Start `merit serve` on a SQLite file, `merit dashboard` and a MuJoCo worker as "
-            "child processes, print the URLs, keep server and dashboard up after the worker "
-            "is done, and stop everything on Ctrl-C."
+            "child processes and print the URLs. By default the worker runs an endless, paced "
+            "campaign: a new study with a fresh seed after each --episodes-per-study; with "
+            "--episodes N it runs one study of N episodes and the server and dashboard stay "
+            "up. Each run starts a new study (TASK-1, TASK-2, ...) unless --study is given. "
+            "The server's access log goes to --server-log; Ctrl-C stops everything."
         ),
     )
     demo.add_argument(
@@ -241,9 +259,46 @@ def build_parser() -> argparse.ArgumentParser:
         "--dashboard-port", type=int, default=8080, help="dashboard port (default: %(default)s)"
     )
     demo.add_argument(
-        "--episodes", type=int, default=130, help="episodes per worker (default: %(default)s)"
+        "--episodes",
+        type=int,
+        default=None,
+        help="run one study of this many episodes per worker, then stop the workers "
+        "(default: endless, a new study every --episodes-per-study)",
     )
-    demo.add_argument("--seed", type=int, default=0, help="worker seed (default: %(default)s)")
+    demo.add_argument(
+        "--episodes-per-study",
+        type=int,
+        default=130,
+        help="episodes of each study of the endless campaign (default: %(default)s)",
+    )
+    demo.add_argument(
+        "--pace",
+        type=float,
+        default=1.5,
+        metavar="SECONDS",
+        help="the worker waits this long after each episode (default: %(default)s)",
+    )
+    demo.add_argument(
+        "--study", default=None, help="study name (default: TASK-K, a new one per run)"
+    )
+    demo.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="seed of the first study, the next ones count up (default: a random one)",
+    )
+    demo.add_argument(
+        "--remind",
+        type=float,
+        default=60.0,
+        metavar="SECONDS",
+        help="print the URLs and the progress this often (default: %(default)s)",
+    )
+    demo.add_argument(
+        "--server-log",
+        default="merit-demo-server.log",
+        help="file for the server's output and access log (default: %(default)s)",
+    )
     demo.set_defaults(handler=_demo)
 
     bench = sub.add_parser(

@@ -1,8 +1,13 @@
 """`merit demo`: the server, the live dashboard and a MuJoCo worker, as child processes.
 
 Each part runs as `python -m app.cli …`, so this module imports neither viser nor mujoco nor
-the worker: the demo is only a supervisor. It prints the URLs, lets the worker run its
-episodes, keeps server and dashboard up until Ctrl-C (or SIGTERM), then stops every child —
+the worker: the demo is only a supervisor. By default it runs an endless campaign that a
+person can watch: the worker's episodes are paced (`--pace`), and once a study has had its
+`--episodes-per-study` a new study starts with a fresh seed; `--episodes N` runs one study of
+N episodes instead and keeps server and dashboard up afterwards. Each run starts a study of its
+own (`pd-1`, `pd-2`, … on the same database) unless `--study` is given. The server's output
+(its access log) goes to a file, and the URLs are printed again every `--remind` seconds, with
+how far the current study has come, and at the end. Ctrl-C (or SIGTERM) stops every child —
 workers first, the server last — with SIGINT, then SIGTERM, then SIGKILL if one hangs.
 """
 
@@ -11,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import secrets
 import signal
 import subprocess
 import sys
@@ -18,6 +24,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import IO
 
 import httpx
@@ -41,11 +48,13 @@ class Child:
     _thread: threading.Thread | None = None
 
     @classmethod
-    def start(cls, name: str, argv: Sequence[str]) -> Child:
-        """Start ``python -m app.cli ARGV`` in its own session and give the child."""
+    def start(cls, name: str, argv: Sequence[str], log: Path | None = None) -> Child:
+        """Start ``python -m app.cli ARGV`` in its own session and give the child; its output
+        goes to ours, or appended to the file `log`."""
+        sink = open(log, "a", encoding="utf-8") if log is not None else None  # noqa: SIM115
         process = subprocess.Popen(
             [sys.executable, "-m", "app.cli", *argv],
-            stdout=subprocess.PIPE,
+            stdout=sink if sink is not None else subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
             bufsize=1,
@@ -56,9 +65,14 @@ class Child:
             env={**os.environ, "PYTHONUNBUFFERED": "1", "MERIT_PARENT_PID": str(os.getpid())},
         )
         child = cls(name, process)
-        assert process.stdout is not None
-        child._thread = threading.Thread(target=child._copy, args=(process.stdout,), daemon=True)
-        child._thread.start()
+        if sink is not None:
+            sink.close()  # the child holds its own copy of the file
+        else:
+            assert process.stdout is not None
+            child._thread = threading.Thread(
+                target=child._copy, args=(process.stdout,), daemon=True
+            )
+            child._thread.start()
         print(f"[demo] started {name} (pid {process.pid}): merit {' '.join(argv)}", flush=True)
         return child
 
@@ -118,18 +132,67 @@ def _wait_for_dashboard(dashboard: Child) -> str:
     raise DemoError(f"the dashboard printed no URL within {STARTUP_SECONDS:g} s")
 
 
-def _worker_argv(task: str, url: str, args: argparse.Namespace) -> list[str]:
-    """Give the `merit worker` arguments for one task of the demo."""
+def _worker_argv(
+    task: str, url: str, study: str, episodes: int, seed: int, pace: float
+) -> list[str]:
+    """Give the `merit worker` arguments for one study of the demo."""
     return [
         "worker",
         task,
         "--server",
         url,
+        "--study",
+        study,
         "--episodes",
-        str(args.episodes),
+        str(episodes),
         "--seed",
-        str(args.seed),
+        str(seed),
+        "--pace",
+        str(pace),
+        "--quiet",
     ]
+
+
+def next_study_name(existing: Sequence[str], base: str) -> str:
+    """Give `BASE-K` with K one past the largest K of the existing `BASE-K` names (from 1)."""
+    pattern = re.compile(rf"^{re.escape(base)}-(\d+)$")
+    numbers = [int(m.group(1)) for name in existing if (m := pattern.match(name))]
+    return f"{base}-{max(numbers, default=0) + 1}"
+
+
+def _study_names(url: str) -> list[str]:
+    answer = httpx.get(f"{url}/v1/studies", timeout=30.0)
+    answer.raise_for_status()
+    return [str(s["name"]) for s in answer.json()]
+
+
+def _progress(url: str, study: str) -> str:
+    """Give how far a study has come, in a few words (or why that is unknown)."""
+    try:
+        answer = httpx.get(f"{url}/v1/studies/{study}", timeout=10.0)
+        if answer.status_code == 404:
+            return f"study {study}: starting"
+        answer.raise_for_status()
+        info = answer.json()
+    except httpx.HTTPError as error:
+        return f"study {study}: unknown ({error})"
+    best = info.get("best") or {}
+    reward = best.get("reward")
+    best_text = f", best return {reward:.3f}" if isinstance(reward, int | float) else ""
+    return f"study {study}: {info['counts']['complete']} episodes{best_text}"
+
+
+def _banner(url: str, dashboard_url: str, log: Path, lines: Sequence[str] = ()) -> None:
+    text = [
+        "",
+        f"  server     {url}",
+        f"  API docs   {url}/docs",
+        f"  dashboard  {dashboard_url}",
+        f"  server log {log}",
+        *(f"  {line}" for line in lines),
+        "",
+    ]
+    print("\n".join(text), flush=True)
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -137,50 +200,106 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+@dataclass
+class _Campaign:
+    """The studies the demo's workers run: one per task per round, a fresh seed each round."""
+
+    args: argparse.Namespace
+    url: str
+    tasks: list[str]
+    names: dict[str, str] = field(default_factory=dict)  # task -> its current study
+    round: int = 0
+    seed: int = 0
+
+    def next_round(self) -> list[tuple[str, list[str]]]:
+        """Give (child name, argv) of the workers of the next round, naming its studies."""
+        self.round += 1
+        if self.round == 1:
+            self.seed = self.args.seed if self.args.seed is not None else secrets.randbelow(10**6)
+        else:
+            self.seed += 1
+        existing = _study_names(self.url)
+        episodes = self.args.episodes or self.args.episodes_per_study
+        workers = []
+        for task in self.tasks:
+            if self.args.study is None:
+                name = next_study_name(existing, task)
+            else:
+                base = self.args.study if len(self.tasks) == 1 else f"{self.args.study}-{task}"
+                name = base if self.round == 1 else f"{base}-{self.round}"
+            self.names[task] = name
+            argv = _worker_argv(task, self.url, name, episodes, self.seed, self.args.pace)
+            workers.append((f"worker-{task}", argv))
+        return workers
+
+    def progress(self) -> list[str]:
+        return [_progress(self.url, name) for name in self.names.values()]
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the demo until Ctrl-C; give the exit status (0 after a clean stop)."""
     signal.signal(signal.SIGTERM, _interrupt)
     url = f"http://127.0.0.1:{args.port}"
     tasks = ["pd", "grasp"] if args.task == "both" else [args.task]
+    log = Path(args.server_log).resolve()
     children: list[Child] = []
     status = 0
+    dashboard_url = "(not started)"
+    campaign = _Campaign(args, url, tasks)
     try:
-        server = Child.start("server", ["serve", "--db", args.db, "--port", str(args.port)])
+        server = Child.start(
+            "server", ["serve", "--db", args.db, "--port", str(args.port)], log=log
+        )
         children.append(server)
+        print(f"[demo] the server's output goes to {log}", flush=True)
         _wait_for_server(server, url)
+        starts = campaign.next_round()
         dashboard = Child.start(
             "dashboard",
-            ["dashboard", "--server", url, "--port", str(args.dashboard_port), "--study", tasks[0]],
-        )
+            ["dashboard", "--server", url, "--port", str(args.dashboard_port), "--follow",
+             "--study", campaign.names[tasks[0]]],
+        )  # fmt: skip
         children.append(dashboard)
         dashboard_url = _wait_for_dashboard(dashboard)
-        print(
-            f"\n  server     {url}\n  API docs   {url}/docs\n  dashboard  {dashboard_url}\n",
-            flush=True,
-        )
-        workers = [Child.start(f"worker-{task}", _worker_argv(task, url, args)) for task in tasks]
-        children.extend(workers)
-        while any(w.running() for w in workers):
-            if not server.running() or not dashboard.running():
-                raise DemoError("the server or the dashboard stopped while the workers ran")
-            time.sleep(0.5)
-        codes = [w.process.returncode for w in workers]
+        _banner(url, dashboard_url, log)
+        reminded = time.monotonic()
+        while True:
+            workers = [Child.start(name, argv) for name, argv in starts]
+            children.extend(workers)
+            print(f"[demo] {', '.join(campaign.names.values())} (seed {campaign.seed})", flush=True)
+            while any(w.running() for w in workers):
+                if not server.running() or not dashboard.running():
+                    raise DemoError("the server or the dashboard stopped while the workers ran")
+                if time.monotonic() - reminded > args.remind:
+                    _banner(url, dashboard_url, log, campaign.progress())
+                    reminded = time.monotonic()
+                time.sleep(0.5)
+            codes = [w.process.returncode for w in workers]
+            for w in workers:
+                children.remove(w)
+            if args.episodes is not None or any(code != 0 for code in codes):
+                break
+            starts = campaign.next_round()
         print(
             f"[demo] workers finished (exit codes {codes}); server and dashboard stay up: "
             f"Ctrl-C to stop",
             flush=True,
         )
+        _banner(url, dashboard_url, log, campaign.progress())
         while server.running() and dashboard.running():
             time.sleep(0.5)
         raise DemoError("the server or the dashboard stopped")
     except KeyboardInterrupt:
         print("[demo] stopping", flush=True)
-    except DemoError as error:
+    except (DemoError, httpx.HTTPError) as error:
         print(f"[demo] {error}", file=sys.stderr, flush=True)
         status = 1
     finally:
+        reached = campaign.progress() if children and children[0].running() else []
         # Workers first (they may be telling a trial), the server last.
         for child in reversed(children):
             code = child.stop()
             print(f"[demo] {child.name} stopped (exit code {code})", flush=True)
+        if reached:
+            print(f"[demo] the trials stay in {args.db}: {'; '.join(reached)}", flush=True)
     return status

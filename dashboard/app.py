@@ -94,10 +94,14 @@ class Dashboard:
         source: Source,
         study: str | None = None,
         interval: float = 1.0,
+        follow: bool = False,
     ) -> None:
         self.server = server
         self.source = source
         self.interval = interval
+        # With follow, a study created after the page started is shown as soon as it appears.
+        self.follow = follow
+        self._seen: set[str] | None = None
         self.page: Page = build_page(server, source.url)
         self.scene = Scene(server)
         self._lock = threading.Lock()
@@ -208,7 +212,13 @@ class Dashboard:
         """Give the chosen study, its trials and the merit slice, read from the server."""
         names = self._study_names()
         options = tuple(names) if names else (NO_STUDY,)
-        if tuple(self.page.study.options) != options:
+        new = [n for n in names if self._seen is not None and n not in self._seen]
+        self._seen = set(names)
+        if self.follow and new:
+            # viser's setter takes `str | ndarray`, which mypy reads as a read-only property.
+            self.page.study.options = options
+            self.page.study.value = new[-1]  # type: ignore[misc]
+        elif tuple(self.page.study.options) != options:
             chosen = self._choose_study(names)
             self.page.study.options = options
             # viser's setter takes `str | ndarray`, which mypy reads as a read-only property.
@@ -343,7 +353,9 @@ def run(args: argparse.Namespace) -> int:
     """Serve the dashboard until Ctrl-C or SIGTERM; give the exit status."""
     source = Source(args.server, token=args.token)
     server = viser.ViserServer(host=args.host, port=args.port, label="Merit", verbose=False)
-    dashboard = Dashboard(server, source, study=args.study, interval=args.interval)
+    dashboard = Dashboard(
+        server, source, study=args.study, interval=args.interval, follow=args.follow
+    )
     dashboard.start()
     # viser takes the next free port when the asked one is busy: print the one it got.
     print(f"dashboard at http://{args.host}:{server.get_port()} reading {source.url}", flush=True)

@@ -108,8 +108,10 @@ def run_loop(
     seed: int,
     worker: str | None = None,
     progress: bool = True,
+    pace: float = 0.0,
 ) -> LoopResult:
-    """Give the result of `episodes` rounds of ask → episode → tell on `study`."""
+    """Give the result of `episodes` rounds of ask → episode → tell on `study`, waiting `pace`
+    seconds after each tell (so that a person watching sees the trials come one by one)."""
     from tqdm import tqdm
 
     result = LoopResult()
@@ -152,6 +154,8 @@ def run_loop(
             bar.set_postfix(
                 trial=trial_id, ret=f"{episode.reward:.3f}", best=f"{result.best_reward:.3f}"
             )
+            if pace > 0:
+                time.sleep(pace)
     except KeyboardInterrupt:
         # Interrupted while asking: no trial in hand; one asked may expire with its lease.
         result.interrupted = True
@@ -179,6 +183,9 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes < 0:
         print("--episodes must be 0 or more", file=sys.stderr)
         return 2
+    if args.pace < 0:
+        print("--pace must be 0 or more seconds", file=sys.stderr)
+        return 2
     if args.render and not os.environ.get("MUJOCO_GL"):
         # Offscreen rendering on a machine without a display; must be set before mujoco loads.
         os.environ["MUJOCO_GL"] = "egl"
@@ -205,7 +212,16 @@ def run(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             return 130
         try:
-            result = run_loop(client, task, study, args.episodes, args.seed, worker=worker)
+            result = run_loop(
+                client,
+                task,
+                study,
+                args.episodes,
+                args.seed,
+                worker=worker,
+                progress=not args.quiet,
+                pace=args.pace,
+            )
         except (MeritAPIError, httpx.HTTPError) as error:
             print(
                 f"worker {worker} stopped: the server at {args.server} failed: {error}",

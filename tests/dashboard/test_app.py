@@ -72,3 +72,23 @@ def test_dashboard_reports_a_wrong_token_as_a_server_error(start_server, sqlite_
     dashboard.refresh()
     assert "server error" in dashboard.page.status.content
     assert "401" in dashboard.page.status.content
+
+
+@pytest.mark.parametrize("follow", [True, False])
+def test_a_following_dashboard_switches_to_a_new_study(
+    merit_server, viser_server, monkeypatch, follow
+):
+    from tests.app.helpers import FAST, PARAMETERS
+
+    monkeypatch.setattr("dashboard.app.LIST_EVERY_S", 0.0)  # re-read the list on every poll
+    client = MeritClient(merit_server.url, retries=0)
+    client.create_study("first", PARAMETERS, settings=FAST)
+    client.create_study("second", PARAMETERS, settings=FAST)
+    source = Source(merit_server.url)
+    dashboard = Dashboard(viser_server, source, study="first", follow=follow)
+    dashboard.refresh()
+    assert dashboard.page.study.value == "first"  # the preferred one, though not the newest
+    client.create_study("third", PARAMETERS, settings=FAST)
+    dashboard.refresh()
+    assert dashboard.page.study.value == ("third" if follow else "first")
+    source.close()
