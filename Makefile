@@ -39,8 +39,7 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 test: lint docs-build
-	$(BIN)/python -m pytest
-	@$(USAGE)
+	@$(BIN)/python -m pytest; status=$$?; $(USAGE); exit $$status
 
 # The long schemathesis run (make test runs a small one): about 11 operations x 2 modes x 500.
 fuzz: $(STAMP)
