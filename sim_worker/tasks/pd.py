@@ -25,7 +25,7 @@ e^−0.5. Torques reach the motors one 2 ms control period after the state they 
 and the encoders are noisy: so, as on a real servo loop, too large a derivative gain chatters
 and too small a proportional gain lets gravity win. A controller whose error exceeds 3 rad is
 stopped and scored 0; a return is never NaN. With these constants most of the gain box is poor
-and good gains are rare (`merit bench pd --landscape 200` measures it; numbers in the README).
+and good gains are rare (`merit bench pd --landscape 200` measures it; numbers in docs/workers.md).
 """
 
 from __future__ import annotations

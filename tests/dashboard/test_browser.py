@@ -2,7 +2,7 @@
 
 Needs Debian's chromium at /usr/bin/chromium (Playwright's own browser download does not work
 here); `.ci/run` installs it. Set MERIT_UPDATE_SCREENSHOT=1 to copy the screenshot this test
-takes to docs/dashboard.png (the one the README shows).
+takes to docs/dashboard.png (the one the README and the docs show).
 """
 
 from __future__ import annotations
