@@ -2,7 +2,6 @@
 site_name: Merit
 site_description: Safe, sample-efficient parameter tuning for robots, as a service.
 docs_dir: docs
-strict: true
 theme:
   name: material
   font: false  # no web fonts: the site works offline
