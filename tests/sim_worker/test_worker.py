@@ -213,3 +213,36 @@ def test_a_heartbeat_to_an_unreachable_server_does_not_abort_the_episode(
     heartbeat()
     assert heartbeat.sent == 0
     assert "heartbeat for trial 1 failed" in capsys.readouterr().err
+
+
+class _CountingClient:
+    """Answers asks with the next trial id and accepts every tell; records nothing else."""
+
+    def __init__(self) -> None:
+        self.asked = 0
+
+    def ask(self, study: str, worker: str | None = None) -> dict[str, Any]:
+        self.asked += 1
+        return {"trial_id": self.asked, "params": {"gain": 0.5}}
+
+    def tell(self, study: str, trial_id: int, reward: float, info: Any = None) -> dict[str, Any]:
+        return {}
+
+
+class _Flat(PDTask):
+    """The PD task's contract with an instant, constant episode."""
+
+    def run_episode(
+        self, params: Mapping[str, float], rng: np.random.Generator, heartbeat: Any = None
+    ) -> Episode:
+        return Episode(reward=0.5)
+
+
+@pytest.mark.parametrize("pace", [0.0, 0.25])
+def test_the_loop_waits_its_pace_after_each_tell(monkeypatch: Any, pace: float) -> None:
+    waits: list[float] = []
+    monkeypatch.setattr("sim_worker.worker.time.sleep", waits.append)
+    client = _CountingClient()
+    result = run_loop(client, _Flat(), "s", episodes=3, seed=0, progress=False, pace=pace)  # type: ignore[arg-type]
+    assert len(result.told) == 3
+    assert waits == ([pace] * 3 if pace else [])
