@@ -150,6 +150,7 @@ class Optimizer:
         self._defer_fits = False
         self._cached: tuple[tuple[int, bytes, int | None], _Model] | None = None
         self._told_gp: tuple[tuple[int, float, float, bytes], GaussianProcess] | None = None
+        self._repeat_check: tuple[int, bool] | None = None  # (n_told, _deterministic())
 
     # ---- state -------------------------------------------------------------------------
 
@@ -419,6 +420,29 @@ class Optimizer:
             self._distinct(model, self._modes(model, self._starts(model, rng)), rng), initial=False
         )
 
+    def _deterministic(self) -> bool:
+        """Gives whether the told rewards look deterministic: some point was told more than
+        once, and every point told more than once got the same reward each time (to 1e-12 of
+        its size). Cached per number of told trials."""
+        if self._repeat_check is not None and self._repeat_check[0] == self.n_told:
+            return self._repeat_check[1]
+        _, group, counts = np.unique(
+            np.round(self._U / SAME_POINT), axis=0, return_inverse=True, return_counts=True
+        )
+        group = group.ravel()
+        repeated = counts[group] > 1
+        answer = False
+        if repeated.any():
+            r, g = self._r[repeated], group[repeated]
+            low = np.full(counts.shape[0], np.inf)
+            high = np.full(counts.shape[0], -np.inf)
+            np.minimum.at(low, g, r)
+            np.maximum.at(high, g, r)
+            told = np.unique(g)
+            answer = bool(np.all(high[told] - low[told] <= 1e-12 * (1.0 + np.abs(high[told]))))
+        self._repeat_check = (self.n_told, answer)
+        return answer
+
     def _distinct(
         self, model: _Model, modes: NDArray[np.float64], rng: np.random.Generator
     ) -> NDArray[np.float64]:
@@ -427,11 +451,11 @@ class Optimizer:
         rings of RING_RADII widths around it (axis and random directions, clipped to the box)
         that repeat none.
 
-        A mode within SAME_MODE widths of a told point is a repeat. On deterministic rewards a
-        repeat teaches nothing; on noisy ones a point 0.01 widths away teaches the model as much
-        as a repeat would (the kernel barely tells them apart), so nothing is lost either way.
+        A mode within SAME_MODE widths of a told point is a repeat. A repeat is avoided only
+        once the rewards have shown that it teaches nothing (`_deterministic`): on noisy
+        rewards, asking the best point again is how the merit refines its mean there.
         """
-        if not self.settings.no_repeats:
+        if not self.settings.no_repeats or not self._deterministic():
             return modes[0]
         widths = model.hyper.widths
         told = self._U / widths  # (N, d) whitened

@@ -63,11 +63,12 @@ def test_face_points_lie_on_every_face_and_the_nearest_corner() -> None:
 
 def test_no_repeats_keeps_a_noise_free_search_off_the_points_it_knows() -> None:
     # On the slope a search that may repeat asks the corner again and again; one that may not
-    # asks a new point every time, and still climbs to the corner's neighbourhood.
+    # repeats once (which shows the rewards are deterministic), then asks a new point every
+    # time, and still climbs to the corner's neighbourhood.
     repeating = _run({"no_repeats": False, "face_starts": True}, 30)
     assert _repeats(repeating) >= 5
     fresh = _run({"no_repeats": True, "face_starts": True}, 30)
-    assert _repeats(fresh) == 0
+    assert _repeats(fresh) <= 1
     assert max(_slope(x) for x in fresh) > 3.0 - 0.02
 
 
@@ -86,6 +87,17 @@ def test_no_repeats_changes_nothing_while_no_mode_repeats_a_told_point() -> None
         runs.append(np.array(points))
     assert _repeats(runs[1]) == 0  # the premise: left alone, this search repeats nothing
     assert np.array_equal(runs[0], runs[1])
+
+
+def test_repeats_stay_allowed_while_repeated_points_gave_different_rewards() -> None:
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings={"no_repeats": True})
+    for x, r in [(0.2, 0.1), (0.5, 0.4), (0.8, 0.3)]:
+        opt.tell([x], r)
+    assert not opt._deterministic()  # nothing repeated yet: the first repeat is allowed
+    opt.tell([0.5], 0.4)
+    assert opt._deterministic()  # the same reward again
+    opt.tell([0.2], 0.15)
+    assert not opt._deterministic()  # a repeat that gave another reward: noise
 
 
 def test_face_starts_find_the_corner_of_a_slope() -> None:
