@@ -360,6 +360,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--functions", type=_functions, default=_functions("1-24"))
     parser.add_argument("--instances", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument(
+        "--dim-instances",
+        nargs="*",
+        default=[],
+        metavar="DIM:I,J",
+        help="instances for one dimension instead of --instances, e.g. 10:1 (a costly one)",
+    )
+    parser.add_argument(
         "--budgets",
         type=int,
         nargs="+",
@@ -400,6 +407,14 @@ def main(argv: list[str]) -> int:
         say(f"--merit-settings: {error}")
         return 2
     skip = {tuple(s.split(":")) for s in args.skip}
+    try:
+        by_dim = {
+            int(dim): [int(i) for i in ids.split(",")]
+            for dim, ids in (item.split(":") for item in args.dim_instances)
+        }
+    except ValueError:
+        say(f"--dim-instances takes DIM:I,J pairs, got {args.dim_instances}")
+        return 2
     specs = [
         RunSpec(
             name,
@@ -414,7 +429,7 @@ def main(argv: list[str]) -> int:
         for name in args.optimizers
         if (name, str(d)) not in skip
         for f in args.functions
-        for i in args.instances
+        for i in by_dim.get(d, args.instances)
     ]
     run_all(specs, args.jobs)
     results: dict[str, Any] = {}
@@ -450,7 +465,7 @@ def main(argv: list[str]) -> int:
         "settings": {
             "dims": args.dims,
             "functions": args.functions,
-            "instances": args.instances,
+            "instances": {str(d): by_dim.get(d, args.instances) for d in args.dims},
             "budgets_per_dim": args.budgets,
             "optimizers": args.optimizers,
             "skipped": sorted(":".join(s) for s in skip),

@@ -422,8 +422,10 @@ class Optimizer:
 
     def _deterministic(self) -> bool:
         """Gives whether the told rewards look deterministic: some point was told more than
-        once, and every point told more than once got the same reward each time (to 1e-12 of
-        its size). Cached per number of told trials."""
+        once, every point told more than once got the same reward each time (to 1e-12 of its
+        size), and no two different points got exactly the same reward. The last guards
+        rewards that are clipped or rounded (noise clipped at 1 gives the top reward again and
+        again, wherever it is told). Cached per number of told trials."""
         if self._repeat_check is not None and self._repeat_check[0] == self.n_told:
             return self._repeat_check[1]
         _, group, counts = np.unique(
@@ -439,7 +441,10 @@ class Optimizer:
             np.minimum.at(low, g, r)
             np.maximum.at(high, g, r)
             told = np.unique(g)
-            answer = bool(np.all(high[told] - low[told] <= 1e-12 * (1.0 + np.abs(high[told]))))
+            same = bool(np.all(high[told] - low[told] <= 1e-12 * (1.0 + np.abs(high[told]))))
+            first = np.zeros(counts.shape[0])
+            first[group[::-1]] = self._r[::-1]  # one reward per distinct point
+            answer = same and np.unique(first).shape[0] == counts.shape[0]
         self._repeat_check = (self.n_told, answer)
         return answer
 

@@ -14,7 +14,7 @@ from ._kernels import KERNELS
 # settings resolved at creation, with this number, so a change of defaults never changes a study
 # that exists: 1 until the exploration defaults of issue 19 (kappa_growth, face_starts,
 # no_repeats), 2 from them (docs: the history of the defaults).
-SETTINGS_VERSION = 1
+SETTINGS_VERSION = 2
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
 
@@ -34,6 +34,12 @@ class Settings:
     where the standardised GP's prior mean sits: at the lowest told reward ("worst":
     pessimistic, as the paper's zero is the worst return, so untried regions attract only by
     σ) or at their mean ("mean").
+
+    Beyond the paper, the defaults keep unexplored regions competitive (docs: exploration):
+    κ grows slowly with the told trials (``kappa_growth``, GP-UCB's growing β_t), the mode
+    search also starts on the box's faces beside the best trial (``face_starts``), and a told
+    point is not asked again once repeats have shown the rewards are deterministic
+    (``no_repeats``). The paper presets turn all three off.
     """
 
     preset: str | None = None
@@ -42,9 +48,9 @@ class Settings:
     widths: float | tuple[float, ...] | None = None
     max_step: float = 0.5
     kappa: float = 1.0
-    kappa_growth: float = 0.0  # κ grows as κ √(1 + g log(N / n0)) (Optimizer.kappa); 0: fixed
-    face_starts: bool = False  # mode-search starts on the box's faces beside the best trial
-    no_repeats: bool = False  # never ask a told point again when the fitted noise is tiny
+    kappa_growth: float = 2.0  # κ grows as κ √(1 + g log(N / n0)) (Optimizer.kappa); 0: fixed
+    face_starts: bool = True  # mode-search starts on the box's faces beside the best trial
+    no_repeats: bool = True  # never ask a told point again once repeats gave the same reward
     n_initial: int | None = None  # None: 4 in 1-D, else min(10, 2d + 2) Sobol points
     initial_design: str = "sobol"
     standardize: bool = True
@@ -117,7 +123,7 @@ def default_max_width(dim: int) -> float:
     √(d/6) is the root-mean-square distance between two uniform points of the unit box
     (E‖x - y‖² = d/6): a width beyond it says the reward barely changes between two typical
     trials, which a few trials cannot tell from a feature they missed. One box length caps it
-    from d = 6 on, so μ does not extrapolate trends far past the data (README, peers).
+    from d = 6 on, so μ does not extrapolate trends far past the data (docs: benchmarks, peers).
     """
     return min(1.0, math.sqrt(dim / 6.0))
 
@@ -193,14 +199,20 @@ def _check(s: Settings) -> None:
     _integer("max_exact", s.max_exact, 4)
 
 
+# The paper's search exactly: κ fixed, starts at the stored points (and random ones) only, and
+# a told point may be asked again; the defaults add to it (see Settings).
+_PAPER_SEARCH: dict[str, Any] = {"kappa_growth": 0.0, "face_starts": False, "no_repeats": False}
+
 PRESETS: dict[str, Settings] = {
     # Robust defaults for problems nobody tuned: standardised rewards with a pessimistic prior
-    # mean (the worst told reward), everything fitted, widths at most one box length.
+    # mean (the worst told reward), everything fitted, widths at most one box length, κ growing
+    # with the trials, starts on the faces, no repeats of deterministic rewards.
     "default": Settings(preset="default"),
     # Sec. III-A exactly: zero prior mean, W⁻¹ = 0.01 (ℓ = 0.1), fixed σa and σs, 4
     # equispaced initial points, the plain Eq. 2 step.
     "paper-1d": Settings(
         preset="paper-1d",
+        **_PAPER_SEARCH,
         kernel="gaussian",
         amplitude=0.5,
         noise=0.05,
@@ -215,6 +227,7 @@ PRESETS: dict[str, Settings] = {
     # Every start climbs to its end in the paper presets (merge_radius 0), as in Alg. 1.
     "pd": Settings(
         preset="pd",
+        **_PAPER_SEARCH,
         kernel="gaussian",
         amplitude=math.sqrt(0.5),
         standardize=False,
@@ -224,6 +237,7 @@ PRESETS: dict[str, Settings] = {
     # Sec. III-C: widths fitted once on the demonstrations (the first 25 trials); σa, σs fixed.
     "grasp": Settings(
         preset="grasp",
+        **_PAPER_SEARCH,
         kernel="gaussian",
         amplitude=0.6,
         noise=0.1,
@@ -237,6 +251,7 @@ PRESETS: dict[str, Settings] = {
     # hyperparameters and a short mode search, so an ask costs milliseconds, not a fit.
     "quick": Settings(
         preset="quick",
+        **_PAPER_SEARCH,
         amplitude=0.5,
         noise=0.05,
         widths=0.2,

@@ -100,6 +100,15 @@ def test_repeats_stay_allowed_while_repeated_points_gave_different_rewards() -> 
     assert not opt._deterministic()  # a repeat that gave another reward: noise
 
 
+def test_clipped_rewards_that_tie_across_points_are_not_taken_for_deterministic() -> None:
+    # Noise clipped at 1 gives 1.0 at the top again and again: a repeat that gives 1.0 twice
+    # says nothing about the noise when another point gave 1.0 too.
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings={"no_repeats": True})
+    for x, r in [(0.2, 0.1), (0.5, 1.0), (0.55, 1.0), (0.8, 0.3), (0.5, 1.0)]:
+        opt.tell([x], r)
+    assert not opt._deterministic()
+
+
 def test_face_starts_find_the_corner_of_a_slope() -> None:
     best = max(_slope(x) for x in _run({"face_starts": True, "no_repeats": True}, 20))
     assert best > 3.0 - 1e-6

@@ -181,10 +181,12 @@ def test_suggestion_explains_itself() -> None:
         opt.tell(x, float(np.sin(x[0]) + x[1]))
     s = opt.suggest()
     assert not s.initial
-    assert s.merit == pytest.approx(s.mean + s.std)
+    kappa = opt.kappa  # grown from 1 with the told trials (kappa_growth)
+    assert kappa > 1.0
+    assert s.merit == pytest.approx(s.mean + kappa * s.std)
     # Measured from the prior mean, the lowest told reward by default (paper presets: zero).
     lowest = float(np.min(opt._r))
-    assert s.confidence_share == pytest.approx(s.std / (s.merit - lowest))
+    assert s.confidence_share == pytest.approx(kappa * s.std / (s.merit - lowest))
     assert 0.0 <= s.confidence_share <= 1.0
     paper = Optimizer([(0.0, 10.0), (0.0, 1.0)], seed=0, settings={"preset": "pd"})
     for u, r in zip(opt._U, opt._r, strict=True):
@@ -246,7 +248,9 @@ def test_hyperparameters_report_the_model() -> None:
         "merit_at_infinity",
         "fitted_trials",
     }
-    assert len(h["widths"]) == 2 and h["kappa"] == 1.0
+    # κ in use: 1 grown by the default kappa_growth of 2 over 8 trials on a design of 6.
+    assert len(h["widths"]) == 2
+    assert h["kappa"] == pytest.approx(math.sqrt(1.0 + 2.0 * math.log(8 / 6)), rel=1e-12)
     assert h["fitted_trials"] == 8  # up to 32 told trials, a fit after every tell
     assert h["merit_at_infinity"] > 100  # standardised: the prior mean is the worst reward, 100+
 
