@@ -44,6 +44,7 @@ nav:
       - The service: rest-api.md
       - Reference: rest-reference.md
   - Settings: settings.md
+  - Exploration defaults: exploration.md
   - Workers and tasks: workers.md
   - Dashboard: dashboard.md
   - Benchmarks:
@@ -52,6 +53,8 @@ nav:
       - pd: benchmarks/pd.md
       - grasp: benchmarks/grasp.md
       - peers: benchmarks/peers.md
+      - bbob: benchmarks/bbob.md
+      - gym: benchmarks/gym.md
       - latency: benchmarks/latency.md
       - service: benchmarks/service.md
       - replay: benchmarks/replay.md

@@ -39,9 +39,11 @@ def _jsonable(value: Any) -> Any:
 
 
 def write_json(path: Path, data: dict[str, Any]) -> Path:
-    """Give the path written: data as indented JSON, its folder created if missing."""
+    """Give the path written: data as compact JSON (results/ is kept small), its folder created
+    if missing."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n")
+    text = json.dumps(_jsonable(data), separators=(",", ":"), allow_nan=False)
+    path.write_text(text + "\n")
     return path
 
 
@@ -53,6 +55,12 @@ def save_figure(fig: Any, path: Path, dpi: int = 120) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
+    # 64 colours are plenty for line plots and keep results/ small (Pillow comes with matplotlib).
+    from PIL import Image
+
+    with Image.open(path) as image:
+        small = image.convert("RGB").quantize(colors=64)
+    small.save(path, optimize=True)
     return path
 
 

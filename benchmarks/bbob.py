@@ -390,6 +390,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="a JSON object of Merit settings for a variant (default: Merit's defaults)",
     )
     parser.add_argument("--quiet", action="store_true", help="do not print the tables")
+    parser.add_argument(
+        "--summarise-only",
+        action="store_true",
+        help="run nothing: summarise the runs found in --cache (missing ones are left out and "
+        "each optimizer's run count says so)",
+    )
     return parser
 
 
@@ -431,7 +437,8 @@ def main(argv: list[str]) -> int:
         for f in args.functions
         for i in by_dim.get(d, args.instances)
     ]
-    run_all(specs, args.jobs)
+    if not args.summarise_only:
+        run_all(specs, args.jobs)
     results: dict[str, Any] = {}
     for d in args.dims:
         by_name: dict[str, list[dict[str, Any]]] = {}
@@ -441,6 +448,17 @@ def main(argv: list[str]) -> int:
             record = _load(spec)
             if record is not None:
                 by_name.setdefault(spec.optimizer, []).append(record)
+        if not by_name:
+            continue
+        # Every optimizer is measured on the problems all of them finished (a summary of an
+        # unfinished grid compares like with like).
+        common = set.intersection(
+            *[{(r["function"], r["instance"]) for r in runs} for runs in by_name.values()]
+        )
+        by_name = {
+            name: [r for r in runs if (r["function"], r["instance"]) in common]
+            for name, runs in by_name.items()
+        }
         for multiple in sorted(args.budgets):
             budget = multiple * d
             summary = summarise(by_name, d, budget)
