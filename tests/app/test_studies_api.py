@@ -139,3 +139,23 @@ def test_docs_and_openapi_are_served(api: httpx.Client) -> None:
     assert api.get("/docs").status_code == 200
     schema = api.get("/openapi.json").json()
     assert "/v1/studies/{name}/trials/{trial_id}/tell" in schema["paths"]
+
+
+def test_the_study_says_when_its_search_exploits_one_mode(api: httpx.Client) -> None:
+    # Fixed hyperparameters, κ fixed at 1: far from the data the merit is κσa = 0.3, below the
+    # best reward 1.0, and the last five trials sit within a fraction of a width.
+    settings = {"amplitude": 0.3, "noise": 0.01, "widths": 0.1, "standardize": False,
+                "n_initial": 2, "kappa_growth": 0.0}  # fmt: skip
+    parameters = [{"name": "x", "low": 0.0, "high": 1.0}]
+    make_study(api, "mode", parameters=parameters, settings=settings)
+    points = [(0.1, 0.0), (0.9, 0.0), (0.5, 1.0), (0.51, 1.0), (0.49, 1.0), (0.505, 1.0)]
+    for x, reward in points:
+        made = api.post("/v1/studies/mode/trials", json={"params": {"x": x}, "reward": reward})
+        assert made.status_code == 201, made.text
+    model = api.get("/v1/studies/mode").json()["model"]
+    assert model["search"] == "exploring"  # five trials after the design are not told yet
+    api.post("/v1/studies/mode/trials", json={"params": {"x": 0.495}, "reward": 1.0})
+    model = api.get("/v1/studies/mode").json()["model"]
+    assert model["search"] == "exploiting one mode"
+    assert "below the best told reward" in model["search_note"]
+    assert model["merit_at_infinity"] == pytest.approx(0.3)
