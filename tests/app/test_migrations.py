@@ -69,19 +69,8 @@ def test_revisions_0003_to_0005_pin_the_kernel_width_cap_and_noise_floor_of_old_
     }
     floor = {"min_noise": 1e-3}
     upgrade_database(db_url, "0002")
-    db = Database(db_url)
-    params = json.dumps([{"name": "x", "low": 0.0, "high": 1.0}])
-    with db.engine.begin() as connection:
-        for name, settings in before.items():
-            connection.execute(
-                text(
-                    "INSERT INTO studies (name, parameters, settings, seed, created_at) "
-                    "VALUES (:name, :params, :settings, 0, '2026-01-01 00:00:00')"
-                ),
-                {"name": name, "params": params, "settings": json.dumps(settings)},
-            )
+    _insert_studies(db_url, before)
     upgrade_database(db_url, "0005")
-    db.dispose()
     engine = make_engine(db_url)
     with engine.connect() as connection:
         rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
@@ -126,19 +115,8 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
         "pd": {"preset": "pd", "kernel": "gaussian", "min_noise": 1e-3},
     }
     upgrade_database(db_url, "0005")
-    db = Database(db_url)
-    params = json.dumps([{"name": "x", "low": 0.0, "high": 1.0}])
-    with db.engine.begin() as connection:
-        for name, settings in before.items():
-            connection.execute(
-                text(
-                    "INSERT INTO studies (name, parameters, settings, seed, created_at) "
-                    "VALUES (:name, :params, :settings, 0, '2026-01-01 00:00:00')"
-                ),
-                {"name": name, "params": params, "settings": json.dumps(settings)},
-            )
+    _insert_studies(db_url, before)
     upgrade_database(db_url)
-    db.dispose()
     pd_preset = {"amplitude": 0.7071067811865476, "standardize": False, "max_width": 20.0}
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
         got = {n: api.get(f"/v1/studies/{n}").json() for n in before}
@@ -232,3 +210,20 @@ def test_merit_db_upgrade_works_from_another_directory(tmp_path: Path) -> None:
         mode = connection.exec_driver_sql("PRAGMA journal_mode").scalar()
     db.dispose()
     assert mode == "wal"
+
+
+def _insert_studies(db_url: str, studies: dict[str, dict]) -> None:
+    """Stores one-parameter studies with the given settings, as an older revision's server
+    would have (raw SQL: today's models describe the head schema)."""
+    db = Database(db_url)
+    params = json.dumps([{"name": "x", "low": 0.0, "high": 1.0}])
+    with db.engine.begin() as connection:
+        for name, settings in studies.items():
+            connection.execute(
+                text(
+                    "INSERT INTO studies (name, parameters, settings, seed, created_at) "
+                    "VALUES (:name, :params, :settings, 0, '2026-01-01 00:00:00')"
+                ),
+                {"name": name, "params": params, "settings": json.dumps(settings)},
+            )
+    db.dispose()
