@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.stats import qmc
 
 from ._fit import Hyperparameters, default_hyperparameters, fit_hyperparameters
-from ._gp import GaussianProcess
+from ._gp import GaussianProcess, squared_distances
 from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
 from ._settings import Settings, default_max_width
@@ -466,13 +466,8 @@ class Optimizer:
         told = self._U / widths  # (N, d) whitened
 
         def fresh(points: NDArray[np.float64]) -> NDArray[np.bool_]:
-            Z = points / widths
-            gaps = np.sqrt(
-                np.maximum(
-                    (Z * Z).sum(1)[:, None] + (told * told).sum(1)[None, :] - 2.0 * Z @ told.T, 0.0
-                )
-            )  # (S, N)
-            return np.min(gaps, axis=1) > SAME_MODE
+            gaps = squared_distances(points / widths, told)  # (S, N), whitened
+            return np.min(gaps, axis=1) > SAME_MODE**2
 
         ok = fresh(modes)
         if ok[0]:
