@@ -51,6 +51,9 @@ EXPLOITING = "exploiting one mode"
 SAME_MODE = 1e-3
 RING_RADII = (0.01, 0.03, 0.1, 0.3)
 RING_DIRECTIONS = 16
+# κ grows while the search stalls (kappa_stall) only while some probe point of the box has σ
+# above this fraction of σa (_unexplored): once the model has seen the whole box, it stops.
+UNEXPLORED = 0.3
 
 
 _controller: Any = None
@@ -151,6 +154,9 @@ class Optimizer:
         self._cached: tuple[tuple[int, bytes, int | None], _Model] | None = None
         self._told_gp: tuple[tuple[int, float, float, bytes], GaussianProcess] | None = None
         self._repeat_check: tuple[int, bool] | None = None  # (n_told, _deterministic())
+        self._stall_check: tuple[tuple[int, bytes], int] | None = None  # (key, _stalled())
+        self._unexplored_check: tuple[tuple[int, bytes], bool] | None = None
+        self._probe_points: NDArray[np.float64] | None = None
 
     # ---- state -------------------------------------------------------------------------
 
@@ -209,12 +215,84 @@ class Optimizer:
     def kappa(self) -> float:
         """Gives κ of the merit M = μ + κσ now: the setting, grown with the told trials when
         ``kappa_growth`` > 0 as κ √(1 + g log(N / n0)), N ≥ n0 the told trials and n0 the
-        initial design's size (at least 1), so σ counts for more the longer a search runs."""
+        initial design's size (at least 1), so σ counts for more the longer a search runs; and
+        grown further while the search stays on one mode when ``kappa_stall`` > 0, by
+        √(1 + g_s max(0, m - W) / W) with m the trailing trials within one width of the last
+        one (`_stalled`) and W = EXPLOIT_WINDOW, so that σ elsewhere wins in the end."""
         s = self.settings
-        if s.kappa_growth == 0.0:
-            return s.kappa
-        n0 = max(1, self._initial.shape[0])
-        return s.kappa * math.sqrt(1.0 + s.kappa_growth * math.log(max(1.0, self.n_told / n0)))
+        kappa = s.kappa
+        if s.kappa_growth > 0.0:
+            n0 = max(1, self._initial.shape[0])
+            kappa *= math.sqrt(1.0 + s.kappa_growth * math.log(max(1.0, self.n_told / n0)))
+        if s.kappa_stall > 0.0:
+            excess = max(0, self._stalled() - EXPLOIT_WINDOW) if self._unexplored() else 0
+            kappa *= math.sqrt(1.0 + s.kappa_stall * excess / EXPLOIT_WINDOW)
+        return kappa
+
+    def _unexplored(self) -> bool:
+        """Gives whether the box has a region the model has not seen that the trials could
+        afford to look at: the box holds no more corners (2^d) and cells of one width (∏ 1/ℓ)
+        than there are told trials, and some probe point (the corners, up to 64 of them, the
+        face centres and 64 Sobol points) has σ above UNEXPLORED σa. Cached per number of told
+        trials and fit."""
+        widths = self._hyperparameters().widths
+        key = (self.n_told, widths.tobytes())
+        if self._unexplored_check is not None and self._unexplored_check[0] == key:
+            return self._unexplored_check[1]
+        cells = max(2.0**self.dim, float(np.prod(1.0 / np.minimum(widths, 1.0))))
+        if cells > self.n_told:
+            # More corners, or cells of one width, than trials: covering the box is beyond the
+            # budget, and the search does better refining what it has found (levy10, hartmann6).
+            self._unexplored_check = (key, False)
+            return False
+        self._model()  # builds the GP on the told trials alone (no believers): _told_gp
+        assert self._told_gp is not None
+        gp = self._told_gp[1]
+        _, var = gp.mean_var(self._probes() / widths)
+        answer = bool(np.max(var) > (UNEXPLORED * gp.amplitude) ** 2)
+        self._unexplored_check = (key, answer)
+        return answer
+
+    def _probes(self) -> NDArray[np.float64]:
+        """Gives the fixed probe points of `_unexplored` (P, d) in the unit box."""
+        if self._probe_points is None:
+            d = self.dim
+            rng = np.random.default_rng([self._seed, 4])
+            if d <= 6:
+                corners = (np.arange(2**d)[:, None] >> np.arange(d)) & 1
+            else:
+                corners = rng.integers(0, 2, (64, d))
+            faces = np.full((2 * d, d), 0.5)
+            faces[np.arange(d), np.arange(d)] = 0.0
+            faces[d + np.arange(d), np.arange(d)] = 1.0
+            sobol = qmc.Sobol(d, scramble=True, seed=rng).random_base2(6)
+            self._probe_points = np.vstack([corners.astype(float), faces, sobol])
+        return self._probe_points
+
+    def _stalled(self) -> int:
+        """Gives m, the number of trailing model-chosen trials that lie within one width
+        (whitened distance ≤ 1) of the last told trial and none of which beat the best reward
+        before it by more than the fitted noise σs: how long the search has stayed on one mode
+        without progress. Cached per number of told trials and fit."""
+        chosen = self.n_told - self._initial.shape[0]
+        if chosen <= 1:
+            return max(0, chosen)
+        widths = self._hyperparameters().widths
+        key = (self.n_told, widths.tobytes())
+        if self._stall_check is not None and self._stall_check[0] == key:
+            return self._stall_check[1]
+        recent = self._U[-chosen:] / widths  # (chosen, d) whitened
+        far = np.linalg.norm(recent - recent[-1], axis=1) > 1.0
+        # A trial that beat every earlier one by more than the noise σs is progress, not a
+        # stall: a noise-free search refining its optimum keeps doing so.
+        _, scale = self._targets(self._r)
+        sigma = self._hyperparameters().noise * scale
+        earlier = np.maximum.accumulate(self._r)[-chosen - 1 : -1]  # (chosen,)
+        progress = self._r[-chosen:] > earlier + sigma
+        hits = np.flatnonzero((far | progress)[::-1])
+        m = int(hits[0]) if hits.size else chosen
+        self._stall_check = (key, m)
+        return m
 
     def search_state(self) -> tuple[str, str]:
         """Gives (state, sentence): EXPLOITING when the merit far from the data (the prior mean

@@ -39,7 +39,8 @@ class Settings:
     κ grows slowly with the told trials (``kappa_growth``, GP-UCB's growing β_t), the mode
     search also starts on the box's faces beside the best trial (``face_starts``), and a told
     point is not asked again once repeats have shown the rewards are deterministic
-    (``no_repeats``). The paper presets turn all three off.
+    (``no_repeats``). The paper presets turn all three off. ``kappa_stall`` (off by default)
+    grows κ further while the search stalls on one mode where the box could still be covered.
     """
 
     preset: str | None = None
@@ -49,6 +50,7 @@ class Settings:
     max_step: float = 0.5
     kappa: float = 1.0
     kappa_growth: float = 2.0  # κ grows as κ √(1 + g log(N / n0)) (Optimizer.kappa); 0: fixed
+    kappa_stall: float = 0.0  # κ grows while the search stalls on one mode (Optimizer.kappa)
     face_starts: bool = True  # mode-search starts on the box's faces beside the best trial
     no_repeats: bool = True  # never ask a told point again once repeats gave the same reward
     n_initial: int | None = None  # None: 4 in 1-D, else min(10, 2d + 2) Sobol points
@@ -162,6 +164,9 @@ def _check(s: Settings) -> None:
     _number("kappa_growth", s.kappa_growth, positive=False)
     if s.kappa_growth < 0:
         raise ValueError(f"setting 'kappa_growth' must be >= 0, got {s.kappa_growth!r}")
+    _number("kappa_stall", s.kappa_stall, positive=False)
+    if s.kappa_stall < 0:
+        raise ValueError(f"setting 'kappa_stall' must be >= 0, got {s.kappa_stall!r}")
     if not isinstance(s.face_starts, bool):
         raise ValueError(f"setting 'face_starts' must be true or false, got {s.face_starts!r}")
     if not isinstance(s.no_repeats, bool):
@@ -201,7 +206,12 @@ def _check(s: Settings) -> None:
 
 # The paper's search exactly: κ fixed, starts at the stored points (and random ones) only, and
 # a told point may be asked again; the defaults add to it (see Settings).
-_PAPER_SEARCH: dict[str, Any] = {"kappa_growth": 0.0, "face_starts": False, "no_repeats": False}
+_PAPER_SEARCH: dict[str, Any] = {
+    "kappa_growth": 0.0,
+    "kappa_stall": 0.0,
+    "face_starts": False,
+    "no_repeats": False,
+}
 
 PRESETS: dict[str, Settings] = {
     # Robust defaults for problems nobody tuned: standardised rewards with a pessimistic prior

@@ -140,3 +140,77 @@ def test_the_search_state_says_when_it_exploits_one_mode() -> None:
     # A merit far away that reaches the best reward: exploring, wherever the trials sit.
     assert _told(cluster, [0.0, 0.0, 0.2, 0.2, 0.2, 0.2, 0.2]).search_state()[0] == EXPLORING
     assert _told(cluster[:4], [0.0, 0.0, 1.0, 1.0]).search_state()[0] == EXPLORING  # too few
+
+
+_FIXED = {"amplitude": 1.0, "noise": 0.1, "widths": 0.1, "kappa_growth": 0.0, "n_initial": 2}
+
+
+def test_stalled_counts_the_trailing_trials_within_one_width_of_the_last() -> None:
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings=_FIXED)
+    for x in (0.1, 0.9):  # the initial design: never counted
+        opt.tell([x], 0.0)
+    assert opt._stalled() == 0
+    for x in (0.2, 0.8, 0.5):
+        opt.tell([x], 0.0)
+    assert opt._stalled() == 1  # 0.8 is six widths from 0.5
+    for k in range(7):
+        opt.tell([0.5 + 0.01 * (k % 3)], 0.0)
+    assert opt._stalled() == 8  # the seven and 0.5 itself, all within 0.1 of 0.52
+    opt.tell([0.95], 0.0)
+    assert opt._stalled() == 1
+    for _ in range(4):
+        opt.tell([0.95], 0.0)
+    assert opt._stalled() == 5
+    # A reward above the best before it by more than the noise σs (0.1 of the rewards' std) is
+    # progress.
+    opt.tell([0.96], 0.5)
+    assert opt._stalled() == 0
+    opt.tell([0.96], 0.501)  # within the noise σs of the best (0.1 std): a stall again
+    assert opt._stalled() == 1
+
+
+def test_kappa_grows_while_the_search_stalls_and_some_region_is_unseen() -> None:
+    g = 1.5
+    settings = {**_FIXED, "widths": 0.5, "kappa_stall": g}
+    opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings=settings)
+    opt.tell([0.1, 0.1], 1.0)
+    opt.tell([0.9, 0.9], 1.0)
+    for k in range(20):
+        m = opt._stalled()
+        assert m == k
+        # The box holds 1 / 0.5² = 4 cells of one width: affordable from 4 trials on, and the
+        # corners (0, 1) and (1, 0) stay far from every trial.
+        assert opt._unexplored() == (opt.n_told >= 4)
+        excess = max(0, m - 5)
+        assert opt.kappa == pytest.approx(math.sqrt(1.0 + g * excess / 5), rel=1e-12)
+        opt.tell([0.5 + 0.001 * k, 0.5], 1.0)
+    assert opt.kappa > 2.0
+
+
+def test_kappa_does_not_grow_on_a_stall_where_the_box_is_too_big_to_cover() -> None:
+    settings = {**_FIXED, "widths": 0.5, "kappa_stall": 4.0}
+    opt = Optimizer([(0.0, 1.0)] * 10, seed=0, settings=settings)  # 2^10 cells of one width
+    opt.tell([0.1] * 10, 1.0)
+    opt.tell([0.9] * 10, 1.0)
+    for k in range(40):
+        opt.tell([0.5 + 0.001 * k] + [0.5] * 9, 1.0)
+    assert opt._stalled() == 40 and not opt._unexplored()
+    assert opt.kappa == 1.0
+
+
+def test_kappa_stops_growing_once_the_model_has_seen_the_whole_box() -> None:
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings={**_FIXED, "kappa_stall": 4.0})
+    opt.tell([0.0], 0.0)
+    opt.tell([1.0], 0.0)
+    for x in np.linspace(0.0, 1.0, 41):  # every 0.025: σ ≤ 0.5 σa everywhere
+        opt.tell([x], 0.0)
+    for _ in range(20):
+        opt.tell([0.5], 1.0)
+    assert opt._stalled() >= 19 and not opt._unexplored()  # the first 1.0 was progress
+    assert opt.kappa == 1.0
+
+
+def test_kappa_stall_must_be_a_non_negative_number() -> None:
+    for bad in (-1.0, math.inf, "1", True):
+        with pytest.raises(ValueError, match="kappa_stall"):
+            Optimizer([(0.0, 1.0)], settings={"kappa_stall": bad})
