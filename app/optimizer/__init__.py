@@ -7,16 +7,19 @@ opt.tell(x, reward)
 """
 
 from ._merit import Posterior
-from ._optimizer import Optimizer, Suggestion
+from ._optimizer import DIRECTIONS, Optimizer, Recommendation, Suggestion
 from ._settings import PRESETS, SETTINGS_VERSION, Settings
-from ._space import ParameterSpace
+from ._space import Parameter, ParameterSpace
 
 __all__ = [
+    "DIRECTIONS",
     "PRESETS",
     "SETTINGS_VERSION",
     "Optimizer",
+    "Parameter",
     "ParameterSpace",
     "Posterior",
+    "Recommendation",
     "Settings",
     "Suggestion",
 ]

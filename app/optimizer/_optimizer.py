@@ -22,7 +22,7 @@ from ._gp import GaussianProcess, squared_distances
 from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
 from ._settings import Settings, default_max_width
-from ._space import ParameterSpace
+from ._space import Parameter, ParameterSpace
 from ._subset import select_subset
 
 # Two unit-box points closer than this (max-norm) are the same point (a pending trial told).
@@ -45,6 +45,7 @@ RECLIMB_ITERATIONS = 3
 # and the last EXPLOIT_WINDOW trials lie within one width of each other (search_state).
 EXPLOIT_WINDOW = 5
 EXPLORING = "exploring"
+DIRECTIONS = ("maximize", "minimize")
 EXPLOITING = "exploiting one mode"
 # With no_repeats, a mode within SAME_MODE widths of a told point is not asked: the best
 # different point is sought on rings of these radii (widths) around it (_distinct).
@@ -100,6 +101,17 @@ class Suggestion:
 
 
 @dataclass(frozen=True)
+class Recommendation:
+    """The point to deploy (`Optimizer.recommend`): a told point and the model's view of it."""
+
+    x: NDArray[np.float64]  # (d,) the user's units
+    mean: float  # μ there, the user's units
+    std: float  # σ of μ there
+    index: int  # its place among the told trials (0-based, in the order told)
+    told: float  # the value told there
+
+
+@dataclass(frozen=True)
 class _Model:
     """The GP with believers, and the map from model units to reward units."""
 
@@ -115,14 +127,23 @@ class Optimizer:
 
     def __init__(
         self,
-        bounds: Sequence[tuple[float, float]] | ArrayLike,
+        bounds: Sequence[tuple[float, float]] | ArrayLike | None = None,
         seed: int | np.random.Generator = 0,
         settings: Settings | Mapping[str, Any] | None = None,
         initial_points: ArrayLike | None = None,
+        *,
+        parameters: Sequence[Mapping[str, Any] | Parameter] | None = None,
+        direction: str = "maximize",
     ) -> None:
-        self.space = ParameterSpace(bounds)
+        self.space = ParameterSpace(bounds, parameters)
         self.settings = Settings.coerce(settings)
+        if direction not in DIRECTIONS:
+            raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
+        self.direction = direction
+        # Inside, rewards are maximised: a minimised value is told, and shown, negated back.
+        self._sign = 1.0 if direction == "maximize" else -1.0
         d = self.space.dim
+        self._D = self.space.unit_dim  # the model's unit-box coordinates (d without choices)
         widths = self.settings.widths
         if isinstance(widths, tuple) and len(widths) != d:
             raise ValueError(
@@ -139,14 +160,15 @@ class Optimizer:
         if initial_points is not None:
             points = np.asarray(initial_points, dtype=float)
             if points.size == 0:
-                self._initial = np.empty((0, d))
+                self._initial = np.empty((0, self._D))
             else:
                 self._initial = self.space.validate(points, "initial point")
         else:
             self._initial = self._initial_design()
-        self._U = np.empty((0, d))
-        self._r = np.empty(0)
-        self._P = np.empty((0, d))
+        self._U = np.empty((0, self._D))
+        self._r = np.empty(0)  # the rewards the model uses (maximised; failures: the worst)
+        self._told = np.empty(0)  # the values told, maximised (nan: a failed trial)
+        self._P = np.empty((0, self._D))
         self._fits: dict[int, Hyperparameters] = {}
         # Fits the schedule wants are computed inside suggest unless they are deferred (a
         # server computes them beside the asks: defer_fits, fit_job, install_fit).
@@ -183,17 +205,41 @@ class Optimizer:
                 f"reward is {value}: a completed trial needs a finite reward "
                 "(report a failed episode as failed instead)"
             )
+        self._store(u, self._sign * value)
+
+    def fail(self, x: ArrayLike) -> None:
+        """Stores a failed trial (an episode that crashed, a policy that was unsafe): the model
+        counts it as the worst reward told so far at its point (0 while nothing is told), so
+        the search moves away from it and never hands the same point out again for nothing."""
+        u = self.space.validate(x, "x")
+        if u.shape[0] != 1:
+            raise ValueError(f"fail takes one point of shape ({self.dim},), got {np.shape(x)}")
+        self._store(u, math.nan)
+
+    def _store(self, u: NDArray[np.float64], value: float) -> None:
+        """Appends a told point (1, D) with its maximised value (nan: failed)."""
         self._U = np.vstack([self._U, u])
-        self._r = np.append(self._r, value)
+        self._told = np.append(self._told, value)
+        failed = np.isnan(self._told)
+        if failed.any():
+            worst = float(np.min(self._told[~failed])) if (~failed).any() else 0.0
+            self._r = np.where(failed, worst, self._told)
+        else:
+            self._r = np.append(self._r, value)
         match = self._find(self._P, u[0])
         if match is not None:
             self._P = np.delete(self._P, match, axis=0)
+
+    @property
+    def n_failed(self) -> int:
+        """Gives the number of failed trials told (`fail`)."""
+        return int(np.count_nonzero(np.isnan(self._told)))
 
     def set_pending(self, X: ArrayLike) -> None:
         """Replaces the pending points (asked, not told) that the GP conditions on as believers."""
         points = np.asarray(X, dtype=float)
         if points.size == 0:
-            self._P = np.empty((0, self.dim))
+            self._P = np.empty((0, self._D))
             return
         self._P = self.space.validate(points, "pending point")
 
@@ -209,7 +255,7 @@ class Optimizer:
     def max_width(self) -> float:
         """Gives the cap of the fitted widths in box lengths: the setting, else min(1, √(d/6))."""
         width = self.settings.max_width
-        return default_max_width(self.dim) if width is None else width
+        return default_max_width(self._D) if width is None else width
 
     @property
     def kappa(self) -> float:
@@ -239,7 +285,7 @@ class Optimizer:
         key = (self.n_told, widths.tobytes())
         if self._unexplored_check is not None and self._unexplored_check[0] == key:
             return self._unexplored_check[1]
-        cells = max(2.0**self.dim, float(np.prod(1.0 / np.minimum(widths, 1.0))))
+        cells = max(2.0**self._D, float(np.prod(1.0 / np.minimum(widths, 1.0))))
         if cells > self.n_told:
             # More corners, or cells of one width, than trials: covering the box is beyond the
             # budget, and the search does better refining what it has found (levy10, hartmann6).
@@ -256,7 +302,7 @@ class Optimizer:
     def _probes(self) -> NDArray[np.float64]:
         """Gives the fixed probe points of `_unexplored` (P, d) in the unit box."""
         if self._probe_points is None:
-            d = self.dim
+            d = self._D
             rng = np.random.default_rng([self._seed, 4])
             if d <= 6:
                 corners = (np.arange(2**d)[:, None] >> np.arange(d)) & 1
@@ -305,21 +351,30 @@ class Optimizer:
             model = self._model()
         far = model.offset + self.kappa * model.hyper.amplitude * model.scale
         best = float(np.max(self._r))
+        shown_far, shown_best = self._sign * far, self._sign * best  # the user's units
         Z = self._U[-EXPLOIT_WINDOW:] / model.hyper.widths  # (w, d) whitened
         spread = float(np.max(np.linalg.norm(Z[:, None, :] - Z[None, :, :], axis=2)))
         if far < best and spread <= 1.0:
             return EXPLOITING, (
-                f"the merit far from the data ({far:.4g}) is below the best told reward "
-                f"({best:.4g}) and the last {EXPLOIT_WINDOW} trials lie within {spread:.2g} "
-                "widths of each other: the search refines one mode, and no unexplored region "
-                "can win until its σ grows"
+                f"the merit far from the data ({shown_far:.4g}) is {self._worse} the best told "
+                f"{self._noun} ({shown_best:.4g}) and the last {EXPLOIT_WINDOW} trials lie "
+                f"within {spread:.2g} widths of each other: the search refines one mode, and "
+                "no unexplored region can win until its σ grows"
             )
         return EXPLORING, (
-            f"the merit far from the data ({far:.4g}) "
-            + ("reaches" if far >= best else "is below")
-            + f" the best told reward ({best:.4g}); the last {EXPLOIT_WINDOW} trials span "
-            f"{spread:.2g} widths"
+            f"the merit far from the data ({shown_far:.4g}) "
+            + ("reaches" if far >= best else f"is {self._worse}")
+            + f" the best told {self._noun} ({shown_best:.4g}); the last {EXPLOIT_WINDOW} "
+            f"trials span {spread:.2g} widths"
         )
+
+    @property
+    def _worse(self) -> str:
+        return "below" if self._sign > 0 else "above"
+
+    @property
+    def _noun(self) -> str:
+        return "reward" if self._sign > 0 else "value"
 
     @property
     def hyperparameters(self) -> dict[str, Any]:
@@ -333,7 +388,7 @@ class Optimizer:
             "widths": [float(w) for w in model.hyper.widths],
             "max_step": self.settings.max_step,
             "kappa": self.kappa,
-            "merit_at_infinity": model.offset + self.kappa * a,
+            "merit_at_infinity": self._sign * (model.offset + self.kappa * a),
             "fitted_trials": self._fit_in_use(),
         }
 
@@ -388,7 +443,33 @@ class Optimizer:
         with _blas_threads(self.settings.blas_threads):
             model = self._model()
             mean, var = model.gp.mean_var(U / model.hyper.widths)
-        return posterior(model.offset + model.scale * mean, model.scale * np.sqrt(var), self.kappa)
+        result = posterior(
+            model.offset + model.scale * mean, model.scale * np.sqrt(var), self.kappa
+        )
+        if self._sign > 0:
+            return result
+        # Minimised: μ in the user's units, and the merit the lower bound μ - κσ.
+        return Posterior(mean=-result.mean, std=result.std, merit=-result.merit)
+
+    def recommend(self) -> Recommendation:
+        """Gives the point to deploy: the told point of the best posterior mean (the highest,
+        or the lowest when minimising), with its μ ± σ in the user's units. With noisy returns
+        the best told trial is often a lucky draw; μ averages the trials around it."""
+        if self.n_told == 0 or self.n_failed == self.n_told:
+            raise ValueError("nothing to recommend: no trial with a reward has been told")
+        ok = np.flatnonzero(~np.isnan(self._told))
+        with _blas_threads(self.settings.blas_threads):
+            model = self._model()
+            mean, var = model.gp.mean_var(self._U[ok] / model.hyper.widths)
+        best = int(np.argmax(mean))
+        index = int(ok[best])
+        return Recommendation(
+            x=self.space.from_unit(self._U[index][None, :])[0],
+            mean=self._sign * (model.offset + model.scale * float(mean[best])),
+            std=model.scale * math.sqrt(max(0.0, float(var[best]))),
+            index=index,
+            told=self._sign * float(self._told[index]),
+        )
 
     def suggest(self) -> Suggestion:
         """Gives the next trial: an initial point, else the best mode of the merit (Alg. 1)."""
@@ -408,7 +489,7 @@ class Optimizer:
             raise ValueError(f"k must be an integer >= 1, got {k!r}")
         saved = self._P
         picks: list[Suggestion] = []
-        candidates = np.empty((0, self.dim))  # unit box, modes of the first search
+        candidates = np.empty((0, self._D))  # unit box, modes of the first search
         try:
             with _blas_threads(self.settings.blas_threads):
                 for _ in range(int(k)):
@@ -425,6 +506,10 @@ class Optimizer:
                             candidates = np.vstack([best[None, :], candidates[1:]])
                             chosen = chosen[:0]  # a new search: its best mode is the pick
                         u, candidates = self._pick(model, candidates, chosen)
+                        if not self.space.plain:
+                            u = self._runnable(
+                                model, np.vstack([u[None, :], candidates]), self._rng()
+                            )
                     picks.append(self._explain(u, initial=initial is not None))
                     self._P = np.vstack([self._P, u[None, :]])
         finally:
@@ -494,9 +579,38 @@ class Optimizer:
             return self._explain(initial, initial=True)
         model = self._model()
         rng = self._rng()
-        return self._explain(
-            self._distinct(model, self._modes(model, self._starts(model, rng)), rng), initial=False
-        )
+        modes = self._modes(model, self._starts(model, rng))
+        u = self._distinct(model, modes, rng)
+        if not self.space.plain:
+            u = self._runnable(model, np.vstack([u[None, :], modes]), rng)
+        return self._explain(u, initial=False)
+
+    def _runnable(
+        self, model: _Model, candidates: NDArray[np.float64], rng: np.random.Generator
+    ) -> NDArray[np.float64]:
+        """Gives the best runnable point (integers rounded, choices one-hot) of the relaxed
+        candidates (S, D), the first one preferred, that is neither pending nor failed: a point
+        the search reached in the relaxed box may round to one a worker is already running.
+        When every candidate rounds to such a point, random runnable points are tried, then the
+        first candidate's rounding is given as it is (a space with fewer points than workers)."""
+        snapped = self.space.snap(candidates)
+        busy = np.vstack([self._P, self._U[np.isnan(self._told)]])  # pending, and failed
+        if busy.shape[0] == 0:
+            return snapped[0]
+
+        def free_of(points: NDArray[np.float64]) -> NDArray[np.float64]:
+            gaps = np.max(np.abs(points[:, None, :] - busy[None, :, :]), axis=2)  # (S, B)
+            return points[np.min(gaps, axis=1) > SAME_POINT]
+
+        free = free_of(snapped)
+        if free.shape[0] == 0:
+            free = free_of(self.space.snap(rng.random((64, self._D))))
+            if free.shape[0] == 0:
+                return snapped[0]
+        if np.max(np.abs(free[0] - snapped[0])) <= SAME_POINT:
+            return free[0]
+        mean, var = model.gp.mean_var(free / model.hyper.widths)
+        return free[int(np.argmax(merit(mean, np.sqrt(var), self.kappa)))]
 
     def _deterministic(self) -> bool:
         """Gives whether the told rewards look deterministic: some point was told more than
@@ -536,12 +650,16 @@ class Optimizer:
 
         A mode within SAME_MODE widths of a told point is a repeat. A repeat is avoided only
         once the rewards have shown that it teaches nothing (`_deterministic`): on noisy
-        rewards, asking the best point again is how the merit refines its mean there.
+        rewards, asking the best point again is how the merit refines its mean there. A failed
+        point (`fail`) is always avoided, whatever the settings: trying it again would fail
+        again, and a study whose every episode fails must still move on.
         """
-        if not self.settings.no_repeats or not self._deterministic():
+        repeats = self.settings.no_repeats and self._deterministic()
+        if not repeats and self.n_failed == 0:
             return modes[0]
         widths = model.hyper.widths
-        told = self._U / widths  # (N, d) whitened
+        avoided = self._U if repeats else self._U[np.isnan(self._told)]
+        told = avoided / widths  # (N, d) whitened
 
         def fresh(points: NDArray[np.float64]) -> NDArray[np.bool_]:
             gaps = squared_distances(points / widths, told)  # (S, N), whitened
@@ -550,13 +668,16 @@ class Optimizer:
         ok = fresh(modes)
         if ok[0]:
             return modes[0]
-        d = self.dim
+        d = self._D
         directions = np.vstack([np.eye(d), -np.eye(d), rng.standard_normal((RING_DIRECTIONS, d))])
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
         ring = np.vstack(
             [np.clip(modes[0] + r * directions * widths, 0.0, 1.0) for r in RING_RADII]
         )
         candidates = np.vstack([modes[ok], ring[fresh(ring)]])
+        if candidates.shape[0] == 0 and self.n_failed:
+            anywhere = rng.random((64, d))
+            candidates = anywhere[fresh(anywhere)]
         if candidates.shape[0] == 0:
             return modes[0]
         mean, var = model.gp.mean_var(candidates / widths)
@@ -569,21 +690,21 @@ class Optimizer:
         return np.random.default_rng([self._seed, self.n_told, self._P.shape[0]])
 
     def _initial_design(self) -> NDArray[np.float64]:
-        """Gives the initial design (n_initial, d) in the unit box."""
+        """Gives the initial design (n_initial, D) in the unit box, runnable (`snap`)."""
         d = self.dim
         s = self.settings
         n = s.n_initial if s.n_initial is not None else (4 if d == 1 else min(10, 2 * d + 2))
         if n == 0:
-            return np.empty((0, d))
+            return np.empty((0, self._D))
         if s.initial_design == "equispaced":
-            if d != 1:
+            if d != 1 or not self.space.plain:
                 raise ValueError(
-                    "initial_design 'equispaced' is defined for one parameter (the paper's 1-D "
-                    f"benchmark) but there are {d}: use 'sobol'"
+                    "initial_design 'equispaced' is defined for one float parameter (the "
+                    f"paper's 1-D benchmark) but there are {d} parameters: use 'sobol'"
                 )
             return ((np.arange(n) + 0.5) / n)[:, None]  # cell midpoints, symmetric in [0, 1]
-        sobol = qmc.Sobol(d, scramble=True, seed=np.random.default_rng([self._seed, 1]))
-        return sobol.random_base2(max(0, math.ceil(math.log2(n))))[:n]
+        sobol = qmc.Sobol(self._D, scramble=True, seed=np.random.default_rng([self._seed, 1]))
+        return self.space.snap(sobol.random_base2(max(0, math.ceil(math.log2(n))))[:n])
 
     def _next_initial(self) -> NDArray[np.float64] | None:
         """Gives the first initial point neither told nor pending, or None."""
@@ -636,7 +757,7 @@ class Optimizer:
     def _hyperparameters(self) -> Hyperparameters:
         """Gives the hyperparameters: fixed ones as set, the others fitted on the schedule."""
         s = self.settings
-        d = self.dim
+        d = self._D
         fixed_widths = self._fixed_widths()
         size = self._fit_size()
         if size is None or not self._fitted_at_all():
@@ -671,7 +792,8 @@ class Optimizer:
         widths = self.settings.widths
         if widths is None:
             return None
-        return np.broadcast_to(np.asarray(widths, dtype=float), (self.dim,)).copy()
+        per_parameter = np.broadcast_to(np.asarray(widths, dtype=float), (self.dim,))
+        return self.space.expand(per_parameter).copy()
 
     def _fit_call(self, size: int) -> functools.partial[Hyperparameters]:
         """Gives the fit on the first `size` told trials as a call on copies of its inputs."""
@@ -745,7 +867,7 @@ class Optimizer:
         if n > s.max_starts:
             told = told[self._best_stored(model, s.max_starts)]
         # With no told point and no extra start requested, one random start still answers.
-        extra = rng.random((max(s.extra_starts, 1 if told.shape[0] == 0 else 0), self.dim))
+        extra = rng.random((max(s.extra_starts, 1 if told.shape[0] == 0 else 0), self._D))
         if not s.face_starts or self.n_told == 0:
             return np.vstack([told, extra])
         return np.vstack([told, extra, self._face_points(self._U[int(np.argmax(self._r))])])
@@ -804,9 +926,9 @@ class Optimizer:
         shift = float(np.linalg.norm((u - self._U[-1]) / widths)) if self.n_told else math.nan
         return Suggestion(
             x=x,
-            mean=mean,
+            mean=self._sign * mean,
             std=std,
-            merit=merit_value,
+            merit=self._sign * merit_value,
             confidence_share=share,
             shift=shift,
             initial=initial,
