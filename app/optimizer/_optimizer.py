@@ -46,6 +46,8 @@ RECLIMB_ITERATIONS = 3
 EXPLOIT_WINDOW = 5
 EXPLORING = "exploring"
 DIRECTIONS = ("maximize", "minimize")
+# Moves of the discrete ascent after the relaxed mode search (integers and choices).
+DISCRETE_PASSES = 8
 EXPLOITING = "exploiting one mode"
 # With no_repeats, a mode within SAME_MODE widths of a told point is not asked: the best
 # different point is sought on rings of these radii (widths) around it (_distinct).
@@ -594,6 +596,7 @@ class Optimizer:
         When every candidate rounds to such a point, random runnable points are tried, then the
         first candidate's rounding is given as it is (a space with fewer points than workers)."""
         snapped = self.space.snap(candidates)
+        snapped = np.vstack([self._discrete_ascent(model, snapped[0]), snapped])
         busy = np.vstack([self._P, self._U[np.isnan(self._told)]])  # pending, and failed
         if busy.shape[0] == 0:
             return snapped[0]
@@ -611,6 +614,30 @@ class Optimizer:
             return free[0]
         mean, var = model.gp.mean_var(free / model.hyper.widths)
         return free[int(np.argmax(merit(mean, np.sqrt(var), self.kappa)))]
+
+    def _discrete_ascent(self, model: _Model, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Gives the runnable point reached from the runnable u (D,) by moving one integer or
+        choice parameter at a time to the value of highest merit (`ParameterSpace.neighbours`),
+        until no move raises the merit (at most DISCRETE_PASSES moves): the relaxed search sees
+        a choice only through the cube between its one-hot vertices, and rounding its mode may
+        land beside the best vertex."""
+        widths = model.hyper.widths
+
+        def merits(points: NDArray[np.float64]) -> NDArray[np.float64]:
+            mean, var = model.gp.mean_var(points / widths)
+            return merit(mean, np.sqrt(var), self.kappa)
+
+        best, value = u, float(merits(u[None, :])[0])
+        for _ in range(DISCRETE_PASSES):
+            around = self.space.neighbours(best)
+            if around.shape[0] == 0:
+                break
+            values = merits(around)
+            k = int(np.argmax(values))
+            if values[k] <= value:
+                break
+            best, value = around[k], float(values[k])
+        return best
 
     def _deterministic(self) -> bool:
         """Gives whether the told rewards look deterministic: some point was told more than

@@ -211,6 +211,29 @@ class ParameterSpace:
             return U
         return np.clip(self.to_unit(self.from_unit(U)), 0.0, 1.0)
 
+    def neighbours(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Gives the runnable points (m, D) that differ from the runnable point u (D,) in one
+        integer or choice parameter: every other choice; every other integer when there are
+        at most 64, else those 1, 2, 4, … steps away. Empty for float parameters only."""
+        x = self.from_unit(u[None, :])[0]
+        rows = []
+        for j, p in enumerate(self.parameters):
+            if p.kind == "float":
+                continue
+            if p.kind == "choice" or p.high - p.low <= 64:
+                values = np.arange(p.low, p.high + 1.0)
+            else:
+                steps = 2.0 ** np.arange(int(math.log2(p.high - p.low)) + 1)
+                values = np.concatenate([x[j] - steps, x[j] + steps])
+                values = values[(values >= p.low) & (values <= p.high)]
+            values = values[values != x[j]]
+            block = np.repeat(x[None, :], values.shape[0], axis=0)
+            block[:, j] = values
+            rows.append(block)
+        if not rows:
+            return np.empty((0, self.unit_dim))
+        return self.to_unit(np.vstack(rows))
+
     def validate(self, X: ArrayLike, what: str = "x") -> NDArray[np.float64]:
         """Gives points (n, D) in the unit box, or a ValueError saying what is wrong.
 
