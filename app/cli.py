@@ -31,6 +31,7 @@ BENCHMARKS = {
     "replay": "benchmarks.replay",
     "gym": "benchmarks.gym",
     "bbob": "benchmarks.bbob",
+    "optuna": "benchmarks.via_optuna",
 }
 
 

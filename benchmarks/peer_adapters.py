@@ -217,6 +217,17 @@ class BayesOptPeer:
         )
 
 
+def merit_optuna(bounds: np.ndarray, seed: int, initial: np.ndarray) -> OptunaPeer:
+    """Gives Merit through Optuna: an Optuna study with `MeritSampler` (app.integrations),
+    its settings those of the native peer with the shared design's size, so that Merit makes
+    no design of its own and models from the shared points on, as the native peer does."""
+    from app.integrations.optuna import MeritSampler
+
+    peer_version("merit")
+    settings = {**merit_settings(), "n_initial": len(initial)}
+    return OptunaPeer(bounds, MeritSampler(seed=seed, settings=settings))
+
+
 Factory = Callable[[np.ndarray, int, np.ndarray], Peer]
 
 
@@ -229,6 +240,7 @@ def _without_design(
 
 PEERS: dict[str, Factory] = {
     "merit": lambda bounds, seed, initial: MeritPeer(bounds, seed, initial),
+    "merit-optuna": merit_optuna,
     "optuna-tpe": _without_design(optuna_tpe),
     "optuna-gp": _without_design(optuna_gp),
     "skopt-gp": _without_design(SkoptPeer),
@@ -252,6 +264,8 @@ def peer_version(name: str) -> str:
 
     Cached, so that it describes the code this process imported, not a later edit on disk.
     """
+    if name == "merit-optuna":
+        return f"{peer_version('merit')} via optuna {metadata.version('optuna')}"
     if name == "merit":
         import app.optimizer
 

@@ -68,6 +68,8 @@ COLOURS = {
     "random": "tab:gray",
 }
 SLOW_PEERS = ("skopt-gp", "bayes-opt")
+# Merit through its own Optuna sampler is Merit, not a peer: `merit bench optuna` runs it.
+DEFAULT_PEERS = tuple(p for p in PEERS if p != "merit-optuna")
 _NOISE_KEY = 1000  # the stream of observation noise, apart from the problem's own streams
 
 
@@ -277,7 +279,7 @@ def merit_standing(peers: dict[str, Any]) -> dict[str, Any]:
             others = {
                 name: s["at"][budget][measure]["mean"]
                 for name, s in peers.items()
-                if name != "merit" and budget in s["at"]
+                if not name.startswith("merit") and budget in s["at"]
             }
             if not others:
                 continue
