@@ -47,6 +47,9 @@ nav:
   - Exploration defaults: exploration.md
   - Workers and tasks: workers.md
   - Dashboard: dashboard.md
+  - Integrations:
+      - Optuna sampler: integrations/optuna.md
+      - Ray Tune searcher: integrations/ray.md
   - Benchmarks:
       - Overview: benchmarks/index.md
       - paper-1d: benchmarks/paper-1d.md
@@ -55,6 +58,7 @@ nav:
       - peers: benchmarks/peers.md
       - bbob: benchmarks/bbob.md
       - gym: benchmarks/gym.md
+      - optuna: benchmarks/optuna.md
       - latency: benchmarks/latency.md
       - service: benchmarks/service.md
       - replay: benchmarks/replay.md
