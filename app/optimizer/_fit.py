@@ -13,6 +13,7 @@ Notation (unit box, not whitened, since the widths are what is fitted):
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -141,8 +142,13 @@ def fit_hyperparameters(
     max_width: float = 20.0,
     kernel: str = "gaussian",
     min_noise: float = MIN_NOISE,
+    seconds: float | None = None,
 ) -> Hyperparameters:
     """Gives the maximum-marginal-likelihood hyperparameters; the given ones stay fixed.
+
+    ``seconds`` bounds the fit's time: past it, no restart begins and the running one stops,
+    and the best optimum found so far is the answer (not cached, so a later call may do
+    better).
 
     ``widths`` fixes every width, or, where it holds NaN, only the others (a profile of the
     objective over some widths, as `merit bench replay` draws). Starts from the defaults and
@@ -195,7 +201,18 @@ def fit_hyperparameters(
     )[free]
     theta0 = np.clip(fixed[free], lower, upper)
     best_theta, best_value = theta0, np.inf
+    deadline = None if seconds is None else time.monotonic() + seconds
+    cut = False
+
+    def stop_at_deadline(intermediate_result: scipy.optimize.OptimizeResult) -> None:
+        nonlocal cut
+        if deadline is not None and time.monotonic() > deadline:
+            cut = True
+            raise StopIteration
+
     for x0 in [theta0, *[np.clip(theta0 + z, lower, upper) for z in draws]]:
+        if cut:
+            break
         result = scipy.optimize.minimize(
             negative_log_likelihood,
             x0,
@@ -204,12 +221,15 @@ def fit_hyperparameters(
             method="L-BFGS-B",
             bounds=list(zip(lower, upper, strict=True)),
             options={"maxiter": _MAX_ITERATIONS},
+            callback=stop_at_deadline if deadline is not None else None,
         )
         if np.isfinite(result.fun) and result.fun < best_value:
             best_theta, best_value = result.x, float(result.fun)
     full = fixed.copy()
     full[free] = best_theta
     fitted = assemble(full)
+    if cut:
+        return fitted
     with _cache_lock:
         if len(_cache) >= _CACHE_SIZE:
             _cache.pop(next(iter(_cache)))

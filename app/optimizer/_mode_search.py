@@ -70,6 +70,7 @@ that would lower M is halved until it does not, or dropped.
 from __future__ import annotations
 
 import itertools
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -328,6 +329,7 @@ class Modes:
     converged: NDArray[np.bool_]  # (S,)
     guarded_steps: int  # steps the floating-point guard had to shrink or drop
     merged: NDArray[np.bool_]  # (S,) stopped beside a start of higher merit (merge_radius)
+    timed_out: bool = False  # stopped at the deadline, the starts still climbing where they were
 
 
 class _State:
@@ -412,6 +414,7 @@ def mode_search(
     merge_radius: float = 0.0,
     terms: BoundTerms | None = None,
     record: list[NDArray[np.float64]] | None = None,
+    deadline: float | None = None,
 ) -> Modes:
     """Gives the modes of M = μ + κσ reached by Eq. 2 from each start (S, d), whitened.
 
@@ -425,7 +428,9 @@ def mode_search(
     another start of higher merit stops there (``merged``): the two would climb the same hill,
     and the one ahead goes on. 0 (the paper) lets every start climb to its end.
     ``record``, if given, receives a copy of every start's merit before each iteration and at
-    the end (the trajectories, for tests and plots).
+    the end (the trajectories, for tests and plots). ``deadline`` (a ``time.monotonic()``
+    value) makes the search anytime: past it, the starts stop where they are (each step so far
+    raised M, so every start ends at least as high as it began) and ``timed_out`` is set.
     """
     if terms is None:
         terms = BoundTerms(gp, max_step)
@@ -438,12 +443,16 @@ def mode_search(
     converged = np.zeros(S, dtype=bool)
     merged = np.zeros(S, dtype=bool)
     guarded = 0
+    timed_out = False
     upper_mask = _upper_triangle(S)  # for _behind
     for _ in range(max_iterations):
         if record is not None:
             record.append(st.merit.copy())
         idx = np.flatnonzero(active)
         if idx.size == 0:
+            break
+        if deadline is not None and time.monotonic() > deadline:
+            timed_out = True
             break
         grad = merit_gradient(st.grad_mean[idx], st.grad_std[idx], kappa)  # (a, d) ∂M
         level_idx = level[idx]
@@ -513,6 +522,7 @@ def mode_search(
         converged=converged,
         guarded_steps=guarded,
         merged=merged,
+        timed_out=timed_out,
     )
 
 

@@ -7,8 +7,10 @@ P pending points ``P`` (P, d) in the unit box; widths ℓ (d,) so whitened point
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import math
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -33,6 +35,8 @@ SAME_POINT = 1e-9
 BELIEVER_NOISE = 0.05
 # Up to this many told trials a fit runs after every tell; beyond, on the refit_growth schedule.
 _DENSE_FIT_UNTIL = 32
+# Told rewards beyond this magnitude are refused: differences of two of them must stay finite.
+MAX_REWARD = 1e300
 # Beyond this |reward| the standardisation rescales before summing (see _targets).
 _HUGE_REWARD = 1e150
 # A batch's pick is climbed again only when the best mode left is worse than an earlier pick by
@@ -100,6 +104,7 @@ class Suggestion:
     confidence_share: float  # κσ / (merit - prior mean) (nan before any data)
     shift: float  # ‖(x - x_prev) / ℓ‖ in the unit box from the previous told point (nan: none)
     initial: bool  # an initial point, not a mode
+    complete: bool = True  # False: the mode search stopped at its deadline (search_seconds)
 
 
 @dataclass(frozen=True)
@@ -179,6 +184,8 @@ class Optimizer:
         self._told_gp: tuple[tuple[int, float, float, bytes], GaussianProcess] | None = None
         self._repeat_check: tuple[int, bool] | None = None  # (n_told, _deterministic())
         self._stall_check: tuple[tuple[int, bytes], int] | None = None  # (key, _stalled())
+        self._deadline: float | None = None  # of the search under way (search_seconds)
+        self._timed_out = False
         self._unexplored_check: tuple[tuple[int, bytes], bool] | None = None
         self._probe_points: NDArray[np.float64] | None = None
 
@@ -206,6 +213,11 @@ class Optimizer:
             raise ValueError(
                 f"reward is {value}: a completed trial needs a finite reward "
                 "(report a failed episode as failed instead)"
+            )
+        if abs(value) > MAX_REWARD:
+            raise ValueError(
+                f"reward {value:g} is beyond ±{MAX_REWARD:g}, where the model's arithmetic "
+                "overflows: rescale the rewards"
             )
         self._store(u, self._sign * value)
 
@@ -474,9 +486,18 @@ class Optimizer:
         )
 
     def suggest(self) -> Suggestion:
-        """Gives the next trial: an initial point, else the best mode of the merit (Alg. 1)."""
+        """Gives the next trial: an initial point, else the best mode of the merit (Alg. 1).
+
+        The search is anytime: past ``search_seconds`` it stops with the best mode found so
+        far, and the suggestion says so (``complete`` is False)."""
+        self._start_clock()
         with _blas_threads(self.settings.blas_threads):
-            return self._suggest()
+            s = self._suggest()
+        return s if not self._timed_out else dataclasses.replace(s, complete=False)
+
+    def _start_clock(self) -> None:
+        self._deadline = time.monotonic() + self.settings.search_seconds
+        self._timed_out = False
 
     def suggest_batch(self, k: int) -> list[Suggestion]:
         """Gives the next k trials, each chosen with the ones before it pending (believers).
@@ -490,6 +511,7 @@ class Optimizer:
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
             raise ValueError(f"k must be an integer >= 1, got {k!r}")
         saved = self._P
+        self._start_clock()
         picks: list[Suggestion] = []
         candidates = np.empty((0, self._D))  # unit box, modes of the first search
         try:
@@ -516,6 +538,8 @@ class Optimizer:
                     self._P = np.vstack([self._P, u[None, :]])
         finally:
             self._P = saved
+        if self._timed_out:
+            return [dataclasses.replace(p, complete=False) for p in picks]
         return picks
 
     def _pick(
@@ -568,7 +592,9 @@ class Optimizer:
             expansions=s.expansions,
             merge_radius=s.merge_radius,
             terms=BoundTerms(model.gp, s.max_step),
+            deadline=self._deadline,
         )
+        self._timed_out = self._timed_out or modes.timed_out
         # Merged starts stopped on the way up a hill that a start of higher merit climbed on:
         # never first, and good places for a batch's later picks to climb from (_pick).
         order = np.argsort(-modes.merit, kind="stable")
@@ -844,6 +870,7 @@ class Optimizer:
             max_width=self.max_width,
             kernel=s.kernel,
             min_noise=s.min_noise,
+            seconds=s.fit_seconds,
         )
 
     def _model(self) -> _Model:

@@ -72,6 +72,8 @@ class Settings:
     fit_restarts: int = 2  # random restarts of L-BFGS-B beside the default start
     blas_threads: int | None = 1  # BLAS threads while computing (None: leave BLAS alone)
     max_exact: int = 2000  # the GP conditions on every told trial up to this many (_subset.py)
+    search_seconds: float = 10.0  # an ask's mode search stops here with the best so far
+    fit_seconds: float = 30.0  # a hyperparameter fit keeps the best of its restarts so far
 
     def __post_init__(self) -> None:
         _check(self)
@@ -139,11 +141,40 @@ def _number(name: str, value: Any, *, positive: bool = True, allow_none: bool = 
         raise ValueError(f"setting {name!r} must be > 0, got {value!r}")
 
 
+# The largest value of each setting whose cost grows with it, so that no study's settings can
+# hold the server for minutes or fill its memory: an ask's work is about max_starts + extra_starts
+# climbs of max_iterations steps of up to 2^expansions trial points each, a fit (fit_restarts + 1)
+# L-BFGS-B runs on fit_max_points trials, and the GP's memory grows as max_exact².
+LIMITS: dict[str, int] = {
+    "n_initial": 1000,
+    "expansions": 12,
+    "max_starts": 256,
+    "extra_starts": 256,
+    "max_iterations": 1000,
+    "fit_start": 1000,
+    "fit_max_points": 2048,
+    "fit_restarts": 16,
+    "blas_threads": 64,
+    "max_exact": 5000,
+}
+
+
+# The longest deadline a study may set for one ask's search or one fit.
+MAX_SECONDS = 600.0
+
+
 def _integer(name: str, value: Any, minimum: int, *, allow_none: bool = False) -> None:
     if value is None and allow_none:
         return
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"setting {name!r} must be an integer >= {minimum}, got {value!r}")
+    largest = LIMITS.get(name)
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int)
+        or value < minimum
+        or (largest is not None and value > largest)
+    ):
+        within = f"between {minimum} and {largest}" if largest is not None else f">= {minimum}"
+        raise ValueError(f"setting {name!r} must be an integer {within}, got {value!r}")
 
 
 def _check(s: Settings) -> None:
@@ -196,12 +227,19 @@ def _check(s: Settings) -> None:
     _integer("extra_starts", s.extra_starts, 0)
     _integer("max_iterations", s.max_iterations, 1)
     _number("tolerance", s.tolerance)
+    if s.tolerance < 1e-12:
+        raise ValueError(f"setting 'tolerance' must be >= 1e-12 widths, got {s.tolerance!r}")
     _integer("fit_start", s.fit_start, 2)
     _number("refit_growth", s.refit_growth, allow_none=True)
     _integer("fit_max_points", s.fit_max_points, 2)
     _integer("fit_restarts", s.fit_restarts, 0)
     _integer("blas_threads", s.blas_threads, 1, allow_none=True)
     _integer("max_exact", s.max_exact, 4)
+    for name in ("search_seconds", "fit_seconds"):
+        value = getattr(s, name)
+        _number(name, value)
+        if value > MAX_SECONDS:
+            raise ValueError(f"setting {name!r} must be at most {MAX_SECONDS:g} s, got {value!r}")
 
 
 # The paper's search exactly: κ fixed, starts at the stored points (and random ones) only, and

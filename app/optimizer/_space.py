@@ -97,11 +97,40 @@ def parameter(spec: Mapping[str, Any] | Parameter, index: int = 0) -> Parameter:
         )
     if log and low <= 0.0:
         raise ValueError(f"parameter {name!r} is on a log scale: it needs low > 0, got {low}")
+    _resolvable(name, low, high)
+    if log:
+        _resolvable(name + " (log)", math.log(low), math.log(high))
     if kind == "int" and (low != math.floor(low) or high != math.floor(high)):
         raise ValueError(
             f"parameter {name!r} is an integer: low and high must be integers, got {low} and {high}"
         )
     return Parameter(name, low, high, kind, log, None)
+
+
+# What the GP can resolve in float64: bounds no larger than MAX_BOUND in magnitude, and a span
+# at least MIN_RELATIVE_SPAN of the larger |bound| (and MIN_SPAN in absolute terms). A value
+# near |x| is known to 2.2e-16 |x|, so in the unit box to 2.2e-16 |x| / span ≤ 2.2e-10: finer
+# than the 1e-9 at which two points are the same point (SAME_POINT), so a told point is
+# recognised as the design point or suggestion it came from.
+MAX_BOUND = 1e15
+MIN_RELATIVE_SPAN = 1e-6
+MIN_SPAN = 1e-100
+
+
+def _resolvable(name: str, low: float, high: float) -> None:
+    """Raises a ValueError when [low, high] is beyond what the model's arithmetic resolves."""
+    if max(abs(low), abs(high)) > MAX_BOUND:
+        raise ValueError(
+            f"parameter {name!r} has a bound beyond ±{MAX_BOUND:g} ({low}, {high}): rescale it "
+            "(a unit of 1e3 or 1e6), or give it a log scale"
+        )
+    span = high - low
+    if span < MIN_SPAN or span < MIN_RELATIVE_SPAN * max(abs(low), abs(high)):
+        raise ValueError(
+            f"parameter {name!r} has a range too narrow for float64 ({low}, {high}): its span "
+            f"must be at least {MIN_RELATIVE_SPAN:g} of its larger bound and {MIN_SPAN:g}; "
+            "shift or rescale it"
+        )
 
 
 def _finite(name: str, key: str, value: Any) -> float:
@@ -322,4 +351,6 @@ def _from_bounds(bounds: Any) -> tuple[Parameter, ...]:
             f"parameter {i} has low >= high ({b[i, 0]} >= {b[i, 1]}): "
             "give each parameter a range with low < high"
         )
+    for i, (lo, hi) in enumerate(b):
+        _resolvable(f"x{i}", float(lo), float(hi))
     return tuple(Parameter(f"x{i}", float(lo), float(hi)) for i, (lo, hi) in enumerate(b))

@@ -9,8 +9,8 @@ import pytest
 
 pytest.importorskip("optuna", reason="the optuna extra is not installed")
 
-from benchmarks import via_optuna  # noqa: E402
-from benchmarks.peers import DEFAULT_PEERS  # noqa: E402
+from benchmarks import via_optuna
+from benchmarks.peers import DEFAULT_PEERS
 
 
 def test_the_adapter_matches_the_native_optimizer_and_reports_its_overhead(

@@ -56,7 +56,7 @@ def test_all_points_are_kept_up_to_the_size() -> None:
 
 def test_below_the_threshold_predictions_and_suggestions_are_bit_identical() -> None:
     X, y = _data(3, 60, 2)
-    exact = _told(X, y, 3, max_exact=10**6)
+    exact = _told(X, y, 3, max_exact=5000)
     default = _told(X, y, 3)
     at_limit = _told(X, y, 3, max_exact=60)
     Q = np.random.default_rng(0).random((30, 2))
@@ -85,7 +85,7 @@ def test_near_the_incumbent_the_subset_gp_agrees_with_the_exact_one(
     # dropped trials matter more; the subset's suggestion has an exact-model merit within 6e-5
     # of the exact suggestion's (relative) with either.
     X, y = _data(0, 200, 2)
-    exact = _told(X, y, 0, max_exact=10**6, kernel=kernel)
+    exact = _told(X, y, 0, max_exact=5000, kernel=kernel)
     subset = _told(X, y, 0, max_exact=60, kernel=kernel)
     widths = exact._model().hyper.widths
     rng = np.random.default_rng(1)
