@@ -23,19 +23,25 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import multiprocessing
 import os
 import threading
 from collections import OrderedDict
-from collections.abc import Callable
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import datetime
 from functools import partial
-from typing import Any
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+
+from app.model_backend import Fitted, StudyView, Suggested, ToldKey, TrialData
+from app.processes import LazyExecutor, spawned_worker, watch_parent
+from app.schemas import Model, Prediction, Predictions, SearchState
+
+if TYPE_CHECKING:  # the optimizer is imported where it runs: the model process, not the server
+    from app.optimizer import Optimizer
+    from app.optimizer._fit import Hyperparameters
 
 # Studies whose optimizers stay in memory; the least recently used beyond this are dropped.
 MAX_CACHED_STUDIES = 64
@@ -51,87 +57,20 @@ def _load_fit() -> None:
 
 def _start_fitter(parent_pid: int) -> None:
     """Initialises the fitting process: lower priority, and it ends with its parent."""
-    from app.model_runner import watch_parent
-
     with contextlib.suppress(AttributeError, OSError):  # no nice: the same priority, then
         os.nice(FIT_NICENESS)
     watch_parent(parent_pid)
 
 
-def spawned_worker(initializer: Callable[[int], None]) -> ProcessPoolExecutor:
-    """Gives a pool of one worker process, started with spawn (forking a process that runs
-    threads is unsafe) and initialised with initializer(pid of this, its parent, process)."""
-    return ProcessPoolExecutor(
-        max_workers=1,
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=initializer,
-        initargs=(os.getpid(),),
-    )
-
-
-class LazyExecutor:
-    """An executor made on first use, and made again after its worker process died.
-
-    A caller that meets BrokenProcessPool (the process was killed, or ran out of memory)
-    calls `discard` with the executor it used, so that the next `get` starts another.
-    """
-
-    def __init__(self, make: Callable[[], Executor]) -> None:
-        self._make = make
-        self._executor: Executor | None = None
-        self._guard = threading.Lock()
-
-    def get(self) -> Executor:
-        """Gives the executor, making it if there is none."""
-        with self._guard:
-            if self._executor is None:
-                self._executor = self._make()
-            return self._executor
-
-    def discard(self, executor: Executor) -> None:
-        """Drops `executor` if it is still the current one (another caller may have already)."""
-        with self._guard:
-            if self._executor is executor:
-                self._executor = None
-
-    def close(self, wait: bool = False) -> None:
-        """Stops the executor, if one was made (`wait`: until it has), cancelling queued work."""
-        with self._guard:
-            executor, self._executor = self._executor, None
-        if executor is not None:
-            executor.shutdown(wait=wait, cancel_futures=True)
-
-
-@dataclass(frozen=True)
-class StudyView:
-    """What the optimizer of one study is built from, read from its row."""
-
-    id: int
-    created_at: datetime
-    names: tuple[str, ...]
-    bounds: tuple[tuple[float, float], ...]
-    settings: dict[str, Any]
-    initial_points: tuple[tuple[float, ...], ...] | None
-    seed: int
-
-
-@dataclass(frozen=True)
-class TrialData:
-    """A study's trials as the optimizer sees them: told ones in told order, pending points."""
-
-    told: tuple[tuple[tuple[datetime, int], tuple[float, ...], float], ...]  # (key, x, reward)
-    pending: tuple[tuple[float, ...], ...]
-    max_trial_id: int
-
-
 @dataclass
 class _Entry:
-    optimizer: Any
-    told: list[tuple[datetime, int]] = field(default_factory=list)  # (told time, id), in order
-    fit: tuple[int, Future[Any]] | None = None  # the background fit running: (size, result)
+    optimizer: Optimizer
+    told: list[ToldKey] = field(default_factory=list)  # (told time, id), in order
+    # The background fit running: (how many told trials it fits, its result).
+    fit: tuple[int, Future[Hyperparameters]] | None = None
 
 
-def build_optimizer(view: StudyView) -> Any:
+def build_optimizer(view: StudyView) -> Optimizer:
     """Gives a fresh optimizer for the study; ValueError if its settings are not acceptable."""
     from app.optimizer import Optimizer
 
@@ -144,21 +83,9 @@ def build_optimizer(view: StudyView) -> Any:
     )
 
 
-@dataclass(frozen=True)
-class Suggested:
-    """An optimizer's Suggestion as plain numbers (it crosses process boundaries)."""
-
-    x: tuple[float, ...]
-    mean: float
-    std: float
-    merit: float
-    confidence_share: float
-    shift: float
-    initial: bool
-
-
 class ModelCache:
-    """Gives each study's optimizer, brought up to date with the trials passed in.
+    """Gives each study's optimizer, brought up to date with the trials passed in: the
+    in-process ModelBackend (and, inside the model process, the child's own).
 
     Not thread-safe: callers serialise the use of one study (ModelRunner's per-study lock).
     """
@@ -180,14 +107,14 @@ class ModelCache:
             else partial(ThreadPoolExecutor, max_workers=1, thread_name_prefix="merit-fit")
         )
 
-    def optimizer(self, view: StudyView, data: TrialData) -> Any:
+    def optimizer(self, view: StudyView, data: TrialData) -> Optimizer:
         """Gives the study's optimizer with exactly `data`'s told trials and pending points."""
-        key = (view.id, view.created_at)
+        key = view.key
         with self._guard:
             entry = self._entries.get(key)
             if entry is not None:
                 self._entries.move_to_end(key)
-        order = [told_key for told_key, _, _ in data.told]
+        order = data.order()
         if entry is None or order[: len(entry.told)] != entry.told:
             entry = _Entry(build_optimizer(view))
             if self._background_fits:
@@ -249,7 +176,10 @@ class ModelCache:
     def suggest_batch(self, view: StudyView, data: TrialData, k: int) -> list[Suggested]:
         """Gives the study's next k trials for `data`, each pending for the next ones (the
         first is the optimizer's suggestion; the state is not changed)."""
-        return [_plain(s) for s in self.optimizer(view, data).suggest_batch(k)]
+        return [
+            Suggested.model_validate(s, from_attributes=True)
+            for s in self.optimizer(view, data).suggest_batch(k)
+        ]
 
     def warm(self) -> None:
         """Loads the optimizer's modules and runs one small suggestion, so that the first real
@@ -265,41 +195,33 @@ class ModelCache:
             # the first refit does not wait for its start.
             self._fitter.get().submit(_load_fit)
 
-    def predict(
-        self, view: StudyView, data: TrialData, X: list[list[float]]
-    ) -> tuple[list[float], list[float], list[float]]:
+    def predict(self, view: StudyView, data: TrialData, X: list[list[float]]) -> Predictions:
         """Gives μ, σ and merit at the points X (original units)."""
         posterior = self.optimizer(view, data).predict(np.asarray(X, float))
-        return (
-            [float(v) for v in posterior.mean],
-            [float(v) for v in posterior.std],
-            [float(v) for v in posterior.merit],
+        return Predictions(
+            predictions=[
+                Prediction(mean=float(m), std=float(s), merit=float(u))
+                for m, s, u in zip(posterior.mean, posterior.std, posterior.merit, strict=True)
+            ]
         )
 
-    def hyperparameters(self, view: StudyView, data: TrialData) -> dict[str, Any]:
-        """Gives the model's hyperparameters for `data` as plain JSON values, and `final`:
-        whether they are the ones the schedule wants (no background fit is due)."""
+    def hyperparameters(self, view: StudyView, data: TrialData) -> Fitted:
+        """Gives the model's hyperparameters for `data` (widths per parameter), and whether they
+        are the ones the schedule wants (no background fit is due)."""
         optimizer = self.optimizer(view, data)
-        hyper = dict(optimizer.hyperparameters)
-        fitted = hyper.pop("fitted_trials")
-        plain: dict[str, Any] = {
-            k: ([float(w) for w in np.atleast_1d(v)] if k == "widths" else float(v))
-            for k, v in hyper.items()
-        }
-        plain["fitted_trials"] = None if fitted is None else int(fitted)
-        plain["final"] = optimizer.fit_job() is None
-        plain["search"], plain["search_note"] = optimizer.search_state()
-        return plain
-
-
-def _plain(s: Any) -> Suggested:
-    """Gives an optimizer's Suggestion as plain numbers."""
-    return Suggested(
-        x=tuple(float(v) for v in np.asarray(s.x, float)),
-        mean=float(s.mean),
-        std=float(s.std),
-        merit=float(s.merit),
-        confidence_share=float(s.confidence_share),
-        shift=float(s.shift),
-        initial=bool(s.initial),
-    )
+        hyper = optimizer.hyperparameters
+        fitted = hyper["fitted_trials"]
+        widths = np.broadcast_to(np.asarray(hyper["widths"], float), (len(view.names),))
+        search, note = optimizer.search_state()
+        model = Model(
+            amplitude=float(hyper["amplitude"]),
+            noise=float(hyper["noise"]),
+            widths={n: float(w) for n, w in zip(view.names, widths, strict=True)},
+            max_step=float(hyper["max_step"]),
+            kappa=float(hyper["kappa"]),
+            merit_at_infinity=float(hyper["merit_at_infinity"]),
+            fitted_trials=None if fitted is None else int(fitted),
+            search=cast(SearchState, search),
+            search_note=note,
+        )
+        return Fitted(model=model, final=optimizer.fit_job() is None)

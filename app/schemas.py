@@ -75,6 +75,8 @@ Point = Annotated[dict[str, FiniteFloat], AfterValidator(_finite_json)]
 Text = Annotated[str, StringConstraints(max_length=2000, pattern=r"^[^\x00]*$")]
 Worker = Annotated[str, StringConstraints(max_length=200, pattern=r"^[^\x00]*$")]
 State = Literal["pending", "complete", "failed", "expired"]
+# The optimizer's search states (Optimizer.search_state).
+SearchState = Literal["exploring", "exploiting one mode"]
 
 
 class _Body(BaseModel):
@@ -204,7 +206,7 @@ class Model(BaseModel):
             "so right after a tell this can lag the schedule's refit"
         ),
     )
-    search: Literal["exploring", "exploiting one mode"] = Field(
+    search: SearchState = Field(
         default="exploring",
         description=(
             "'exploiting one mode' when the merit far from the data is below the best told "

@@ -32,7 +32,8 @@ from sqlalchemy.orm import Session
 
 from app.db import Database
 from app.errors import ConflictError, InvalidError, MeritError, NotFoundError
-from app.model_cache import StudyView, Suggested, TrialData, build_optimizer
+from app.model_backend import StudyView, Suggested, TrialData
+from app.model_cache import build_optimizer
 from app.model_runner import ModelRunner
 from app.models import COMPLETE, EXPIRED, FAILED, PENDING, Study, Trial
 from app.schemas import (
@@ -40,7 +41,6 @@ from app.schemas import (
     Counts,
     Model,
     Parameter,
-    Prediction,
     Predictions,
     StudyCreate,
     StudyPublic,
@@ -83,14 +83,6 @@ def utc_now() -> datetime:
 def _aware(moment: datetime | None) -> datetime | None:
     """Gives a stored (naive UTC) time marked as UTC, so it is written with a `Z`."""
     return None if moment is None else moment.replace(tzinfo=UTC)
-
-
-def _finite_or_none(value: float | None) -> float | None:
-    """Gives the value, or None for NaN (JSON has no NaN; the contract uses null)."""
-    if value is None:
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None
 
 
 def _study_parameters(study: Study) -> list[Parameter]:
@@ -173,7 +165,7 @@ class Service:
     def __init__(self, db: Database, lease_seconds: float, model_process: bool = True) -> None:
         self.db = db
         self.lease_seconds = lease_seconds
-        self.models = ModelRunner(in_child_process=model_process)
+        self.models = ModelRunner.make(in_child_process=model_process)
         self._queues: dict[int, _AskQueue] = {}
         self._ids: dict[str, int] = {}
         self._tells = _TellQueue()
@@ -285,20 +277,7 @@ class Service:
         )
 
     def _model(self, session: Session, study: Study) -> Model:
-        view, data = _view(study), self._trial_data(session, study)
-        hyper = self.models.hyperparameters(view, data)
-        widths = np.broadcast_to(np.asarray(hyper["widths"], float), (len(view.names),))
-        return Model(
-            amplitude=float(hyper["amplitude"]),
-            noise=float(hyper["noise"]),
-            widths={n: float(w) for n, w in zip(view.names, widths, strict=True)},
-            max_step=float(hyper["max_step"]),
-            kappa=float(hyper["kappa"]),
-            merit_at_infinity=float(hyper["merit_at_infinity"]),
-            fitted_trials=hyper["fitted_trials"],
-            search=hyper["search"],
-            search_note=hyper["search_note"],
-        )
+        return self.models.hyperparameters(_view(study), self._trial_data(session, study)).model
 
     # ---- trials --------------------------------------------------------------------------
 
@@ -445,12 +424,7 @@ class Service:
                 study_id=study.id,
                 state=PENDING,
                 params={n: float(v) for n, v in zip(names, x, strict=True)},
-                mean=_finite_or_none(suggestion.mean),
-                std=_finite_or_none(suggestion.std),
-                merit=_finite_or_none(suggestion.merit),
-                confidence_share=_finite_or_none(suggestion.confidence_share),
-                shift=_finite_or_none(suggestion.shift),
-                initial=bool(suggestion.initial),
+                **suggestion.expectation(),
                 worker=worker,
                 asked_at=now,
                 lease_expires_at=lease,
@@ -699,13 +673,7 @@ class Service:
             study = self._study(session, name)
             X = [point_vector(study, p, f"points[{i}]") for i, p in enumerate(points)]
             view, data = _view(study), self._trial_data(session, study)
-        means, stds, merits = self.models.predict(view, data, X)
-        return Predictions(
-            predictions=[
-                Prediction(mean=m, std=s, merit=u)
-                for m, s, u in zip(means, stds, merits, strict=True)
-            ]
-        )
+        return self.models.predict(view, data, X)
 
 
 def _no_study(name: str) -> NotFoundError:

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.model_cache import ModelCache, StudyView, TrialData
+from app.model_backend import StudyView, TrialData
+from app.model_cache import ModelCache
 from app.optimizer import Optimizer
 from app.optimizer._fit import fit_hyperparameters
 
@@ -45,7 +46,7 @@ def test_an_ask_does_not_wait_for_a_refit_and_the_refit_lands_afterwards(
     X = np.random.default_rng(5).random((48, 3))
     cache = ModelCache()
     cache.suggest_batch(VIEW, _data(X[:40]), 1)  # the study's first fit: inside the ask
-    assert cache.hyperparameters(VIEW, _data(X[:40]))["fitted_trials"] == 40
+    assert cache.hyperparameters(VIEW, _data(X[:40])).model.fitted_trials == 40
     # Fits from now on wait for the test's word, so an ask that waited for one would hang.
     release = threading.Event()
 
@@ -57,18 +58,18 @@ def test_an_ask_does_not_wait_for_a_refit_and_the_refit_lands_afterwards(
     # 48 told: the schedule wants the fit of the first 44, which now runs in the background.
     assert len(cache.suggest_batch(VIEW, _data(X), 2)) == 2
     waiting = cache.hyperparameters(VIEW, _data(X))
-    assert waiting["fitted_trials"] == 40 and not waiting["final"]
+    assert waiting.model.fitted_trials == 40 and not waiting.final
     release.set()
     cache.wait_for_fits()
     landed = cache.hyperparameters(VIEW, _data(X))
-    assert landed["fitted_trials"] == 44 and landed["final"]
+    assert landed.model.fitted_trials == 44 and landed.final
     fitted = ("amplitude", "noise", "widths")  # (widths alone can sit at their cap in both)
-    assert [landed[k] for k in fitted] != [waiting[k] for k in fitted]
+    assert [getattr(landed.model, k) for k in fitted] != [getattr(waiting.model, k) for k in fitted]
     # Once it has landed, the model and the next suggestion are a fresh optimizer's.
     fresh = _fresh(X)
     expected = fresh.hyperparameters
-    assert landed["widths"] == expected["widths"]
-    assert landed["amplitude"] == expected["amplitude"]
+    assert list(landed.model.widths.values()) == expected["widths"]
+    assert landed.model.amplitude == expected["amplitude"]
     suggestion = cache.suggest_batch(VIEW, _data(X), 1)[0]
     np.testing.assert_array_equal(suggestion.x, fresh.suggest().x)
 
@@ -79,4 +80,4 @@ def test_without_background_fits_every_answer_is_a_fresh_optimizers() -> None:
     cache.suggest_batch(VIEW, _data(X[:40]), 1)
     got = cache.suggest_batch(VIEW, _data(X), 1)[0]
     np.testing.assert_array_equal(got.x, _fresh(X).suggest().x)
-    assert cache.hyperparameters(VIEW, _data(X))["final"]
+    assert cache.hyperparameters(VIEW, _data(X)).final
