@@ -11,7 +11,7 @@ import pytest
 
 from app.db import Database
 from app.schemas import AskAnswer, Parameter, StudyCreate
-from app.service import Service
+from app.service import Service, store
 from tests.app.helpers import FAST, PARAMETERS, reward_of
 
 WAITING = 8
@@ -38,7 +38,7 @@ def _study(service: Service) -> int:
         answer = service.ask("queue", worker="setup")
         service.tell("queue", answer.trial_id, reward_of(answer.params), None)
     with service.db.session() as session:
-        return service._study(session, "queue").id
+        return store.study_by_name(session, "queue").id
 
 
 def test_queued_asks_are_served_by_one_batch_of_distinct_trials(service: Service) -> None:
@@ -69,7 +69,7 @@ def test_queued_asks_are_served_by_one_batch_of_distinct_trials(service: Service
         for t in threads:
             t.start()
         deadline = time.monotonic() + 30.0
-        while len(service._queue(study_id).waiting) < WAITING:
+        while service.asks.queue("queue").waiting() < WAITING:
             assert time.monotonic() < deadline, "the asks never queued"
             time.sleep(0.01)
     for t in threads:
@@ -111,7 +111,7 @@ def test_a_failing_batch_fails_every_ask_in_it_and_the_next_ask_works(
     with service.models.lock(study_id):
         for t in threads:
             t.start()
-        while len(service._queue(study_id).waiting) < 3:
+        while service.asks.queue("queue").waiting() < 3:
             time.sleep(0.01)
     for t in threads:
         t.join()

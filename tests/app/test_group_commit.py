@@ -13,7 +13,7 @@ from sqlalchemy import event
 from app.db import Database
 from app.errors import ConflictError
 from app.schemas import Parameter, StudyCreate
-from app.service import Service
+from app.service import Service, rules
 from tests.app.helpers import FAST, PARAMETERS
 
 TELLS = 12
@@ -50,11 +50,11 @@ def _tell_together(service: Service, tells: list[tuple[int, float]]) -> tuple[li
             outcomes[i] = error
 
     threads = [threading.Thread(target=tell, args=(i,)) for i in range(len(tells))]
-    with service._tells.committer:  # as if a group were being committed right now
+    with service.tells.queue.lock:  # as if a group were being committed right now
         for thread in threads:
             thread.start()
         deadline = time.monotonic() + 30
-        while len(service._tells.waiting) < len(tells):
+        while service.tells.queue.waiting() < len(tells):
             assert time.monotonic() < deadline
             time.sleep(0.01)
     for thread in threads:
@@ -83,14 +83,14 @@ def test_a_group_whose_commit_fails_is_retried_one_tell_at_a_time(
     service: Service, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     ids = [service.ask("g", worker="w").trial_id for _ in range(TELLS)]
-    apply = service._apply_tell
+    apply = rules.apply_tell
 
-    def breaking(trial: Any, name: str, trial_id: int, *rest: Any) -> Any:
-        if trial_id == ids[3]:
+    def breaking(trial: Any, *rest: Any) -> Any:
+        if trial.id == ids[3]:
             raise RuntimeError("the database broke on this one")
-        return apply(trial, name, trial_id, *rest)
+        return apply(trial, *rest)
 
-    monkeypatch.setattr(service, "_apply_tell", breaking)
+    monkeypatch.setattr(rules, "apply_tell", breaking)
     outcomes, commits = _tell_together(service, [(i, 0.25) for i in ids])
     assert isinstance(outcomes[3], RuntimeError)
     assert all(o.reward == 0.25 for k, o in enumerate(outcomes) if k != 3)

@@ -1,0 +1,95 @@
+"""What the endpoints do, one part per job; the routers call `Service`, which hands each call
+to its part:
+
+- `studies`: create, list and read studies, predictions (`Studies`);
+- `asks`: the next trials, batched per study, committed optimistically (`Asks`);
+- `tells`: rewards, committed in groups (`Tells`);
+- `trials`: fail, heartbeat, add and list trials (`Trials`);
+- `store`: the queries, rows in and the API's models out; `rules`: the domain rules;
+  `coalescer`: the leader/follower batching that asks and tells share.
+
+Every rule of the HTTP contract lives here, with errors that say what to do.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from app.db import Database
+from app.model_runner import ModelRunner
+from app.schemas import AskAnswer, Predictions, StudyCreate, StudyPublic, TrialPublic
+from app.service.asks import Asks
+from app.service.store import PointCache, utc_now
+from app.service.studies import Studies
+from app.service.tells import Tell, Tells
+from app.service.trials import Trials
+
+__all__ = ["Service", "utc_now"]
+
+
+class Service:
+    """Gives the answers of the HTTP API, on one database."""
+
+    def __init__(self, db: Database, lease_seconds: float, model_process: bool = True) -> None:
+        self.db = db
+        self.lease_seconds = lease_seconds
+        self.models = ModelRunner.make(in_child_process=model_process)
+        points: PointCache = {}  # study id: trial id: x, shared by every part that reads them
+        self.studies = Studies(db, self.models, points)
+        self.asks = Asks(db, self.models, points, lease_seconds)
+        self.tells = Tells(db)
+        self.trials_ = Trials(db, lease_seconds)
+
+    def create_study(self, body: StudyCreate) -> StudyPublic:
+        """Stores a new study and gives it; ConflictError if the name is taken."""
+        return self.studies.create(body)
+
+    def list_studies(self) -> list[StudyPublic]:
+        """Gives every study, oldest first."""
+        return self.studies.all()
+
+    def get_study(self, name: str) -> StudyPublic:
+        """Gives one study with its counts, best trial and current model."""
+        return self.studies.get(name)
+
+    def predict(self, name: str, points: Sequence[dict[str, float]]) -> Predictions:
+        """Gives μ, σ and merit at each point, from the model the next ask would use."""
+        return self.studies.predict(name, points)
+
+    def ask(self, name: str, worker: str | None) -> AskAnswer:
+        """Stores and gives the study's next trial: an initial point, else the best mode."""
+        return self.asks.ask(name, worker)
+
+    def tell(
+        self, name: str, trial_id: int, reward: float, info: dict[str, Any] | None
+    ) -> TrialPublic:
+        """Stores the trial's reward and gives the trial, once committed (see `tells`)."""
+        return self.tells.tell(Tell(name, trial_id, reward, info))
+
+    def fail(self, name: str, trial_id: int, reason: str | None) -> TrialPublic:
+        """Marks the trial failed and gives it; repeating is safe."""
+        return self.trials_.fail(name, trial_id, reason)
+
+    def heartbeat(self, name: str, trial_id: int) -> TrialPublic:
+        """Extends the pending trial's lease and gives it."""
+        return self.trials_.heartbeat(name, trial_id)
+
+    def add_trial(
+        self,
+        name: str,
+        params: dict[str, float],
+        reward: float,
+        info: dict[str, Any] | None,
+        worker: str | None,
+    ) -> TrialPublic:
+        """Stores a completed trial run elsewhere (a demonstration, imported history)."""
+        return self.trials_.add(name, params, reward, info, worker)
+
+    def trials(self, name: str, state: str | None = None) -> list[TrialPublic]:
+        """Gives the study's trials in id order, optionally only those in one state."""
+        return self.trials_.of(name, state)
+
+    def trials_csv(self, name: str, state: str | None = None) -> str:
+        """Gives the study's trials as CSV: one column per parameter, then the trial's fields."""
+        return self.trials_.as_csv(name, state)

@@ -1,0 +1,73 @@
+"""Studies: create, list and read them (with their counts, best trial and model), and the
+model's predictions."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from app.db import Database
+from app.errors import ConflictError
+from app.model_runner import ModelRunner
+from app.models import Study
+from app.schemas import Predictions, StudyCreate, StudyPublic
+from app.service import rules, store
+
+
+class Studies:
+    """Studies on one database, their models from one ModelRunner."""
+
+    def __init__(self, db: Database, models: ModelRunner, points: store.PointCache) -> None:
+        self.db = db
+        self.models = models
+        self.points = points
+
+    def create(self, body: StudyCreate) -> StudyPublic:
+        """Stores a new study and gives it; ConflictError if the name is taken."""
+        rules.check_new_study(body)
+        with self.db.session(write=True) as session:
+            if store.name_taken(session, body.name):
+                raise ConflictError(
+                    f"a study named {body.name!r} exists already; pick another name or use it "
+                    f"with GET /v1/studies/{body.name}"
+                )
+            study = store.study_row(body)
+            study.settings, study.settings_version = rules.resolved_settings(body.settings)
+            session.add(study)
+            try:
+                session.flush()
+            except IntegrityError as error:
+                # Another request created the same name between the check and the insert.
+                raise ConflictError(f"a study named {body.name!r} exists already") from error
+            return self._public(session, study)
+
+    def all(self) -> list[StudyPublic]:
+        """Gives every study, oldest first."""
+        with self.db.session() as session:
+            return [self._public(session, s) for s in store.all_studies(session)]
+
+    def get(self, name: str) -> StudyPublic:
+        """Gives one study with its counts, best trial and current model."""
+        with self.db.session() as session:
+            return self._public(session, store.study_by_name(session, name))
+
+    def _public(self, session: Session, study: Study) -> StudyPublic:
+        now = store.utc_now()
+        counted = store.counts(session, study, now)
+        best = store.best_trial(session, study)
+        model = None
+        if counted.complete:
+            data = store.trial_data(session, study, self.points, store.utc_now())
+            model = self.models.hyperparameters(store.view(study), data).model
+        return store.study_public(study, now, counted, best, model)
+
+    def predict(self, name: str, points: Sequence[dict[str, float]]) -> Predictions:
+        """Gives μ, σ and merit at each point, from the model the next ask would use."""
+        with self.db.session() as session:
+            study = store.study_by_name(session, name)
+            X = [rules.point_vector(study, p, f"points[{i}]") for i, p in enumerate(points)]
+            view = store.view(study)
+            data = store.trial_data(session, study, self.points, store.utc_now())
+        return self.models.predict(view, data, X)
