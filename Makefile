@@ -37,6 +37,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+	$(BIN)/lint-imports
 
 test: lint docs-build
 	@$(BIN)/python -m pytest; status=$$?; $(USAGE); exit $$status
