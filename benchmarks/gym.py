@@ -10,7 +10,7 @@ good episode near 1 in size (see TASKS for each task's policy, bounds and scale)
 How each optimizer runs, `--episodes` episodes per (task, optimizer, seed):
 - merit: a real `merit serve` (started here on a temporary SQLite file and a free port), one
   study per (task, seed) with the server's default settings and the study's seed = the seed,
-  and TWO worker threads that each loop ask -> episode -> tell through `sim_worker.client`
+  and TWO worker threads that each loop ask -> episode -> tell through `app.client`
   until the budget is asked, as a user's cluster would. So up to two trials are pending at an
   ask, and which worker tells first depends on timing: Merit's runs are not reproducible to the
   last bit, the others' are.
@@ -413,7 +413,7 @@ def _merit_worker(
     index: int,
 ) -> None:
     """One worker: ask -> episode -> tell until the study's budget of asks is spent."""
-    from sim_worker.client import MeritClient
+    from app.client import MeritClient
 
     episodes = Episodes()
     try:
@@ -452,7 +452,7 @@ def _merit_worker(
 
 def run_merit(spec: RunSpec, url: str, made_by: str) -> dict[str, Any]:
     """Gives the record of one Merit run through the server at url, and writes its checkpoint."""
-    from sim_worker.client import MeritClient
+    from app.client import MeritClient
 
     task = TASKS[spec.task]
     record = _new_record(spec, made_by)
@@ -891,7 +891,7 @@ def main(argv: list[str]) -> int:
             "merit_settings": merit_settings(),
             "merit": "a real `merit serve` (temporary SQLite file), one study per (task, seed) "
             "with seed = seed and these settings ({} = the defaults), two worker threads each "
-            "asking -> running the episode -> telling through sim_worker.client",
+            "asking -> running the episode -> telling through app.client",
             "optuna-gp": "optuna.samplers.GPSampler(seed=seed), defaults (10 start-up trials), "
             "in-process, two trials in flight (ask two, then tell the older, ask one more)",
             "random": "uniform in the box, numpy default_rng(seed), sequential",

@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from app.client import MeritClient
 from benchmarks._common import environment, save_figure, say, stream, write_json
-from sim_worker.client import MeritClient
 
 GOALS = {"tell_p99_ms": 50.0, "ask_p50_ms": 100.0}
 SERVER_START_TIMEOUT_S = 60.0

@@ -26,10 +26,11 @@ from typing import Any
 import numpy as np
 import viser
 
+from app.client import MeritAPIError, MeritClient, ServerUnreachableError
 from dashboard import views
 from dashboard.page import NO_STUDY, Page, build_page, slice_scales
 from dashboard.scene import Scene
-from dashboard.source import ServerError, ServerUnreachableError, Source
+from dashboard.source import connect
 
 _EMPTY = np.zeros(0)
 # With many trials every model answer costs the server a refit (about a second at 1000 trials),
@@ -91,7 +92,7 @@ class Dashboard:
     def __init__(
         self,
         server: viser.ViserServer,
-        source: Source,
+        source: MeritClient,
         study: str | None = None,
         interval: float = 1.0,
         follow: bool = False,
@@ -102,7 +103,7 @@ class Dashboard:
         # With follow, a study created after the page started is shown as soon as it appears.
         self.follow = follow
         self._seen: set[str] | None = None
-        self.page: Page = build_page(server, source.url)
+        self.page: Page = build_page(server, source.server)
         self.scene = Scene(server)
         self._lock = threading.Lock()
         self._shared = _Shared(preferred_study=study)
@@ -150,7 +151,7 @@ class Dashboard:
             if wanted is None:
                 continue
             # A failure is the poller's to show; the next new trial asks again.
-            with contextlib.suppress(ServerUnreachableError, ServerError):
+            with contextlib.suppress(ServerUnreachableError, MeritAPIError):
                 self._read_model(*wanted)
             self._wake.set()
             self._stop.wait(MODEL_EVERY_S)
@@ -170,12 +171,12 @@ class Dashboard:
             fetched = self._fetch()
         except ServerUnreachableError:
             self.page.status.content = (
-                f"**server unreachable** at {self.source.url}: retrying every "
+                f"**server unreachable** at {self.source.server}: retrying every "
                 f"{self.interval:g} s (is `merit serve` running?)"
             )
             return timing
-        except ServerError as error:
-            self.page.status.content = f"**server error** from {self.source.url}: {error}"
+        except MeritAPIError as error:
+            self.page.status.content = f"**server error** from {self.source.server}: {error}"
             return timing
         timing.fetch = time.perf_counter() - start
         start = time.perf_counter()
@@ -275,7 +276,7 @@ class Dashboard:
     def _read_model(self, name: str, parameter: str, complete: int) -> None:
         """Read the study (with its model) and the slice's predictions into the shared state."""
         start = time.perf_counter()
-        study = self.source.study(name)
+        study = self.source.get_study(name)
         if parameter not in views.parameter_names(study):
             parameter = views.parameter_names(study)[0]
         prediction = None
@@ -313,7 +314,7 @@ class Dashboard:
         """Assign the views to the handles; give whether anything but the status changed."""
         page = self.page
         stamp = time.strftime("%H:%M:%S")
-        page.status.content = f"REST server {self.source.url}: reachable, updated {stamp}"
+        page.status.content = f"REST server {self.source.server}: reachable, updated {stamp}"
         signature = None if study is None else _signature(study, trials)
         with self._lock:
             made_at = self._shared.slice.made_at if self._shared.slice else None
@@ -351,14 +352,16 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve the dashboard until Ctrl-C or SIGTERM; give the exit status."""
-    source = Source(args.server, token=args.token)
+    source = connect(args.server, token=args.token)
     server = viser.ViserServer(host=args.host, port=args.port, label="Merit", verbose=False)
     dashboard = Dashboard(
         server, source, study=args.study, interval=args.interval, follow=args.follow
     )
     dashboard.start()
     # viser takes the next free port when the asked one is busy: print the one it got.
-    print(f"dashboard at http://{args.host}:{server.get_port()} reading {source.url}", flush=True)
+    print(
+        f"dashboard at http://{args.host}:{server.get_port()} reading {source.server}", flush=True
+    )
     signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         while True:

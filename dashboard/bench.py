@@ -32,7 +32,7 @@ import viser
 from tqdm import tqdm
 
 from dashboard.app import Dashboard
-from dashboard.source import Source
+from dashboard.source import connect
 
 PARAMETERS: list[dict[str, Any]] = [
     {"name": "x", "low": -0.12, "high": 0.12},
@@ -108,7 +108,7 @@ def _measure_page(
 ) -> dict[str, Any]:
     """Open a page on the study, tell ``repeats`` trials one by one, give what it measured."""
     viser_server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    source = Source(url, timeout=120)
+    source = connect(url, timeout=120)
     dashboard = Dashboard(viser_server, source, study=STUDY)
     dashboard.start()
     try:

@@ -19,6 +19,8 @@ import numpy as np
 from matplotlib import colormaps
 from scipy.spatial.transform import Rotation
 
+from app.client.tasks import GRASP_R0, Matrix3, hand_r0
+
 Trial = Mapping[str, Any]
 Study = Mapping[str, Any]
 
@@ -161,12 +163,9 @@ def pose_layout(names: Sequence[str], metadata: Mapping[str, Any]) -> PoseLayout
     return PoseLayout(tuple(names[:3]), tuple(names[3:6]), "rotvec")  # type: ignore[arg-type]
 
 
-# The grasp worker's R0: the hand comes from the object's +x side (approach axis z → −x).
-_R0 = Rotation.from_matrix(np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]))
-
-
-def pose_rotation(kind: str, angles: np.ndarray) -> Rotation:
-    """Give the hand orientations for (n, 3) rotation parameters of the given ``kind``."""
+def pose_rotation(kind: str, angles: np.ndarray, r0: Matrix3 = GRASP_R0) -> Rotation:
+    """Give the hand orientations for (n, 3) rotation parameters of the given ``kind``; "aer"
+    is the grasp task's Rz(azimuth) Ry(−elevation) R0 Rz(roll), with the R0 it stored."""
     if kind == "rotvec":
         return Rotation.from_rotvec(angles)
     if kind == "aer":
@@ -175,7 +174,7 @@ def pose_rotation(kind: str, angles: np.ndarray) -> Rotation:
         return (
             Rotation.from_euler("z", azimuth)
             * Rotation.from_euler("y", -elevation)
-            * _R0
+            * Rotation.from_matrix(np.asarray(r0, float))
             * Rotation.from_euler("z", roll)
         )
     return Rotation.from_euler("xyz", angles)
@@ -220,7 +219,8 @@ def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
             np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 3), np.uint8), np.zeros(0, bool), None
         )
     assert layout is not None
-    rotation = pose_rotation(layout.kind, np.asarray(rotations))
+    r0 = hand_r0(study.get("metadata") or {})
+    rotation = pose_rotation(layout.kind, np.asarray(rotations), r0)
     reward_array = np.asarray(rewards)
     best = int(np.argmax(reward_array)) if np.isfinite(reward_array).any() else None
     return HandFrames(

@@ -1,6 +1,6 @@
 """`merit worker {pd,grasp}`: ask the server for a policy, run it in MuJoCo, tell the return.
 
-The worker is a client: it talks to the server only through `sim_worker.client` and imports
+The worker is a client: it talks to the server only through `app.client` and imports
 neither SQLAlchemy nor `app`, so it can run on another machine. It creates the study (with the
 task's parameters, settings, initial points and metadata) when it does not exist, then loops
 ask → episode → tell. An episode that raises becomes a failed trial with the reason and the
@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import httpx
 import numpy as np
 
-from sim_worker.client import MeritAPIError, MeritClient
+from app.client import MeritAPIError, MeritClient
 
 if TYPE_CHECKING:
     from sim_worker.tasks import Task

@@ -1,5 +1,5 @@
-"""The package boundaries (docs/architecture.md): the optimizer stands alone, the server loads
-no robot or viewer."""
+"""The package boundaries (docs/architecture.md): the optimizer and the client stand alone, the
+server loads no robot or viewer (what is imported at all; `lint-imports` checks the imports)."""
 
 from __future__ import annotations
 
@@ -34,6 +34,10 @@ def _modules_loaded_by(code: str, roots: tuple[str, ...]) -> list[str]:
             ("mujoco", "viser", "sim_worker", "dashboard", "matplotlib"),
         ),
         ("import dashboard.app", ("sqlalchemy", "mujoco")),
+        (
+            "import app.client, app.client.tasks",
+            ("sqlalchemy", "fastapi", "pydantic", "numpy", "mujoco", "viser", "sim_worker"),
+        ),
     ],
 )
 def test_a_package_imports_only_what_design_allows(code: str, forbidden: tuple[str, ...]) -> None:

@@ -49,6 +49,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from app.client.tasks import GRASP_R0, grasp_orientation
 from sim_worker.tasks._base import Episode, Heartbeat, Parameter, Task
 from sim_worker.tasks._render import save_frame
 
@@ -244,8 +245,9 @@ def _ry(angle: float) -> np.ndarray:
 
 
 # R0: the hand comes from the object's +x side (palm z = −x), fingers spread along the
-# object's z (palm x = z) and close along its y (palm y = y).
-_R0 = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+# object's z (palm x = z) and close along its y (palm y = y); the dashboard reads it from the
+# study's metadata.
+_R0 = np.array(GRASP_R0)
 
 
 def hand_rotation(azimuth: float, elevation: float, roll: float) -> np.ndarray:
@@ -393,8 +395,7 @@ class GraspTask(Task):
                 "frame": "z the approach direction, fingers 1-2 spread along x, closing along y; "
                 "origin at the grasp centre, the palm face at z = -grasp_centre",
             },
-            "orientation": "R = Rz(azimuth) Ry(-elevation) R0 Rz(roll); "
-            "R0 has the columns (0, 0, 1), (0, 1, 0), (-1, 0, 0)",
+            "orientation": grasp_orientation(),
         }
 
     def initial_points(self, rng: np.random.Generator) -> list[dict[str, float]]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from sim_worker.client import MeritAPIError, MeritClient
+from app.client import MeritAPIError, MeritClient
 from tests.app.helpers import FAST, PARAMETERS
 from tests.conftest import ServerProcess, free_port
 
@@ -80,3 +81,30 @@ def test_an_unreachable_server_raises_after_the_retries() -> None:
     with client, pytest.raises(httpx.TransportError) as error:
         client.health()
     assert any("unreachable after 1 retries" in note for note in error.value.__notes__)
+
+
+def test_a_client_that_does_not_retry_timeouts_gives_a_504_at_once() -> None:
+    with socket.socket() as listener:  # accepts, never answers
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        url = f"http://127.0.0.1:{listener.getsockname()[1]}"
+        client = MeritClient(url, timeout=0.3, retries=3, retry_timeouts=False)
+        started = time.monotonic()
+        with client, pytest.raises(MeritAPIError) as error:
+            client.health()
+    assert error.value.status_code == 504 and "in time" in error.value.message
+    assert time.monotonic() - started < 2.0  # one timeout, no retries
+
+
+def test_the_grasp_orientation_travels_as_a_matrix() -> None:
+    from app.client.tasks import GRASP_R0, grasp_orientation, hand_r0
+
+    assert hand_r0({"orientation": grasp_orientation()}) == GRASP_R0
+    turned = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
+    assert hand_r0({"orientation": {"R0": turned}}) == (
+        (1.0, 0.0, 0.0),
+        (0.0, 0.0, -1.0),
+        (0.0, 1.0, 0.0),
+    )
+    # Studies made before stored a sentence: the task's own R0.
+    assert hand_r0({"orientation": "R = Rz(azimuth) Ry(-elevation) R0 Rz(roll)"}) == GRASP_R0

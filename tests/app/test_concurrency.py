@@ -6,7 +6,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-from sim_worker.client import MeritClient
+from app.client import MeritClient
 from tests.app.helpers import FAST, PARAMETERS, reward_of
 from tests.conftest import ServerProcess
 

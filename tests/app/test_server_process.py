@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from sim_worker.client import MeritAPIError, MeritClient
+from app.client import MeritAPIError, MeritClient
 from tests.app.helpers import FAST, PARAMETERS, reward_of
 from tests.conftest import ServerProcess
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_worker.client import MeritClient
+from app.client import MeritClient
 from sim_worker.tasks import get_task
 
 # A grasp at the blade's edge (object frame: m and rad) and how fast the reward falls off.

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import viser
 
+from app.client import MeritClient
 from dashboard.app import Dashboard
 from dashboard.page import NO_STUDY
-from dashboard.source import Source
-from sim_worker.client import MeritClient
+from dashboard.source import connect
 from tests.dashboard._seed import STUDY, seed_grasp_study
 
 
@@ -26,7 +26,7 @@ def viser_server() -> Iterator[viser.ViserServer]:
 def test_dashboard_shows_an_empty_server_then_a_study_and_survives_a_restart(
     merit_server, viser_server
 ):
-    source = Source(merit_server.url)
+    source = connect(merit_server.url)
     dashboard = Dashboard(viser_server, source)
     page = dashboard.page
 
@@ -68,7 +68,7 @@ def test_dashboard_shows_an_empty_server_then_a_study_and_survives_a_restart(
 
 def test_dashboard_reports_a_wrong_token_as_a_server_error(start_server, sqlite_url, viser_server):
     server = start_server(sqlite_url, token="right")
-    dashboard = Dashboard(viser_server, Source(server.url, token="wrong"))
+    dashboard = Dashboard(viser_server, connect(server.url, token="wrong"))
     dashboard.refresh()
     assert "server error" in dashboard.page.status.content
     assert "401" in dashboard.page.status.content
@@ -84,7 +84,7 @@ def test_a_following_dashboard_switches_to_a_new_study(
     client = MeritClient(merit_server.url, retries=0)
     client.create_study("first", PARAMETERS, settings=FAST)
     client.create_study("second", PARAMETERS, settings=FAST)
-    source = Source(merit_server.url)
+    source = connect(merit_server.url)
     dashboard = Dashboard(viser_server, source, study="first", follow=follow)
     dashboard.refresh()
     assert dashboard.page.study.value == "first"  # the preferred one, though not the newest

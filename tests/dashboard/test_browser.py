@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.client import MeritClient
 from dashboard.page import TITLE_CONFIDENCE, TITLE_RETURN, TITLE_SHIFT, TITLE_SLICE
-from sim_worker.client import MeritClient
 from tests.conftest import REPO, free_port
 from tests.dashboard._seed import seed_grasp_study, tell_one
 

@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from sim_worker.client import MeritClient
+from app.client import MeritClient
 from tests.conftest import ServerProcess
 from tests.reliability.conftest import Fleet
 from tests.reliability.worker_loop import CHEAP_SETTINGS, PARAMETERS

@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from sim_worker.client import MeritClient
+from app.client import MeritClient
 from tests.conftest import ServerProcess
 from tests.reliability.conftest import Fleet
 from tests.reliability.worker_loop import CHEAP_SETTINGS, PARAMETERS

@@ -27,7 +27,7 @@ from typing import Any
 import httpx
 import numpy as np
 
-from sim_worker.client import MeritClient
+from app.client import MeritClient
 
 PARAMETERS = [{"name": "x", "low": 0.0, "high": 1.0}, {"name": "y", "low": -2.0, "high": 2.0}]
 # Fixed hyperparameters and a short mode search: these tests measure the service, and an ask

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sim_worker.client import MeritClient
+from app.client import MeritClient
 from sim_worker.tasks import Episode, Heartbeat
 from sim_worker.tasks.pd import PDTask
 from sim_worker.worker import INTERRUPTED, ensure_study, run_loop
@@ -191,10 +191,11 @@ def test_render_saves_a_picture_of_the_best_episode(tmp_path: Path) -> None:
     assert pixels.std() > 0.01  # a picture, not a blank frame
 
 
-def test_the_worker_imports_neither_sqlalchemy_nor_app() -> None:
+def test_the_worker_imports_neither_sqlalchemy_nor_the_server() -> None:
     code = (
         "import sys, sim_worker.worker, sim_worker.tasks.pd, sim_worker.tasks.grasp\n"
-        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('sqlalchemy', 'app')))"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('sqlalchemy', 'app')\n"
+        "    and m != 'app' and m.split('.')[:2] != ['app', 'client']))"
     )
     done = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr

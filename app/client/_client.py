@@ -1,20 +1,28 @@
-"""The Python client of Merit's REST API, for workers, scripts and the dashboard.
+"""MeritClient: every endpoint of the REST API as a method.
 
-Connection errors are retried with exponential backoff (every call is safe to repeat: a tell of
-the same reward is idempotent on the server; a repeated ask at worst leaves one extra pending
-trial, which expires with its lease). Error answers become `MeritAPIError` with the server's
-message.
+Connection errors are retried (tenacity) with exponential backoff (every call is safe to
+repeat: a tell of the same reward is idempotent on the server; a repeated ask at worst leaves
+one extra pending trial, which expires with its lease). Error answers become `MeritAPIError`
+with the server's message; a server that never answers, `ServerUnreachableError`.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Mapping, Sequence
 from types import TracebackType
 from typing import Any
+from urllib.parse import quote
 
 import httpx
+from tenacity import (
+    RetryCallState,
+    Retrying,
+    retry_if_exception,
+    retry_if_result,
+    stop_after_attempt,
+    wait_exponential,
+)
 
 # Answers a proxy or a restarting server gives for a moment; retried like connection errors.
 RETRY_STATUS = frozenset({502, 503, 504})
@@ -31,6 +39,10 @@ class MeritAPIError(Exception):
         self.message = message
 
 
+class ServerUnreachableError(httpx.TransportError):
+    """The server did not answer, after the retries (not running, restarting, a wrong URL)."""
+
+
 def _message(response: httpx.Response) -> str:
     """Gives the server's explanation in an error answer (`detail`), or the raw text."""
     try:
@@ -42,6 +54,11 @@ def _message(response: httpx.Response) -> str:
     return str(body)
 
 
+def _segment(name: str) -> str:
+    """Gives a study name as one path segment (names are URL-safe; this keeps it so)."""
+    return quote(name, safe="")
+
+
 def _finite(value: float, what: str) -> float:
     """Gives the value as a float, or raises ValueError when it is NaN or infinite."""
     number = float(value)
@@ -51,7 +68,14 @@ def _finite(value: float, what: str) -> float:
 
 
 class MeritClient:
-    """Gives access to one Merit server: studies, ask/tell, trials and predictions."""
+    """Gives access to one Merit server: studies, ask/tell, trials and predictions.
+
+    `retries`: how often a connection error (or a 502/503/504) is retried, after waits of
+    `backoff` seconds doubling up to 5 s (0: at once). `connect_timeout`: how long connecting
+    may take (default: `timeout`). `retry_timeouts`: whether an answer that takes longer than
+    `timeout` is retried too; if not, it is a MeritAPIError 504 (a busy server is slow, not
+    unreachable).
+    """
 
     def __init__(
         self,
@@ -59,11 +83,20 @@ class MeritClient:
         token: str | None = None,
         timeout: float = 30.0,
         retries: int = 5,
+        *,
+        backoff: float = BACKOFF_START_S,
+        connect_timeout: float | None = None,
+        retry_timeouts: bool = True,
     ) -> None:
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         self.server = server.rstrip("/")
         self.retries = retries
-        self._http = httpx.Client(base_url=self.server, headers=headers, timeout=timeout)
+        self.backoff = backoff
+        self.retry_timeouts = retry_timeouts
+        limits = httpx.Timeout(
+            timeout, connect=timeout if connect_timeout is None else connect_timeout
+        )
+        self._http = httpx.Client(base_url=self.server, headers=headers, timeout=limits)
 
     def close(self) -> None:
         """Closes the connection pool."""
@@ -80,26 +113,45 @@ class MeritClient:
     ) -> None:
         self.close()
 
+    def _retried(self, error: BaseException) -> bool:
+        """Tells whether a request that raised `error` is sent again."""
+        if isinstance(error, httpx.ReadTimeout) and not self.retry_timeouts:
+            return False
+        return isinstance(error, httpx.TransportError)
+
+    def _gave_up(self, state: RetryCallState) -> httpx.Response:
+        """Gives the last answer once the retries are spent, or raises why there is none."""
+        assert state.outcome is not None
+        error = state.outcome.exception()
+        if error is None:
+            response: httpx.Response = state.outcome.result()
+            return response
+        unreachable = ServerUnreachableError(str(error), request=getattr(error, "_request", None))
+        unreachable.add_note(
+            f"Merit server {self.server} unreachable after {self.retries} retries; "
+            "is `merit serve` running there?"
+        )
+        raise unreachable from error
+
     def _request(self, method: str, path: str, json: Any = None, **params: Any) -> Any:
         """Gives the decoded answer; retries connection errors, raises MeritAPIError on 4xx/5xx."""
         query = {k: v for k, v in params.items() if v is not None}
-        delay = BACKOFF_START_S
-        for attempt in range(self.retries + 1):
-            last = attempt == self.retries
-            try:
-                response = self._http.request(method, path, json=json, params=query or None)
-            except httpx.TransportError as error:
-                if last:
-                    error.add_note(
-                        f"Merit server {self.server} unreachable after {self.retries} retries; "
-                        "is `merit serve` running there?"
-                    )
-                    raise
-            else:
-                if response.status_code not in RETRY_STATUS or last:
-                    break
-            time.sleep(delay)
-            delay = min(2 * delay, BACKOFF_MAX_S)
+        retrying = Retrying(
+            stop=stop_after_attempt(self.retries + 1),
+            wait=wait_exponential(multiplier=self.backoff, max=BACKOFF_MAX_S),
+            retry=retry_if_exception(self._retried)
+            | retry_if_result(lambda r: r.status_code in RETRY_STATUS),
+            retry_error_callback=self._gave_up,
+            reraise=True,
+        )
+        try:
+            response: httpx.Response = retrying(
+                self._http.request, method, path, json=json, params=query or None
+            )
+        except httpx.ReadTimeout as error:  # not retried (retry_timeouts=False)
+            raise MeritAPIError(
+                504, f"no answer to {method} {path} in time (busy or stuck)"
+            ) from error
         if response.status_code >= 400:
             raise MeritAPIError(response.status_code, _message(response))
         if response.headers.get("content-type", "").startswith("application/json"):
@@ -120,7 +172,7 @@ class MeritClient:
 
     def get_study(self, name: str) -> dict[str, Any]:
         """Gives one study with its counts, best trial and model."""
-        answer: dict[str, Any] = self._request("GET", f"/v1/studies/{name}")
+        answer: dict[str, Any] = self._request("GET", f"/v1/studies/{_segment(name)}")
         return answer
 
     def create_study(
@@ -150,7 +202,7 @@ class MeritClient:
     def ask(self, study: str, worker: str | None = None) -> dict[str, Any]:
         """Gives the next trial to run: trial_id, params, mean, std, merit, ..."""
         answer: dict[str, Any] = self._request(
-            "POST", f"/v1/studies/{study}/ask", json={"worker": worker}
+            "POST", f"/v1/studies/{_segment(study)}/ask", json={"worker": worker}
         )
         return answer
 
@@ -169,21 +221,21 @@ class MeritClient:
         if info is not None:
             body["info"] = dict(info)
         answer: dict[str, Any] = self._request(
-            "POST", f"/v1/studies/{study}/trials/{trial_id}/tell", json=body
+            "POST", f"/v1/studies/{_segment(study)}/trials/{trial_id}/tell", json=body
         )
         return answer
 
     def fail(self, study: str, trial_id: int, reason: str | None = None) -> dict[str, Any]:
         """Marks the trial failed and gives it."""
         answer: dict[str, Any] = self._request(
-            "POST", f"/v1/studies/{study}/trials/{trial_id}/fail", json={"reason": reason}
+            "POST", f"/v1/studies/{_segment(study)}/trials/{trial_id}/fail", json={"reason": reason}
         )
         return answer
 
     def heartbeat(self, study: str, trial_id: int) -> dict[str, Any]:
         """Extends the trial's lease and gives it."""
         answer: dict[str, Any] = self._request(
-            "POST", f"/v1/studies/{study}/trials/{trial_id}/heartbeat"
+            "POST", f"/v1/studies/{_segment(study)}/trials/{trial_id}/heartbeat"
         )
         return answer
 
@@ -198,25 +250,29 @@ class MeritClient:
         body: dict[str, Any] = {"params": dict(params), "reward": _finite(reward, "reward")}
         if info is not None:
             body["info"] = dict(info)
-        answer: dict[str, Any] = self._request("POST", f"/v1/studies/{study}/trials", json=body)
+        answer: dict[str, Any] = self._request(
+            "POST", f"/v1/studies/{_segment(study)}/trials", json=body
+        )
         return answer
 
     def trials(self, study: str, state: str | None = None) -> list[dict[str, Any]]:
         """Gives the study's trials in id order (only those in `state` when given)."""
         answer: list[dict[str, Any]] = self._request(
-            "GET", f"/v1/studies/{study}/trials", state=state
+            "GET", f"/v1/studies/{_segment(study)}/trials", state=state
         )
         return answer
 
     def trials_csv(self, study: str) -> str:
         """Gives the study's trials as CSV text."""
-        answer: str = self._request("GET", f"/v1/studies/{study}/trials", format="csv")
+        answer: str = self._request("GET", f"/v1/studies/{_segment(study)}/trials", format="csv")
         return answer
 
     def predict(self, study: str, points: Sequence[Mapping[str, float]]) -> list[dict[str, float]]:
         """Gives the model's {"mean", "std", "merit"} at each point, in order."""
         answer = self._request(
-            "POST", f"/v1/studies/{study}/predict", json={"points": [dict(p) for p in points]}
+            "POST",
+            f"/v1/studies/{_segment(study)}/predict",
+            json={"points": [dict(p) for p in points]},
         )
         predictions: list[dict[str, float]] = answer["predictions"]
         return predictions
