@@ -31,6 +31,7 @@ import numpy as np
 import viser
 from tqdm import tqdm
 
+from app.client import MeritClient
 from dashboard.app import Dashboard
 from dashboard.source import connect
 
@@ -63,14 +64,11 @@ def _start_server(db: Path, port: int) -> subprocess.Popen[bytes]:
     raise RuntimeError(f"merit serve did not answer on port {port} within 60 s")
 
 
-def _store_trial(http: httpx.Client, rng: np.random.Generator) -> None:
-    """Store one random trial, once more if a kept-alive connection was closed meanwhile."""
+def _store_trial(http: MeritClient, rng: np.random.Generator) -> None:
+    """Store one random trial (the dashboard's client retries once if a kept-alive connection
+    was closed meanwhile)."""
     body = _random_trial(rng)
-    try:
-        http.post(f"/studies/{STUDY}/trials", json=body).raise_for_status()
-    except httpx.TransportError:
-        # uvicorn closes connections idle for 5 s; the pool only learns it on the next use.
-        http.post(f"/studies/{STUDY}/trials", json=body).raise_for_status()
+    http.add_trial(STUDY, body["params"], body["reward"])
 
 
 def _random_trial(rng: np.random.Generator) -> dict[str, Any]:
@@ -104,7 +102,7 @@ def _median(values: list[float]) -> float:
 
 
 def _measure_page(
-    url: str, http: httpx.Client, stored: int, repeats: int, rng: np.random.Generator
+    url: str, http: MeritClient, stored: int, repeats: int, rng: np.random.Generator
 ) -> dict[str, Any]:
     """Open a page on the study, tell ``repeats`` trials one by one, give what it measured."""
     viser_server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -147,12 +145,9 @@ def measure(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
         port = _free_port()
         server = _start_server(Path(folder) / "bench.db", port)
         url = f"http://127.0.0.1:{port}"
-        http = httpx.Client(base_url=url + "/v1", timeout=120)
+        http = connect(url, timeout=120)
         try:
-            http.post(
-                "/studies",
-                json={"name": STUDY, "parameters": PARAMETERS, "metadata": {"task": "grasp"}},
-            ).raise_for_status()
+            http.create_study(STUDY, PARAMETERS, metadata={"task": "grasp"})
             stored = 0
             for count in counts:
                 # Stored with no page open: a page re-reading the model every few seconds would
