@@ -39,7 +39,7 @@ class Service:
         self.studies = Studies(db, self.models, points)
         self.asks = Asks(db, self.models, points, lease_seconds)
         self.tells = Tells(db)
-        self.trials_ = Trials(db, lease_seconds)
+        self.records = Trials(db, lease_seconds)  # the other trial operations: fail, add, list
 
     def create_study(self, body: StudyCreate) -> StudyPublic:
         """Stores a new study and gives it; ConflictError if the name is taken."""
@@ -69,11 +69,11 @@ class Service:
 
     def fail(self, name: str, trial_id: int, reason: str | None) -> TrialPublic:
         """Marks the trial failed and gives it; repeating is safe."""
-        return self.trials_.fail(name, trial_id, reason)
+        return self.records.fail(name, trial_id, reason)
 
     def heartbeat(self, name: str, trial_id: int) -> TrialPublic:
         """Extends the pending trial's lease and gives it."""
-        return self.trials_.heartbeat(name, trial_id)
+        return self.records.heartbeat(name, trial_id)
 
     def add_trial(
         self,
@@ -84,12 +84,12 @@ class Service:
         worker: str | None,
     ) -> TrialPublic:
         """Stores a completed trial run elsewhere (a demonstration, imported history)."""
-        return self.trials_.add(name, params, reward, info, worker)
+        return self.records.add(name, params, reward, info, worker)
 
     def trials(self, name: str, state: str | None = None) -> list[TrialPublic]:
         """Gives the study's trials in id order, optionally only those in one state."""
-        return self.trials_.of(name, state)
+        return self.records.of(name, state)
 
     def trials_csv(self, name: str, state: str | None = None) -> str:
         """Gives the study's trials as CSV: one column per parameter, then the trial's fields."""
-        return self.trials_.as_csv(name, state)
+        return self.records.as_csv(name, state)
