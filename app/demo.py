@@ -14,6 +14,7 @@ workers first, the server last — with SIGINT, then SIGTERM, then SIGKILL if on
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import secrets
@@ -27,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-import httpx
+from app.client import MeritAPIError, MeritClient, ServerUnreachableError
 
 STARTUP_SECONDS = 120.0  # the first start upgrades a new database and imports numpy/scipy
 STOP_SECONDS = 10.0  # per signal, before the next, stronger one
@@ -109,11 +110,12 @@ def _wait_for_server(server: Child, url: str) -> None:
     while time.monotonic() < deadline:
         if not server.running():
             raise DemoError(f"the server exited with code {server.process.returncode}; see above")
-        try:
-            if httpx.get(f"{url}/v1/health", timeout=2.0).status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
+        with (
+            MeritClient(url, timeout=2.0, retries=0) as client,
+            contextlib.suppress(MeritAPIError, ServerUnreachableError),
+        ):
+            client.health()
+            return
         time.sleep(0.25)
     raise DemoError(f"the server did not answer {url}/v1/health within {STARTUP_SECONDS:g} s")
 
@@ -161,20 +163,20 @@ def next_study_name(existing: Sequence[str], base: str) -> str:
 
 
 def _study_names(url: str) -> list[str]:
-    answer = httpx.get(f"{url}/v1/studies", timeout=30.0)
-    answer.raise_for_status()
-    return [str(s["name"]) for s in answer.json()]
+    with MeritClient(url, timeout=30.0, retries=0) as client:
+        return [str(s["name"]) for s in client.studies()]
 
 
 def _progress(url: str, study: str) -> str:
     """Give how far a study has come, in a few words (or why that is unknown)."""
     try:
-        answer = httpx.get(f"{url}/v1/studies/{study}", timeout=10.0)
-        if answer.status_code == 404:
+        with MeritClient(url, timeout=10.0, retries=0) as client:
+            info = client.get_study(study)
+    except MeritAPIError as error:
+        if error.status_code == 404:
             return f"study {study}: starting"
-        answer.raise_for_status()
-        info = answer.json()
-    except httpx.HTTPError as error:
+        return f"study {study}: unknown ({error})"
+    except ServerUnreachableError as error:
         return f"study {study}: unknown ({error})"
     best = info.get("best") or {}
     reward = best.get("reward")
@@ -291,7 +293,7 @@ def run(args: argparse.Namespace) -> int:
         raise DemoError("the server or the dashboard stopped")
     except KeyboardInterrupt:
         print("[demo] stopping", flush=True)
-    except (DemoError, httpx.HTTPError) as error:
+    except (DemoError, MeritAPIError, ServerUnreachableError) as error:
         print(f"[demo] {error}", file=sys.stderr, flush=True)
         status = 1
     finally:
