@@ -1,15 +1,18 @@
 """The service's queries: rows in, the API's pydantic models out.
 
-A row becomes its public model with `model_validate(..., from_attributes=True)`; the few
-attributes a client sees otherwise than they are stored (a trial's public state and study name,
-a study's metadata, counts, best trial and model) are given beside the row by `_Seen`.
+A row becomes its public model with `model_validate(..., from_attributes=True)` (`_public`):
+each field from the row's attribute of that name, but for the few a client sees otherwise than
+they are stored (a trial's public state and study name, a study's metadata, counts, best trial
+and model), which are given beside the row.
 """
 
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from typing import Any
+from types import SimpleNamespace
+from typing import Any, TypeVar
 
+from pydantic import BaseModel
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -36,19 +39,19 @@ def _aware(moment: datetime | None) -> datetime | None:
     return None if moment is None else moment.replace(tzinfo=UTC)
 
 
-class _Seen:
-    """A row as a client sees it: the attributes given here, the row's own otherwise; stored
-    times marked as UTC."""
+_TIMES = frozenset({"created_at", "asked_at", "told_at", "lease_expires_at"})
+Public = TypeVar("Public", bound=BaseModel)
 
-    _TIMES = frozenset({"created_at", "asked_at", "told_at", "lease_expires_at"})
 
-    def __init__(self, row: Any, **given: Any) -> None:
-        self._row = row
-        self.__dict__.update(given)
-
-    def __getattr__(self, name: str) -> Any:
-        value = getattr(self._row, name)
-        return _aware(value) if name in self._TIMES else value
+def _public(schema: type[Public], row: Any, /, **given: Any) -> Public:
+    """Gives the row as the API's `schema`: each of its fields from the row's attribute of that
+    name (a stored time marked as UTC), or from `given` where a client sees it otherwise."""
+    seen = SimpleNamespace(**given)
+    for name in schema.model_fields:
+        if name not in given:
+            value = getattr(row, name)
+            setattr(seen, name, _aware(value) if name in _TIMES else value)
+    return schema.model_validate(seen, from_attributes=True)
 
 
 def no_study(name: str) -> NotFoundError:
@@ -167,29 +170,25 @@ def study_public(
     study: Study, now: datetime, counted: Counts, best: Trial | None, model: Model | None
 ) -> StudyPublic:
     """Gives the study as clients see it, with its counts, best trial and model."""
-    return StudyPublic.model_validate(
-        _Seen(
-            study,
-            parameters=parameters(study),
-            metadata=study.meta,
-            counts=counted,
-            best=None if best is None else trial_public(best, study.name, now),
-            model=model,
-        ),
-        from_attributes=True,
+    return _public(
+        StudyPublic,
+        study,
+        parameters=parameters(study),
+        metadata=study.meta,
+        counts=counted,
+        best=None if best is None else trial_public(best, study.name, now),
+        model=model,
     )
 
 
 def trial_public(trial: Trial, study: str, now: datetime) -> TrialPublic:
     """Gives the trial as clients see it at `now` (a pending trial past its lease expired)."""
-    return TrialPublic.model_validate(
-        _Seen(trial, study=study, state=trial.public_state(now)), from_attributes=True
-    )
+    return _public(TrialPublic, trial, study=study, state=trial.public_state(now))
 
 
 def ask_answer(trial: Trial) -> AskAnswer:
     """Gives the answer of the ask that stored the (pending) trial."""
-    return AskAnswer.model_validate(_Seen(trial, trial_id=trial.id), from_attributes=True)
+    return _public(AskAnswer, trial, trial_id=trial.id)
 
 
 def trial_data(session: Session, study: Study, points: PointCache, now: datetime) -> TrialData:
