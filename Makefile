@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[server,worker,dashboard,bench,test,docs,peers]'
+	$(BIN)/python -m pip install --quiet -e '.[server,worker,dashboard,bench,test,docs,peers,optuna,ray]'
 	touch $(STAMP)
 
 # How to reach `merit` afterwards: printed by `make demo` and `make test`.
