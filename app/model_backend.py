@@ -19,8 +19,9 @@ from app.schemas import Model, Predictions
 
 # A told trial's place in the told order: (told time, trial id).
 ToldKey = tuple[datetime, int]
-# A told trial as the optimizer sees it: (its place in the told order, x, reward).
-Told = tuple[ToldKey, tuple[float, ...], float]
+# A told trial as the optimizer sees it: (its place in the told order, x, reward), the reward
+# None for a failed trial the model counts (`Optimizer.fail`).
+Told = tuple[ToldKey, tuple[float, ...], float | None]
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,17 @@ class Suggested(BaseModel):
 
 
 @dataclass(frozen=True)
+class Recommended:
+    """The point to deploy as the model sees it: the told trial's key, its point, μ, σ, reward."""
+
+    key: ToldKey
+    x: tuple[float, ...]
+    mean: float
+    std: float
+    reward: float
+
+
+@dataclass(frozen=True)
 class Fitted:
     """The model's hyperparameters for some told trials, and whether they are final: the ones
     the fit schedule wants (no background fit will change them for the same trials)."""
@@ -117,6 +129,10 @@ class ModelBackend(Protocol):
 
     def hyperparameters(self, view: StudyView, data: TrialData) -> Fitted:
         """Gives the model's hyperparameters for `data`."""
+        ...
+
+    def recommend(self, view: StudyView, data: TrialData) -> Recommended:
+        """Gives the told trial of the best posterior mean (`Optimizer.recommend`)."""
         ...
 
     def close(self) -> None:

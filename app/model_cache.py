@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from app.model_backend import Fitted, StudyView, Suggested, ToldKey, TrialData
+from app.model_backend import Fitted, Recommended, StudyView, Suggested, ToldKey, TrialData
 from app.processes import LazyExecutor, spawned_worker, watch_parent
 from app.schemas import Model, Prediction, Predictions, SearchState
 
@@ -121,7 +121,10 @@ class ModelCache:
                 entry.optimizer.defer_fits()
         self._install_fit(entry)
         for told_key, x, reward in data.told[len(entry.told) :]:
-            entry.optimizer.tell(np.asarray(x, float), float(reward))
+            if reward is None:
+                entry.optimizer.fail(np.asarray(x, float))
+            else:
+                entry.optimizer.tell(np.asarray(x, float), float(reward))
             entry.told.append(told_key)
         pending = np.asarray(data.pending, float).reshape(len(data.pending), len(view.bounds))
         entry.optimizer.set_pending(pending)
@@ -203,6 +206,14 @@ class ModelCache:
                 Prediction(mean=float(m), std=float(s), merit=float(u))
                 for m, s, u in zip(posterior.mean, posterior.std, posterior.merit, strict=True)
             ]
+        )
+
+    def recommend(self, view: StudyView, data: TrialData) -> Recommended:
+        """Gives the told trial of the best posterior mean; ValueError when none has a reward."""
+        best = self.optimizer(view, data).recommend()
+        key, x, _ = data.told[best.index]
+        return Recommended(
+            key=key, x=tuple(float(v) for v in x), mean=best.mean, std=best.std, reward=best.told
         )
 
     def hyperparameters(self, view: StudyView, data: TrialData) -> Fitted:

@@ -24,6 +24,7 @@ from typing import TypeVar
 from app.model_backend import (
     Fitted,
     ModelBackend,
+    Recommended,
     StudyView,
     Suggested,
     Told,
@@ -119,6 +120,10 @@ def _hyperparameters(cache: ModelCache, view: StudyView, data: TrialData) -> Fit
     return cache.hyperparameters(view, data)
 
 
+def _recommend(cache: ModelCache, view: StudyView, data: TrialData) -> Recommended:
+    return cache.recommend(view, data)
+
+
 class ChildProcessModels:
     """The ModelBackend in a child process (spawned; uvicorn's threads make forking unsafe),
     started on first use and again after it died."""
@@ -182,6 +187,9 @@ class ChildProcessModels:
     def hyperparameters(self, view: StudyView, data: TrialData) -> Fitted:
         return self._call(_hyperparameters, view, data)
 
+    def recommend(self, view: StudyView, data: TrialData) -> Recommended:
+        return self._call(_recommend, view, data)
+
     def close(self) -> None:
         """Stops the child process, if one was started, and waits until it has: it stops its
         fitting process first, so neither leaves anything behind."""
@@ -222,6 +230,11 @@ class ModelRunner:
         """Gives μ, σ and merit at the points X."""
         with self.lock(view.id):
             return self.backend.predict(view, data, X)
+
+    def recommend(self, view: StudyView, data: TrialData) -> Recommended:
+        """Gives the told trial of the best posterior mean."""
+        with self.lock(view.id):
+            return self.backend.recommend(view, data)
 
     def hyperparameters(self, view: StudyView, data: TrialData) -> Fitted:
         """Gives the model's hyperparameters for `data`'s told trials.

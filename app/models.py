@@ -6,7 +6,18 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Index, Integer, String, text
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    String,
+    false,
+    text,
+)
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 PENDING, COMPLETE, FAILED, EXPIRED = "pending", "complete", "failed", "expired"
@@ -64,6 +75,10 @@ class Trial(Base):
     initial: Mapped[bool] = mapped_column(Boolean, nullable=False, default=False)
     worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
     reason: Mapped[str | None] = mapped_column(String(2000), nullable=True)
+    # A failed trial whose point was released for another try: the model does not see it.
+    released: Mapped[bool] = mapped_column(
+        Boolean, nullable=False, default=False, server_default=false()
+    )
     asked_at: Mapped[datetime] = mapped_column(DateTime(), nullable=False)
     told_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)

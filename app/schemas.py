@@ -141,6 +141,14 @@ class FailRequest(_Body):
     """`POST …/trials/{id}/fail`: the episode could not be run."""
 
     reason: Text | None = None
+    retry: bool = Field(
+        default=False,
+        description=(
+            "false (the default): the model counts the failure as the worst reward told so far "
+            "at that point, so the point is never handed out again; true: the point is released "
+            "to be tried again (a flaky episode), until it has failed twice"
+        ),
+    )
 
 
 class TrialCreate(_Body):
@@ -175,6 +183,10 @@ class TrialPublic(BaseModel):
     initial: bool
     worker: str | None
     reason: str | None
+    released: bool = Field(
+        default=False,
+        description="a failed trial whose point was released for another try (`retry: true`)",
+    )
     asked_at: datetime
     told_at: datetime | None
     lease_expires_at: datetime | None
@@ -261,6 +273,18 @@ class Prediction(BaseModel):
     mean: float
     std: float
     merit: float
+
+
+class Recommendation(BaseModel):
+    """`GET …/recommendation`: the point to deploy, the told trial of the best posterior mean
+    (with noisy returns the best told reward is often a lucky draw; μ averages the trials
+    around it)."""
+
+    trial_id: int = Field(description="the told trial at the recommended point")
+    params: dict[str, float]
+    mean: float = Field(description="the model's μ there, in reward units")
+    std: float = Field(description="σ of μ there")
+    reward: float = Field(description="the reward told there")
 
 
 class Predictions(BaseModel):

@@ -128,7 +128,8 @@ def run_loop(
                     params, rng, heartbeat=_Heartbeat(client, study, trial_id)
                 )
             except KeyboardInterrupt:
-                _fail(client, study, trial_id, INTERRUPTED)
+                # Not the policy's fault: its point is released to be tried again.
+                _fail(client, study, trial_id, INTERRUPTED, retry=True)
                 result.failed.append(trial_id)
                 result.interrupted = True
                 break
@@ -143,7 +144,7 @@ def run_loop(
                 client.tell(study, trial_id, episode.reward, info=episode.info)
             except KeyboardInterrupt:
                 # The tell may or may not have reached the server: fail unless it is stored.
-                _fail(client, study, trial_id, INTERRUPTED)
+                _fail(client, study, trial_id, INTERRUPTED, retry=True)
                 result.interrupted = True
                 break
             result.told.append(trial_id)
@@ -164,10 +165,11 @@ def run_loop(
     return result
 
 
-def _fail(client: MeritClient, study: str, trial_id: int, reason: str) -> None:
-    """Mark a trial failed; a trial the server already holds as complete stays complete."""
+def _fail(client: MeritClient, study: str, trial_id: int, reason: str, retry: bool = False) -> None:
+    """Mark a trial failed (the model counts it at its point, unless `retry` releases the
+    point); a trial the server already holds as complete stays complete."""
     try:
-        client.fail(study, trial_id, reason=reason)
+        client.fail(study, trial_id, reason=reason, retry=retry)
     except MeritAPIError as error:
         if error.status_code != 409:
             raise

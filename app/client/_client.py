@@ -225,10 +225,22 @@ class MeritClient:
         )
         return answer
 
-    def fail(self, study: str, trial_id: int, reason: str | None = None) -> dict[str, Any]:
-        """Marks the trial failed and gives it."""
+    def fail(
+        self, study: str, trial_id: int, reason: str | None = None, retry: bool = False
+    ) -> dict[str, Any]:
+        """Marks the trial failed and gives it: the model counts the failure at its point, or,
+        with `retry`, releases the point to be tried again (until it has failed twice)."""
         answer: dict[str, Any] = self._request(
-            "POST", f"/v1/studies/{_segment(study)}/trials/{trial_id}/fail", json={"reason": reason}
+            "POST",
+            f"/v1/studies/{_segment(study)}/trials/{trial_id}/fail",
+            json={"reason": reason, "retry": retry},
+        )
+        return answer
+
+    def recommendation(self, study: str) -> dict[str, Any]:
+        """Gives the point to deploy: the told trial of the best posterior mean, with μ ± σ."""
+        answer: dict[str, Any] = self._request(
+            "GET", f"/v1/studies/{_segment(study)}/recommendation"
         )
         return answer
 

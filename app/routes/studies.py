@@ -13,6 +13,7 @@ from app.schemas import (
     ErrorAnswer,
     Predictions,
     PredictRequest,
+    Recommendation,
     StudyCreate,
     StudyPublic,
 )
@@ -62,3 +63,18 @@ def ask(
 def predict(name: StudyName, body: PredictRequest, service: ServiceDep) -> Predictions:
     """Gives the model's mean, standard deviation and merit at each point."""
     return service.predict(name, body.points)
+
+
+@router.get(
+    "/{name}/recommendation",
+    response_model=Recommendation,
+    responses={
+        **_404,
+        409: {"model": ErrorAnswer, "description": "no trial with a reward yet"},
+    },
+)
+def recommendation(name: StudyName, service: ServiceDep) -> Recommendation:
+    """Gives the point to deploy: the told trial of the best posterior mean, with its μ ± σ.
+    With noisy returns the best told reward is often a lucky draw; μ averages the trials
+    around it."""
+    return service.recommend(name)

@@ -44,8 +44,12 @@ def fail(
     service: ServiceDep,
     body: Annotated[FailRequest | None, Body()] = None,
 ) -> TrialPublic:
-    """Marks the trial failed: it is no longer pending, so its point may be asked again."""
-    return service.fail(name, trial_id, None if body is None else body.reason)
+    """Marks the trial failed. By default the model counts it as the worst reward told so far
+    at its point, which is never handed out again; with `retry: true` the point is released to
+    be tried again, until it has failed twice."""
+    if body is None:
+        return service.fail(name, trial_id, None)
+    return service.fail(name, trial_id, body.reason, body.retry)
 
 
 @router.post("/{trial_id}/heartbeat", response_model=TrialPublic, responses={**_404, **_409})

@@ -18,7 +18,14 @@ from typing import Any
 
 from app.db import Database
 from app.model_runner import ModelRunner
-from app.schemas import AskAnswer, Predictions, StudyCreate, StudyPublic, TrialPublic
+from app.schemas import (
+    AskAnswer,
+    Predictions,
+    Recommendation,
+    StudyCreate,
+    StudyPublic,
+    TrialPublic,
+)
 from app.service.asks import Asks
 from app.service.store import PointCache, utc_now
 from app.service.studies import Studies
@@ -53,6 +60,10 @@ class Service:
         """Gives one study with its counts, best trial and current model."""
         return self.studies.get(name)
 
+    def recommend(self, name: str) -> Recommendation:
+        """Gives the point to deploy (the told trial of the best posterior mean)."""
+        return self.studies.recommend(name)
+
     def predict(self, name: str, points: Sequence[dict[str, float]]) -> Predictions:
         """Gives μ, σ and merit at each point, from the model the next ask would use."""
         return self.studies.predict(name, points)
@@ -67,9 +78,11 @@ class Service:
         """Stores the trial's reward and gives the trial, once committed (see `tells`)."""
         return self.tells.tell(Tell(name, trial_id, reward, info))
 
-    def fail(self, name: str, trial_id: int, reason: str | None) -> TrialPublic:
+    def fail(
+        self, name: str, trial_id: int, reason: str | None, retry: bool = False
+    ) -> TrialPublic:
         """Marks the trial failed and gives it; repeating is safe."""
-        return self.records.fail(name, trial_id, reason)
+        return self.records.fail(name, trial_id, reason, retry)
 
     def heartbeat(self, name: str, trial_id: int) -> TrialPublic:
         """Extends the pending trial's lease and gives it."""

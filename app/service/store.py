@@ -17,7 +17,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.errors import NotFoundError
-from app.model_backend import StudyView, Suggested, TrialData
+from app.model_backend import StudyView, Suggested, Told, TrialData
 from app.models import COMPLETE, FAILED, PENDING, Study, Trial
 from app.schemas import AskAnswer, Counts, Model, Parameter, StudyCreate, StudyPublic, TrialPublic
 
@@ -197,7 +197,14 @@ def trial_data(session: Session, study: Study, points: PointCache, now: datetime
     # One statement, so the trials and the newest id come from the same snapshot even under
     # PostgreSQL's READ COMMITTED (two statements could see different commits).
     rows = session.execute(
-        select(Trial.id, Trial.state, Trial.reward, Trial.told_at, Trial.lease_expires_at)
+        select(
+            Trial.id,
+            Trial.state,
+            Trial.reward,
+            Trial.told_at,
+            Trial.lease_expires_at,
+            Trial.released,
+        )
         .where(Trial.study_id == study.id)
         .order_by(Trial.id)
     ).all()
@@ -210,11 +217,20 @@ def trial_data(session: Session, study: Study, points: PointCache, now: datetime
             select(Trial.id, Trial.params).where(Trial.id.in_(chunk))
         ):
             known[trial_id] = tuple(float(params[n]) for n in names)
-    told, pending = [], []
-    for trial_id, state, reward, told_at, lease in rows:
+    told: list[Told] = []
+    pending = []
+    failures: dict[tuple[float, ...], int] = {}  # failed trials per point
+    for trial_id, state, _, _, _, _ in rows:
+        if state == FAILED:
+            failures[known[trial_id]] = failures.get(known[trial_id], 0) + 1
+    for trial_id, state, reward, told_at, lease, released in rows:
         x = known[trial_id]
         if state == COMPLETE and reward is not None:
             told.append(((told_at or datetime.min, trial_id), x, float(reward)))
+        elif state == FAILED and (not released or failures[x] > 1):
+            # The model knows a failure (reward None) unless it released its point, and a
+            # point that failed twice is known whatever the failures said.
+            told.append(((told_at or datetime.min, trial_id), x, None))
         elif state == PENDING and (lease is None or lease > now):
             pending.append(x)
     told.sort(key=lambda item: item[0])

@@ -12,7 +12,7 @@ from app.db import Database
 from app.errors import ConflictError
 from app.model_runner import ModelRunner
 from app.models import Study
-from app.schemas import Predictions, StudyCreate, StudyPublic
+from app.schemas import Predictions, Recommendation, StudyCreate, StudyPublic
 from app.service import rules, store
 
 
@@ -62,6 +62,26 @@ class Studies:
             data = store.trial_data(session, study, self.points, store.utc_now())
             model = self.models.hyperparameters(store.view(study), data).model
         return store.study_public(study, now, counted, best, model)
+
+    def recommend(self, name: str) -> Recommendation:
+        """Gives the point to deploy: the told trial of the best posterior mean; ConflictError
+        while no trial has a reward."""
+        with self.db.session() as session:
+            study = store.study_by_name(session, name)
+            view = store.view(study)
+            data = store.trial_data(session, study, self.points, store.utc_now())
+        if not any(reward is not None for _, _, reward in data.told):
+            raise ConflictError(
+                f"study {name!r} has no trial with a reward yet: nothing to recommend"
+            )
+        best = self.models.recommend(view, data)
+        return Recommendation(
+            trial_id=best.key[1],
+            params=dict(zip(view.names, best.x, strict=True)),
+            mean=best.mean,
+            std=best.std,
+            reward=best.reward,
+        )
 
     def predict(self, name: str, points: Sequence[dict[str, float]]) -> Predictions:
         """Gives μ, σ and merit at each point, from the model the next ask would use."""

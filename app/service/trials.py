@@ -38,8 +38,11 @@ class Trials:
         self.db = db
         self.lease_seconds = lease_seconds
 
-    def fail(self, name: str, trial_id: int, reason: str | None) -> TrialPublic:
-        """Marks the trial failed, so it is no longer pending, and gives it; repeating is safe."""
+    def fail(
+        self, name: str, trial_id: int, reason: str | None, retry: bool = False
+    ) -> TrialPublic:
+        """Marks the trial failed, so it is no longer pending, and gives it; repeating is safe.
+        The model counts the failure at its point unless `retry` released the point."""
         with self.db.session(write=True) as session:
             trial = store.trial_for_write(session, name, trial_id)
             if trial.state == COMPLETE:
@@ -50,6 +53,7 @@ class Trials:
             now = store.utc_now()
             if trial.state == PENDING:
                 trial.state, trial.reason, trial.told_at = FAILED, reason, now
+                trial.released = retry
                 session.flush()
             return store.trial_public(trial, name, now)
 

@@ -9,7 +9,7 @@ its preset's over the defaults; ``lease_seconds`` (the server's key) is kept as 
 
 The downgrade keeps what differs from the version-1 resolution of the study's preset (and the
 preset's name): the same settings, written the short way the code of revision 0005 reads,
-less the keys that code does not know (NEW_KEYS).
+less the keys that code does not know (NEW_KEYS, and any key added later).
 
 Revision ID: 0006
 Revises: 0005
@@ -127,7 +127,9 @@ def _shorten(settings: dict[str, Any]) -> bool:
         {
             k: v
             for k, v in full.items()
-            if k not in NEW_KEYS and (k == LEASE or k not in base or base[k] != v)
+            # Keys the code of revision 0005 does not know (NEW_KEYS, and keys later versions
+            # add with a neutral default) are dropped: that code refuses unknown settings.
+            if k == LEASE or (k in base and k not in NEW_KEYS and base[k] != v)
         }
     )
     if full.get("preset") is not None:

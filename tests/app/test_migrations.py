@@ -161,6 +161,34 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
     assert decoded["new"] == {"kappa": 1.5, "lease_seconds": 60}
 
 
+def test_revision_0007_keeps_old_failures_released_as_they_ran(db_url: str) -> None:
+    upgrade_database(db_url, "0006")
+    _insert_studies(db_url, {"old": {"kappa": 1.0}})
+    db = Database(db_url)
+    with db.engine.begin() as connection:
+        study_id = connection.execute(text("SELECT id FROM studies WHERE name = 'old'")).scalar()
+        for state in ("failed", "complete"):
+            connection.execute(
+                text(
+                    "INSERT INTO trials (study_id, state, params, reward, initial, asked_at) "
+                    "VALUES (:s, :state, :params, :reward, false, '2026-01-01 00:00:00')"
+                ),
+                {
+                    "s": study_id,
+                    "state": state,
+                    "params": json.dumps({"x": 0.5}),
+                    "reward": 0.4 if state == "complete" else None,
+                },
+            )
+    db.dispose()
+    upgrade_database(db_url)
+    with TestClient(create_app(ServerSettings(db=db_url))) as api:
+        trials = {t["state"]: t for t in api.get("/v1/studies/old/trials").json()}
+        assert trials["failed"]["released"] is True  # the model never saw it: it still does not
+        assert trials["complete"]["released"] is False
+        assert api.post("/v1/studies/old/ask", json={}).status_code == 200
+
+
 def _revision_module(revision: str) -> object:
     """Gives the module of an Alembic revision file (its constants are part of its contract)."""
     import importlib.util

@@ -161,18 +161,46 @@ def test_unknown_trials_are_not_found(api: httpx.Client) -> None:
         assert api.post(f"/v1/studies/b/trials/{trial_id}{path}", json=body).status_code == 404
 
 
-def test_fail_releases_the_trial_and_a_failed_trial_cannot_be_told(api: httpx.Client) -> None:
+def test_a_failed_trial_is_known_to_the_model_and_cannot_be_told(api: httpx.Client) -> None:
     make_study(api, initial_points=INITIAL)
     asked = _ask(api)
     failed = api.post(f"/v1/studies/s/trials/{asked['trial_id']}/fail", json={"reason": "e-stop"})
     assert failed.status_code == 200
     assert failed.json()["state"] == "failed" and failed.json()["reason"] == "e-stop"
+    assert failed.json()["released"] is False
     again = api.post(f"/v1/studies/s/trials/{asked['trial_id']}/fail")
     assert again.status_code == 200 and again.json()["reason"] == "e-stop"
     told = _tell(api, asked["trial_id"], 0.3)
     assert told.status_code == 409 and "marked failed (e-stop)" in told.json()["detail"]
-    # Released: the same initial point is served again.
-    assert _ask(api)["params"] == INITIAL[0]
+    # The model counts the failure at its point: the next initial point comes next.
+    assert _ask(api)["params"] == INITIAL[1]
+
+
+def test_retry_releases_the_point_until_it_has_failed_twice(api: httpx.Client) -> None:
+    make_study(api, initial_points=INITIAL)
+    first = _ask(api)
+    body = {"reason": "flaky", "retry": True}
+    released = api.post(f"/v1/studies/s/trials/{first['trial_id']}/fail", json=body)
+    assert released.status_code == 200 and released.json()["released"] is True
+    second = _ask(api)
+    assert second["params"] == INITIAL[0]  # released: tried again
+    api.post(f"/v1/studies/s/trials/{second['trial_id']}/fail", json=body)
+    assert _ask(api)["params"] == INITIAL[1]  # failed twice there: never a third time
+
+
+def test_repeated_failures_always_get_new_points(api: httpx.Client) -> None:
+    make_study(api, initial_points=INITIAL)
+    for _ in range(12):  # a study with told trials, then a policy that always crashes
+        asked = _ask(api)
+        assert _tell(api, asked["trial_id"], reward_of(asked["params"])).status_code == 200
+    seen = []
+    for _ in range(6):
+        asked = _ask(api)
+        point = tuple(sorted(asked["params"].items()))
+        assert point not in seen, f"{asked['params']} handed out again after failing"
+        seen.append(point)
+        response = api.post(f"/v1/studies/s/trials/{asked['trial_id']}/fail", json={})
+        assert response.status_code == 200
 
 
 def test_a_complete_trial_cannot_fail(api: httpx.Client) -> None:
@@ -298,3 +326,27 @@ def test_values_the_database_cannot_hold_are_rejected_not_crashed_on(api: httpx.
         json={"name": "t", "parameters": [{"name": "x", "low": 0, "high": 1}], "seed": 2**40},
     )
     assert seed.status_code == 422 and "seed" in seed.json()["detail"]
+
+
+def test_the_recommendation_is_a_told_trial_of_the_best_mean(api: httpx.Client) -> None:
+    make_study(api, initial_points=INITIAL)
+    none_yet = api.get("/v1/studies/s/recommendation")
+    assert none_yet.status_code == 409 and "nothing to recommend" in none_yet.json()["detail"]
+    rng = np.random.default_rng(0)
+    told = {}
+    for _ in range(14):
+        asked = _ask(api)
+        reward = reward_of(asked["params"]) + float(rng.normal(0.0, 0.05))
+        assert _tell(api, asked["trial_id"], reward).status_code == 200
+        told[asked["trial_id"]] = (asked["params"], reward)
+    rec = api.get("/v1/studies/s/recommendation")
+    assert rec.status_code == 200, rec.text
+    body = rec.json()
+    assert body["trial_id"] in told
+    params, reward = told[body["trial_id"]]
+    assert body["params"] == pytest.approx(params) and body["reward"] == pytest.approx(reward)
+    means = api.post(
+        "/v1/studies/s/predict", json={"points": [p for p, _ in told.values()]}
+    ).json()["predictions"]
+    assert body["mean"] == pytest.approx(max(m["mean"] for m in means))
+    assert api.get("/v1/studies/nope/recommendation").status_code == 404
