@@ -44,17 +44,32 @@ class LoopResult:
     interrupted: bool = False
 
 
+class NoStudyError(LookupError):
+    """The study does not exist and the worker may not create it (`--no-create`)."""
+
+
 def ensure_study(
-    client: MeritClient, task: Task, study: str, rng: np.random.Generator
+    client: MeritClient,
+    task: Task,
+    study: str,
+    rng: np.random.Generator,
+    create: bool = True,
+    created: list[str] | None = None,
 ) -> dict[str, Any]:
-    """Give the study `study`, creating it for `task` (with its initial points) if it is missing."""
+    """Give the study `study`, creating it for `task` (with its initial points) if it is missing,
+    unless `create` is False (NoStudyError then). A name this call created goes into `created`."""
     try:
         return client.get_study(study)
     except MeritAPIError as error:
         if error.status_code != 404:
             raise
+    if not create:
+        raise NoStudyError(
+            f"there is no study {study!r} on the server, and --no-create forbids making one "
+            "(is the name misspelt? `merit studies list` shows them)"
+        )
     try:
-        return client.create_study(
+        made = client.create_study(
             study,
             task.parameters,
             settings=task.settings,
@@ -66,6 +81,9 @@ def ensure_study(
             raise
         # Another worker created it between our look and our create: use theirs.
         return client.get_study(study)
+    if created is not None:
+        created.append(study)
+    return made
 
 
 def _check_study(study: dict[str, Any], task: Task) -> None:
@@ -199,8 +217,22 @@ def run(args: argparse.Namespace) -> int:
     worker = args.name or f"{socket.gethostname()}-{os.getpid()}"
     with MeritClient(args.server, token=args.token) as client:
         try:
-            info = ensure_study(client, task, study, np.random.default_rng(args.seed))
+            created: list[str] = []
+            info = ensure_study(
+                client,
+                task,
+                study,
+                np.random.default_rng(args.seed),
+                create=not args.no_create,
+                created=created,
+            )
             _check_study(info, task)
+            if created:
+                print(
+                    f"created a new study {study!r} for task {task.name} on {args.server}",
+                    file=sys.stderr,
+                    flush=True,
+                )
         except httpx.HTTPError as error:
             print(
                 f"cannot reach the server at {args.server} ({error}): is `merit serve` running "
@@ -208,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 1
-        except (MeritAPIError, ValueError) as error:
+        except (MeritAPIError, ValueError, NoStudyError) as error:
             print(f"cannot use study {study!r} on {args.server}: {error}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:

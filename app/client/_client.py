@@ -154,6 +154,8 @@ class MeritClient:
             ) from error
         if response.status_code >= 400:
             raise MeritAPIError(response.status_code, _message(response))
+        if response.status_code == 204 or not response.content:
+            return None
         if response.headers.get("content-type", "").startswith("application/json"):
             return response.json()
         return response.text
@@ -236,6 +238,10 @@ class MeritClient:
             json={"reason": reason, "retry": retry},
         )
         return answer
+
+    def delete_study(self, study: str) -> None:
+        """Deletes the study and every trial of it."""
+        self._request("DELETE", f"/v1/studies/{_segment(study)}")
 
     def recommendation(self, study: str) -> dict[str, Any]:
         """Gives the point to deploy: the told trial of the best posterior mean, with μ ± σ."""

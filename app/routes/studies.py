@@ -78,3 +78,10 @@ def recommendation(name: StudyName, service: ServiceDep) -> Recommendation:
     With noisy returns the best told reward is often a lucky draw; μ averages the trials
     around it."""
     return service.recommend(name)
+
+
+@router.delete("/{name}", status_code=status.HTTP_204_NO_CONTENT, responses=_404)
+def delete_study(name: StudyName, service: ServiceDep) -> None:
+    """Deletes the study and every trial of it, for good (a misspelt study, a finished
+    campaign). Export its trials first (`GET …/trials?format=csv`) to keep them."""
+    service.delete_study(name)

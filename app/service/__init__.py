@@ -60,6 +60,10 @@ class Service:
         """Gives one study with its counts, best trial and current model."""
         return self.studies.get(name)
 
+    def delete_study(self, name: str) -> None:
+        """Deletes the study and its trials."""
+        self.studies.delete(name)
+
     def recommend(self, name: str) -> Recommendation:
         """Gives the point to deploy (the told trial of the best posterior mean)."""
         return self.studies.recommend(name)

@@ -13,6 +13,7 @@ from types import SimpleNamespace
 from typing import Any, TypeVar
 
 from pydantic import BaseModel
+from sqlalchemy import delete as sql_delete
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -25,8 +26,9 @@ from app.schemas import AskAnswer, Counts, Model, Parameter, StudyCreate, StudyP
 LEASE_SETTING = "lease_seconds"
 # Trial ids per `IN (...)` when reading the points not yet kept (SQLite allows 32766 variables).
 _POINTS_PER_QUERY = 500
-# Per study, per trial id, the trial's point in parameter order (a point never changes).
-PointCache = dict[int, dict[int, tuple[float, ...]]]
+# Per study (id and creation time: an id may be reused after a study is deleted), per trial
+# id, the trial's point in parameter order (a point never changes).
+PointCache = dict[tuple[int, datetime], dict[int, tuple[float, ...]]]
 
 
 def utc_now() -> datetime:
@@ -112,6 +114,12 @@ def study_by_name(session: Session, name: str, lock: bool = False) -> Study:
     if study is None:
         raise no_study(name)
     return study
+
+
+def delete_study(session: Session, study: Study) -> None:
+    """Deletes the study and its trials (the trials first: SQLite may not enforce cascades)."""
+    session.execute(sql_delete(Trial).where(Trial.study_id == study.id))
+    session.execute(sql_delete(Study).where(Study.id == study.id))
 
 
 def study_id(session: Session, name: str) -> int:
@@ -209,7 +217,7 @@ def trial_data(session: Session, study: Study, points: PointCache, now: datetime
         .order_by(Trial.id)
     ).all()
     # A trial's point never changes: each is read (and its JSON parsed) once, then kept.
-    known = points.setdefault(study.id, {})
+    known = points.setdefault((study.id, study.created_at), {})
     missing = [row[0] for row in rows if row[0] not in known]
     for start in range(0, len(missing), _POINTS_PER_QUERY):
         chunk = missing[start : start + _POINTS_PER_QUERY]

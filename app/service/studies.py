@@ -43,6 +43,14 @@ class Studies:
                 raise ConflictError(f"a study named {body.name!r} exists already") from error
             return self._public(session, study)
 
+    def delete(self, name: str) -> None:
+        """Deletes the study and every trial of it; NotFoundError when there is none."""
+        with self.db.session(write=True) as session:
+            study = store.study_by_name(session, name, lock=True)
+            key = (study.id, study.created_at)
+            store.delete_study(session, study)
+        self.points.pop(key, None)
+
     def all(self) -> list[StudyPublic]:
         """Gives every study, oldest first."""
         with self.db.session() as session:

@@ -159,3 +159,20 @@ def test_the_study_says_when_its_search_exploits_one_mode(api: httpx.Client) -> 
     assert model["search"] == "exploiting one mode"
     assert "below the best told reward" in model["search_note"]
     assert model["merit_at_infinity"] == pytest.approx(0.3)
+
+
+def test_a_deleted_study_is_gone_with_its_trials_and_its_name_is_free(api: httpx.Client) -> None:
+    make_study(api, initial_points=INITIAL)
+    for _ in range(3):
+        asked = api.post("/v1/studies/s/ask", json={}).json()
+        api.post(f"/v1/studies/s/trials/{asked['trial_id']}/tell", json={"reward": 0.5})
+    gone = api.delete("/v1/studies/s")
+    assert gone.status_code == 204
+    assert api.get("/v1/studies/s").status_code == 404
+    assert api.get("/v1/studies/s/trials").status_code == 404
+    assert api.delete("/v1/studies/s").status_code == 404
+    make_study(api, initial_points=INITIAL)  # the same name again: a new, empty study
+    assert api.get("/v1/studies/s/trials").json() == []
+    first = api.post("/v1/studies/s/ask", json={}).json()
+    assert first["params"] == INITIAL[0]
+    assert api.get("/v1/studies/s").json()["counts"]["pending"] == 1

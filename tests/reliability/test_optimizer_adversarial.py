@@ -43,11 +43,6 @@ CASES: dict[str, Data] = {
         _uniform(rng, UNIT2, 20),
         rng.choice([-1e300, 1e300], 20),
     ),
-    "rewards near the largest float": lambda rng: (
-        UNIT2,
-        _uniform(rng, UNIT2, 20),
-        1.7e308 * rng.random(20),
-    ),
     "rewards of 1e-300": lambda rng: (UNIT2, _uniform(rng, UNIT2, 20), 1e-300 * rng.random(20)),
     "one huge outlier": lambda rng: (UNIT2, _uniform(rng, UNIT2, 20), np.r_[rng.random(19), 1e12]),
     "every corner and edge midpoint of a 3-D box": lambda rng: (
@@ -60,22 +55,19 @@ CASES: dict[str, Data] = {
         np.c_[np.zeros(20), rng.random(20)],
         rng.random(20),
     ),
-    "a box of +-1e300": lambda rng: (
-        [(-1e300, 1e300)],
-        np.array([[-1e300], [0.0], [1e300]]),
-        np.array([0.1, 0.9, 0.2]),
-    ),
-    "a box 1e-12 wide": lambda rng: (
-        [(5.0, 5.0 + 1e-12)],
-        5.0 + 1e-12 * rng.random((10, 1)),
-        rng.random(10),
-    ),
     "2000 noisy trials": lambda rng: (UNIT2, _uniform(rng, UNIT2, 2000), rng.random(2000)),
 }
 
 
 # Where μ + σ in reward units may exceed the largest float: only the point must be sound.
-BEYOND_FLOATS = {"rewards near the largest float"}
+BEYOND_FLOATS: set[str] = set()
+# Beyond what float64 resolves, refused with a sentence that says what to rescale
+# (tests/optimizer/test_hostile.py checks the limits themselves).
+REFUSED = {
+    "rewards near the largest float": (UNIT2, [0.5, 0.5], 1.7e308, "rescale the rewards"),
+    "a box of +-1e300": ([(-1e300, 1e300)], None, None, "rescale it"),
+    "a box 1e-12 wide": ([(5.0, 5.0 + 1e-12)], None, None, "too narrow"),
+}
 
 
 def _check(opt: Optimizer, bounds: Bounds, finite_model: bool = True) -> None:
@@ -98,6 +90,14 @@ def test_asks_never_fail_on_adversarial_data(name: str) -> None:
         opt.tell(x, float(reward))
     for _ in range(3):
         _check(opt, bounds, finite_model=name not in BEYOND_FLOATS)
+
+
+@pytest.mark.parametrize("name", list(REFUSED))
+def test_data_beyond_float64_is_refused_with_a_sentence(name: str) -> None:
+    bounds, x, reward, message = REFUSED[name]
+    with pytest.raises(ValueError, match=message):
+        opt = Optimizer(bounds, seed=3)
+        opt.tell(x, reward)
 
 
 def test_asks_without_any_tell_never_fail() -> None:
