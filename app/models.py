@@ -57,12 +57,17 @@ class Trial(Base):
     """One episode: asked at a point (pending), then told a reward (complete) or failed."""
 
     __tablename__ = "trials"
-    __table_args__ = (Index("ix_trials_study_state", "study_id", "state"),)
+    __table_args__ = (
+        Index("ix_trials_study_state", "study_id", "state"),
+        Index("ux_trials_study_number", "study_id", "number", unique=True),
+    )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     study_id: Mapped[int] = mapped_column(
         ForeignKey("studies.id", ondelete="CASCADE"), nullable=False, index=True
     )
+    # The trial's place in its study: 0, 1, 2 … (set on insert; `id` is unique over the server).
+    number: Mapped[int | None] = mapped_column(Integer, nullable=True)
     state: Mapped[str] = mapped_column(String(16), nullable=False)
     params: Mapped[dict[str, float]] = mapped_column(JSON, nullable=False)
     reward: Mapped[float | None] = mapped_column(Float, nullable=True)

@@ -170,6 +170,7 @@ class TrialPublic(BaseModel):
     """A trial as clients see it."""
 
     id: int
+    number: int = Field(description="the trial's place in its study: 0, 1, 2 …")
     study: str
     state: State
     params: dict[str, float]
@@ -257,6 +258,7 @@ class AskAnswer(BaseModel):
     """`POST …/ask`'s answer: the trial to run and what the model expects of it."""
 
     trial_id: int
+    number: int = Field(description="the trial's place in its study: 0, 1, 2 …")
     params: dict[str, float]
     mean: float | None
     std: float | None

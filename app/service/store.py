@@ -116,6 +116,13 @@ def study_by_name(session: Session, name: str, lock: bool = False) -> Study:
     return study
 
 
+def next_number(session: Session, study_id: int) -> int:
+    """Gives the number of the study's next trial (its trials so far; the caller holds the
+    study's row lock, or SQLite's write lock, so two writers cannot take the same)."""
+    newest = session.scalar(select(func.max(Trial.number)).where(Trial.study_id == study_id))
+    return 0 if newest is None else int(newest) + 1
+
+
 def delete_study(session: Session, study: Study) -> None:
     """Deletes the study and its trials (the trials first: SQLite may not enforce cascades)."""
     session.execute(sql_delete(Trial).where(Trial.study_id == study.id))
@@ -262,11 +269,13 @@ def add_asked(
     now: datetime,
     lease_expires_at: datetime,
 ) -> list[Trial]:
-    """Stores a pending trial per suggestion, ids in the suggestions' order."""
+    """Stores a pending trial per suggestion, ids and numbers in the suggestions' order."""
     names = [p.name for p in parameters(study)]
+    first = next_number(session, study.id)
     trials = [
         Trial(
             study_id=study.id,
+            number=first + k,
             state=PENDING,
             params={n: float(v) for n, v in zip(names, suggestion.x, strict=True)},
             **suggestion.expectation(),
@@ -274,7 +283,7 @@ def add_asked(
             asked_at=now,
             lease_expires_at=lease_expires_at,
         )
-        for suggestion, worker in zip(suggestions, workers, strict=True)
+        for k, (suggestion, worker) in enumerate(zip(suggestions, workers, strict=True))
     ]
     session.add_all(trials)
     session.flush()  # in order, so the ids follow the batch's order of choice

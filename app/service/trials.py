@@ -15,6 +15,7 @@ from app.service import rules, store
 
 CSV_FIELDS = (
     "id",
+    "number",
     "state",
     "reward",
     "mean",
@@ -87,11 +88,12 @@ class Trials:
     ) -> TrialPublic:
         """Stores a completed trial run elsewhere (a demonstration, imported history)."""
         with self.db.session(write=True) as session:
-            study = store.study_by_name(session, name)
+            study = store.study_by_name(session, name, lock=True)
             rules.point_vector(study, params, "params")
             now = store.utc_now()
             trial = Trial(
                 study_id=study.id,
+                number=store.next_number(session, study.id),
                 state=COMPLETE,
                 params={p.name: float(params[p.name]) for p in store.parameters(study)},
                 reward=reward,
@@ -122,11 +124,11 @@ class Trials:
             names = [p.name for p in store.parameters(store.study_by_name(session, name))]
         out = io.StringIO()
         writer = csv.writer(out, lineterminator="\n")
-        writer.writerow(["id", "state", *names, *CSV_FIELDS[2:]])
+        writer.writerow(["id", "number", "state", *names, *CSV_FIELDS[3:]])
         for t in trials:
             row = t.model_dump(mode="json")
             writer.writerow(
-                [t.id, t.state, *(t.params[n] for n in names)]
-                + ["" if row[f] is None else row[f] for f in CSV_FIELDS[2:]]
+                [t.id, t.number, t.state, *(t.params[n] for n in names)]
+                + ["" if row[f] is None else row[f] for f in CSV_FIELDS[3:]]
             )
         return out.getvalue()

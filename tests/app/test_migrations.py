@@ -189,6 +189,28 @@ def test_revision_0007_keeps_old_failures_released_as_they_ran(db_url: str) -> N
         assert api.post("/v1/studies/old/ask", json={}).status_code == 200
 
 
+def test_revision_0008_numbers_the_old_trials_of_each_study_in_id_order(db_url: str) -> None:
+    upgrade_database(db_url, "0007")
+    _insert_studies(db_url, {"one": {}, "two": {}})
+    db = Database(db_url)
+    with db.engine.begin() as connection:
+        ids = dict(connection.execute(text("SELECT name, id FROM studies")).all())
+        for name in ("one", "two", "one", "one", "two"):
+            connection.execute(
+                text(
+                    "INSERT INTO trials (study_id, state, params, reward, initial, asked_at, "
+                    "released) VALUES (:s, 'complete', :p, 0.5, false, '2026-01-01', false)"
+                ),
+                {"s": ids[name], "p": json.dumps({"x": 0.5})},
+            )
+    db.dispose()
+    upgrade_database(db_url)
+    with TestClient(create_app(ServerSettings(db=db_url))) as api:
+        assert [t["number"] for t in api.get("/v1/studies/one/trials").json()] == [0, 1, 2]
+        assert [t["number"] for t in api.get("/v1/studies/two/trials").json()] == [0, 1]
+        assert api.post("/v1/studies/two/ask", json={}).json()["number"] == 2
+
+
 def _revision_module(revision: str) -> object:
     """Gives the module of an Alembic revision file (its constants are part of its contract)."""
     import importlib.util

@@ -350,3 +350,21 @@ def test_the_recommendation_is_a_told_trial_of_the_best_mean(api: httpx.Client) 
     ).json()["predictions"]
     assert body["mean"] == pytest.approx(max(m["mean"] for m in means))
     assert api.get("/v1/studies/nope/recommendation").status_code == 404
+
+
+def test_trials_are_numbered_within_their_study(api: httpx.Client) -> None:
+    make_study(api, "a", initial_points=INITIAL)
+    make_study(api, "b", initial_points=INITIAL)
+    numbers: dict[str, list[int]] = {"a": [], "b": []}
+    for study in ("a", "b", "a", "a", "b"):
+        asked = _ask(api, study)
+        numbers[study].append(asked["number"])
+        _tell(api, asked["trial_id"], reward_of(asked["params"]), study)
+    added = api.post(
+        "/v1/studies/b/trials", json={"params": {"x": 0.5, "y": 0.0}, "reward": 0.4}
+    ).json()
+    assert numbers == {"a": [0, 1, 2], "b": [0, 1]} and added["number"] == 2
+    listed = api.get("/v1/studies/b/trials").json()
+    assert [t["number"] for t in listed] == [0, 1, 2]
+    rows = list(csv.DictReader(io.StringIO(api.get("/v1/studies/a/trials?format=csv").text)))
+    assert [r["number"] for r in rows] == ["0", "1", "2"]
