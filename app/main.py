@@ -32,7 +32,7 @@ from app.deps import require_token
 from app.errors import MeritError
 from app.limits import BodyLimit
 from app.routes import studies, trials
-from app.schemas import ErrorAnswer, Health
+from app.schemas import ErrorAnswer, Health, SettingsReference
 from app.service import Service
 from app.settings import ServerSettings
 
@@ -224,6 +224,15 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     def health() -> Health:
         """Answers `{"status": "ok"}` while the server runs; needs no token."""
         return Health()
+
+    @app.get("/v1/settings", response_model=SettingsReference, tags=["settings"])
+    def settings_reference() -> SettingsReference:
+        """Lists every key a study's `settings` takes, with its type, default, bounds and
+        meaning, the version of the defaults, and the values each preset sets; needs no token
+        (it holds nothing of any study)."""
+        from app.settings_reference import reference  # the optimizer, loaded on first use
+
+        return reference()
 
     for router in (studies.router, trials.router):
         app.include_router(router, dependencies=[Depends(require_token)], responses=ERRORS)

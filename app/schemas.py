@@ -289,6 +289,26 @@ class Recommendation(BaseModel):
     reward: float = Field(description="the reward told there")
 
 
+class SettingKey(BaseModel):
+    """One key of a study's settings."""
+
+    name: str
+    type: str
+    default: Any
+    bounds: str
+    meaning: str
+
+
+class SettingsReference(BaseModel):
+    """`GET /v1/settings`: every key a study's `settings` takes, and the presets."""
+
+    version: int = Field(description="the version of the defaults new studies are created with")
+    keys: list[SettingKey]
+    presets: dict[str, dict[str, Any]] = Field(
+        description="per preset, the values it sets that differ from the defaults"
+    )
+
+
 class Predictions(BaseModel):
     """`POST …/predict`'s answer, in the order of the points asked for."""
 

@@ -1,4 +1,5 @@
-"""`merit serve --token T`: every endpoint but /v1/health needs `Authorization: Bearer T`."""
+"""`merit serve --token T`: every endpoint but /v1/health and /v1/settings needs
+`Authorization: Bearer T`."""
 
 from __future__ import annotations
 
@@ -36,6 +37,8 @@ def guarded(sqlite_url: str) -> Iterator[httpx.Client]:
         ("POST", "/v1/studies/s/trials/1/tell"),
         ("POST", "/v1/studies/s/trials/1/fail"),
         ("POST", "/v1/studies/s/trials/1/heartbeat"),
+        ("DELETE", "/v1/studies/s"),
+        ("GET", "/v1/studies/s/recommendation"),
     ],
 )
 def test_every_endpoint_needs_the_token(guarded: httpx.Client, method: str, path: str) -> None:
@@ -51,6 +54,7 @@ def test_every_endpoint_needs_the_token(guarded: httpx.Client, method: str, path
 
 def test_the_right_token_opens_the_api_and_health_needs_none(guarded: httpx.Client) -> None:
     assert guarded.get("/v1/health").status_code == 200
+    assert guarded.get("/v1/settings").status_code == 200  # holds nothing of any study
     headers = {"Authorization": f"Bearer {TOKEN}"}
     created = guarded.post(
         "/v1/studies", json={"name": "s", "parameters": PARAMETERS}, headers=headers

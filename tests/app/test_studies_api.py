@@ -176,3 +176,19 @@ def test_a_deleted_study_is_gone_with_its_trials_and_its_name_is_free(api: httpx
     first = api.post("/v1/studies/s/ask", json={}).json()
     assert first["params"] == INITIAL[0]
     assert api.get("/v1/studies/s").json()["counts"]["pending"] == 1
+
+
+def test_the_settings_reference_lists_every_key_default_and_preset(api: httpx.Client) -> None:
+    from app.optimizer import PRESETS, SETTINGS_VERSION
+
+    answer = api.get("/v1/settings")
+    assert answer.status_code == 200, answer.text
+    body = answer.json()
+    assert body["version"] == SETTINGS_VERSION
+    keys = {k["name"]: k for k in body["keys"]}
+    assert set(keys) == set(Settings().to_dict()) | {"lease_seconds"}
+    for name, value in Settings().to_dict().items():
+        assert keys[name]["default"] == value and keys[name]["meaning"] and keys[name]["bounds"]
+    assert "1…1000" in keys["max_iterations"]["bounds"]
+    assert set(body["presets"]) == set(PRESETS)
+    assert body["presets"]["paper-1d"]["widths"] == 0.1 and body["presets"]["default"] == {}

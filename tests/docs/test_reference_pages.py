@@ -54,6 +54,27 @@ def test_the_settings_reference_names_every_setting_with_its_default():
         assert rows[key][3], f"{key} has no meaning"
 
 
+def _plain(text: str) -> str:
+    """Gives a table cell as GET /v1/settings says it: links as their text, no backticks."""
+    return re.sub(r"\[([^\]]+)\]\([^)]+\)", r"\1", text).replace("`", "")
+
+
+def test_get_v1_settings_says_what_the_settings_page_says():
+    from app.settings_reference import SETTING_NOTES
+
+    page = SETTINGS_PAGE.read_text(encoding="utf-8")
+    rows = _table_rows(page, "| key | default | bounds | meaning |")
+    lease = re.search(r"^\| `lease_seconds` \| (.+?) \| (.+?) \| (.+) \|$", page, re.MULTILINE)
+    assert lease is not None, "settings.md lost its row of lease_seconds"
+    rows["lease_seconds"] = ["lease_seconds", lease[1], lease[2], lease[3]]
+    assert set(SETTING_NOTES) == set(rows)
+    for key, (bounds, meaning) in SETTING_NOTES.items():
+        assert (bounds, meaning) == (_plain(rows[key][2]), _plain(rows[key][3])), (
+            f"app/settings_reference.py's note on {key!r} differs from docs/settings.md: "
+            "copy the table's cells there"
+        )
+
+
 def test_the_settings_reference_gives_each_preset_and_what_it_sets():
     page = SETTINGS_PAGE.read_text(encoding="utf-8")
     rows = _table_rows(page, "| preset | what it is | values it sets |")
