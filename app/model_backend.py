@@ -35,6 +35,7 @@ class StudyView:
     settings: dict[str, Any]
     initial_points: tuple[tuple[float, ...], ...] | None
     seed: int
+    direction: str = "maximize"
 
     @property
     def key(self) -> tuple[int, datetime]:

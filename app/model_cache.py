@@ -80,6 +80,7 @@ def build_optimizer(view: StudyView) -> Optimizer:
         seed=view.seed,
         settings=dict(view.settings),
         initial_points=initial,
+        direction=view.direction,
     )
 
 

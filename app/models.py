@@ -46,6 +46,10 @@ class Study(Base):
     )
     initial_points: Mapped[list[dict[str, float]] | None] = mapped_column(JSON, nullable=True)
     seed: Mapped[int] = mapped_column(Integer, nullable=False, default=0)
+    # "maximize" or "minimize" the trials' values (rewards are stored as told).
+    direction: Mapped[str] = mapped_column(
+        String(8), nullable=False, default="maximize", server_default=text("'maximize'")
+    )
     # `metadata` is taken by SQLAlchemy's declarative base, hence the attribute name.
     meta: Mapped[dict[str, Any]] = mapped_column("metadata", JSON, nullable=False, default=dict)
     created_at: Mapped[datetime] = mapped_column(DateTime(), nullable=False)

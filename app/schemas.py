@@ -114,6 +114,11 @@ class StudyCreate(_Body):
     )
     metadata: JSONObject = Field(default_factory=dict, description="free JSON kept with it")
     seed: int = Field(default=0, ge=0, le=MAX_INT, description="seed of its random choices")
+    direction: Literal["maximize", "minimize"] = Field(
+        default="maximize",
+        description="whether a higher reward is better (the default) or a lower one (a cost); "
+        "rewards are stored, shown and exported as told",
+    )
 
     @model_validator(mode="after")
     def _unique_parameter_names(self) -> StudyCreate:
@@ -248,6 +253,7 @@ class StudyPublic(BaseModel):
     initial_points: list[dict[str, float]] | None
     metadata: dict[str, Any]
     seed: int
+    direction: Literal["maximize", "minimize"] = "maximize"
     created_at: datetime
     counts: Counts
     best: TrialPublic | None

@@ -185,9 +185,13 @@ class MeritClient:
         initial_points: Sequence[Mapping[str, float]] | None = None,
         metadata: Mapping[str, Any] | None = None,
         seed: int | None = None,
+        direction: str = "maximize",
     ) -> dict[str, Any]:
-        """Creates a study (parameters: [{"name", "low", "high"}]) and gives it."""
+        """Creates a study (parameters: [{"name", "low", "high"}]) and gives it; `direction`
+        "minimize" for a cost."""
         body: dict[str, Any] = {"name": name, "parameters": [dict(p) for p in parameters]}
+        if direction != "maximize":
+            body["direction"] = direction
         if settings is not None:
             body["settings"] = dict(settings)
         if initial_points is not None:

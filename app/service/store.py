@@ -83,6 +83,7 @@ def study_row(body: StudyCreate) -> Study:
         initial_points=body.initial_points,
         meta=body.metadata,
         seed=body.seed,
+        direction=body.direction,
         created_at=utc_now(),
     )
 
@@ -101,6 +102,7 @@ def view(study: Study) -> StudyView:
         settings=optimizer_settings(study.settings),
         initial_points=initial,
         seed=study.seed,
+        direction=study.direction,
     )
 
 
@@ -172,11 +174,13 @@ def counts(session: Session, study: Study, now: datetime) -> Counts:
 
 
 def best_trial(session: Session, study: Study) -> Trial | None:
-    """Gives the study's complete trial of the highest reward (the first of equals)."""
+    """Gives the study's complete trial of the best reward, the highest or (minimising) the
+    lowest (the first of equals)."""
+    best = Trial.reward.asc() if study.direction == "minimize" else Trial.reward.desc()
     return session.scalars(
         select(Trial)
         .where(Trial.study_id == study.id, Trial.state == COMPLETE)
-        .order_by(Trial.reward.desc(), Trial.id)
+        .order_by(best, Trial.id)
         .limit(1)
     ).one_or_none()
 

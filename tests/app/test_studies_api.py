@@ -8,7 +8,7 @@ import httpx
 import pytest
 
 from app.optimizer import SETTINGS_VERSION, Settings
-from tests.app.helpers import FAST, INITIAL, PARAMETERS, ask_tell, make_study
+from tests.app.helpers import FAST, INITIAL, PARAMETERS, ask_tell, make_study, reward_of
 
 
 def test_health_answers_ok(api: httpx.Client) -> None:
@@ -192,3 +192,27 @@ def test_the_settings_reference_lists_every_key_default_and_preset(api: httpx.Cl
     assert "1…1000" in keys["max_iterations"]["bounds"]
     assert set(body["presets"]) == set(PRESETS)
     assert body["presets"]["paper-1d"]["widths"] == 0.1 and body["presets"]["default"] == {}
+
+
+def test_a_study_that_minimises_finds_the_lowest_cost_and_shows_it_as_told(
+    api: httpx.Client,
+) -> None:
+    made = api.post(
+        "/v1/studies",
+        json={"name": "cost", "parameters": PARAMETERS, "direction": "minimize", "seed": 1},
+    )
+    assert made.status_code == 201 and made.json()["direction"] == "minimize"
+    costs = []
+    for _ in range(16):
+        asked = api.post("/v1/studies/cost/ask", json={}).json()
+        cost = 3.0 - reward_of(asked["params"])  # lowest at the reward's peak
+        costs.append(cost)
+        api.post(f"/v1/studies/cost/trials/{asked['trial_id']}/tell", json={"reward": cost})
+    study = api.get("/v1/studies/cost").json()
+    assert study["best"]["reward"] == pytest.approx(min(costs))
+    assert min(costs[8:]) < min(costs[:8])  # the model-chosen trials went down
+    rec = api.get("/v1/studies/cost/recommendation").json()
+    assert 1.9 < rec["mean"] < 3.0  # in the told units
+    assert api.get("/v1/studies/s").status_code == 404
+    bad = api.post("/v1/studies", json={"name": "x", "parameters": PARAMETERS, "direction": "down"})
+    assert bad.status_code == 422
