@@ -183,8 +183,16 @@ def run_fuzz(
             for m in modes
             for t in (("generated", "study") if "{name}" in o.path else ("generated",))
         ]
+        # Deleting the seeded study would leave the operations after it facing a 404: deletes
+        # go last, and the study is seeded again after each of them.
+        plan.sort(key=lambda step: step[0].method.upper() == "DELETE")
         for operation, mode, target in tqdm(plan, desc="fuzz", unit="op", disable=not progress):
             report.operations.append(fuzz_operation(operation, mode, target, examples, seed))
+            if (
+                operation.method.upper() == "DELETE"
+                and client.get(f"/v1/studies/{STUDY}", headers=AUTH).status_code == 404
+            ):
+                seed_study(client)
     report.seconds = time.monotonic() - started
     return report
 

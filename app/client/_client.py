@@ -167,6 +167,12 @@ class MeritClient:
         answer: dict[str, Any] = self._request("GET", "/v1/health")
         return answer
 
+    def settings(self) -> dict[str, Any]:
+        """Gives every key a study's settings take (type, default, bounds, meaning), the
+        presets and the version of the defaults (`GET /v1/settings`)."""
+        answer: dict[str, Any] = self._request("GET", "/v1/settings")
+        return answer
+
     def studies(self) -> list[dict[str, Any]]:
         """Gives every study."""
         answer: list[dict[str, Any]] = self._request("GET", "/v1/studies")

@@ -124,6 +124,14 @@ CASES = [
     Case("name taken", "POST", S, {"name": "s", "parameters": P2}, status=409, words="exists"),
     # --- GET ----------------------------------------------------------------------------
     Case("unknown study", "GET", "/v1/studies/nope", status=404, words="no study named"),
+    Case("delete an unknown study", "DELETE", "/v1/studies/nope", status=404, words="no study"),
+    Case(
+        "recommend for an unknown study",
+        "GET",
+        "/v1/studies/nope/recommendation",
+        status=404,
+        words="no study",
+    ),
     Case("unicode study in path", "GET", "/v1/studies/ünï", status=404, words="no study"),
     Case("trials as xml", "GET", f"{T}?format=xml", words="format"),
     Case("trials in a bogus state", "GET", f"{T}?state=bogus", words="state"),
@@ -356,6 +364,6 @@ def test_the_table_covers_every_operation_of_the_api(served: tuple[httpx.Client,
         if len(parts) > 5:
             parts[5] = "{trial_id}"
         covered.add((case.method, templates.get(path, "/".join(parts))))
-    # Health and the study list take no input at all.
-    inputless = {("GET", "/v1/health"), ("GET", "/v1/studies")}
+    # Health, the settings reference and the study list take no input at all.
+    inputless = {("GET", "/v1/health"), ("GET", "/v1/settings"), ("GET", "/v1/studies")}
     assert operations - inputless <= covered, operations - inputless - covered

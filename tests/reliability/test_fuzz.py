@@ -21,6 +21,6 @@ def test_every_operation_answers_by_its_schema_and_never_5xx(tmp_path: Path) -> 
     assert not [code for code in statuses if code.startswith("5")], statuses
     # Every operation was reached, and the study target got past the 404s.
     labels = {o.operation for o in report.operations if o.examples}
-    assert len(labels) == 11, labels
+    assert len(labels) == 14, labels
     assert statuses.get("200", 0) > 50 and statuses.get("422", 0) > 50, statuses
     print(f"schemathesis: {report.total_examples} requests, statuses {statuses}")
