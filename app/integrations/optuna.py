@@ -50,64 +50,26 @@ except ImportError as error:  # pragma: no cover - the extra is missing
         "app.integrations.optuna needs Optuna: pip install 'merit[optuna]'"
     ) from error
 
+from app.integrations._columns import Column
 from app.optimizer import Optimizer, Settings
 
 ATTR_PREFIX = "merit:"
 
 
-@dataclass
-class _Column:
-    """How one Optuna distribution is one Merit parameter."""
-
-    name: str
-    distribution: BaseDistribution
-    spec: dict[str, Any]
-
-    def to_merit(self, value: Any) -> float | None:
-        """Gives the Merit coordinate of a trial's value, or None when it does not fit."""
-        d: Any = self.distribution
-        if isinstance(d, CategoricalDistribution):
-            try:
-                return float(d.to_internal_repr(value))
-            except ValueError:
-                return None
-        v = float(value)
-        if not d.low <= v <= d.high:  # a dynamic range: the trial was on another box
-            return None
-        step = getattr(d, "step", None)
-        if step is not None and not (isinstance(d, IntDistribution) and step == 1):
-            return float(round((v - d.low) / step))
-        return v
-
-    def from_merit(self, x: float) -> Any:
-        """Gives the Optuna value (a Python float, int or choice) of a Merit coordinate."""
-        d: Any = self.distribution
-        if isinstance(d, CategoricalDistribution):
-            return d.choices[round(x)]
-        step: Any = getattr(d, "step", None)
-        if isinstance(d, IntDistribution):
-            if step == 1:
-                return int(min(max(round(x), d.low), d.high))
-            return int(min(d.low + round(x) * step, d.high))
-        if step is not None:
-            return float(min(max(d.low + round(x) * step, d.low), d.high))
-        return float(min(max(x, d.low), d.high))
-
-
-def _column(name: str, d: BaseDistribution) -> _Column:
+def _column(name: str, d: BaseDistribution) -> Column:
+    """Gives the Merit column of an Optuna distribution (a stepped one as its step's index)."""
     if isinstance(d, CategoricalDistribution):
-        return _Column(name, d, {"name": name, "choices": list(range(len(d.choices)))})
+        return Column(name, choices=tuple(d.choices))
     if isinstance(d, IntDistribution):
         if d.step == 1:
-            spec = {"name": name, "low": d.low, "high": d.high, "type": "int", "log": d.log}
-        else:
-            spec = {"name": name, "low": 0, "high": (d.high - d.low) // d.step, "type": "int"}
-        return _Column(name, d, spec)
+            return Column(name, d.low, d.high, integer=True, log=d.log)
+        count = (d.high - d.low) // d.step
+        return Column(name, d.low, d.high, integer=True, step=d.step, count=count)
     if isinstance(d, FloatDistribution):
         if d.step is not None:
-            n = round((d.high - d.low) / d.step)
-            return _Column(name, d, {"name": name, "low": 0, "high": n, "type": "int"})
-        return _Column(name, d, {"name": name, "low": d.low, "high": d.high, "log": d.log})
+            count = round((d.high - d.low) / d.step)
+            return Column(name, d.low, d.high, step=d.step, count=count)
+        return Column(name, d.low, d.high, log=d.log)
     raise ValueError(f"MeritSampler cannot model the distribution {d!r} of {name!r}")
 
 
@@ -117,7 +79,7 @@ class _Fitted:
 
     key: tuple[Any, ...]
     optimizer: Optimizer
-    columns: list[_Column]
+    columns: list[Column]
     told: set[int] = field(default_factory=set)
 
 
@@ -273,7 +235,7 @@ def _fresh_seed() -> int:
     return int(np.random.default_rng().integers(2**31))
 
 
-def _point(trial: FrozenTrial, columns: list[_Column]) -> list[float] | None:
+def _point(trial: FrozenTrial, columns: list[Column]) -> list[float] | None:
     """Gives a trial's point in Merit's coordinates, or None when it lacks a parameter or a
     value lies outside today's distribution."""
     x = []

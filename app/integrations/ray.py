@@ -49,60 +49,36 @@ except ImportError as error:  # pragma: no cover - the extra is missing
 
 import numpy as np
 
+from app.integrations._columns import Column
 from app.optimizer import Optimizer, Settings
 
 
-class _Column:
-    """How one Tune domain is one Merit parameter, and back."""
-
-    def __init__(self, name: str, domain: Domain) -> None:
-        self.name = name
-        sampler = domain.get_sampler()
-        self.step: float | None = None
-        if isinstance(sampler, Quantized):
-            self.step = float(sampler.q)
-            sampler = sampler.sampler
-        self.categories: list[Any] | None = None
-        self.integer = isinstance(domain, Integer)
-        if isinstance(domain, Categorical) and isinstance(sampler, Uniform):
-            self.categories = list(domain.categories)
-            self.spec: dict[str, Any] = {"name": name, "choices": list(range(len(self.categories)))}
-            return
-        if not isinstance(domain, Float | Integer) or not isinstance(sampler, Uniform | LogUniform):
-            raise ValueError(
-                f"MeritSearch cannot model {name!r}: a {type(domain).__name__} sampled by "
-                f"{type(sampler).__name__} (use uniform, loguniform, quniform, randint, "
-                "lograndint, qrandint or choice)"
-            )
-        log = isinstance(sampler, LogUniform)
-        low, high = float(domain.lower), float(domain.upper)
-        if self.integer and self.step is None:
-            high -= 1.0  # randint's upper bound is exclusive
-        self.low, self.high = low, high
-        if self.step is not None:
-            if log:
-                raise ValueError(f"MeritSearch cannot model {name!r}: a quantised log scale")
-            count = math.floor((high - low) / self.step + 1e-9)
-            self.spec = {"name": name, "low": 0, "high": count, "type": "int"}
-        elif self.integer:
-            self.spec = {"name": name, "low": low, "high": high, "type": "int", "log": log}
-        else:
-            self.spec = {"name": name, "low": low, "high": high, "log": log}
-
-    def from_merit(self, x: float) -> Any:
-        if self.categories is not None:
-            return self.categories[round(x)]
-        if self.step is not None:
-            value = self.low + round(x) * self.step
-            return round(value) if self.integer else float(value)
-        return round(x) if self.integer else float(x)
-
-    def to_merit(self, value: Any) -> float:
-        if self.categories is not None:
-            return float(self.categories.index(value))
-        if self.step is not None:
-            return float(round((float(value) - self.low) / self.step))
-        return float(value)
+def _column(name: str, domain: Domain) -> Column:
+    """Gives the Merit column of a Tune domain (a quantised one as its step's index)."""
+    sampler = domain.get_sampler()
+    step: float | None = None
+    if isinstance(sampler, Quantized):
+        step = float(sampler.q)
+        sampler = sampler.sampler
+    if isinstance(domain, Categorical) and isinstance(sampler, Uniform):
+        return Column(name, choices=tuple(domain.categories))
+    if not isinstance(domain, Float | Integer) or not isinstance(sampler, Uniform | LogUniform):
+        raise ValueError(
+            f"MeritSearch cannot model {name!r}: a {type(domain).__name__} sampled by "
+            f"{type(sampler).__name__} (use uniform, loguniform, quniform, randint, "
+            "lograndint, qrandint or choice)"
+        )
+    log = isinstance(sampler, LogUniform)
+    integer = isinstance(domain, Integer)
+    low, high = float(domain.lower), float(domain.upper)
+    if integer and step is None:
+        high -= 1.0  # randint's upper bound is exclusive
+    if step is None:
+        return Column(name, low, high, integer=integer, log=log)
+    if log:
+        raise ValueError(f"MeritSearch cannot model {name!r}: a quantised log scale")
+    count = math.floor((high - low) / step + 1e-9)
+    return Column(name, low, high, integer=integer, step=step, count=count)
 
 
 class MeritSearch(Searcher):
@@ -130,7 +106,7 @@ class MeritSearch(Searcher):
         self._settings = Settings.coerce(settings).to_dict()
         self._queue = [dict(p) for p in (points_to_evaluate or [])]
         self._space: dict[str, Any] | None = None
-        self._columns: list[_Column] = []
+        self._columns: list[Column] = []
         self._constants: dict[str, Any] = {}
         self._told: list[tuple[list[float], float | None]] = []  # (x, value or None: failed)
         self._pending: dict[str, list[float]] = {}
@@ -157,7 +133,14 @@ class MeritSearch(Searcher):
         if self._queue:
             config = self._queue.pop(0)
             flat = flatten_dict(config, prevent_delimiter=True)
-            x = [c.to_merit(flat[c.name]) for c in self._columns]
+            given = [c.to_merit(flat[c.name]) for c in self._columns]
+            outside = [c.name for c, v in zip(self._columns, given, strict=True) if v is None]
+            if outside:
+                raise ValueError(
+                    f"points_to_evaluate: {config} has values outside the search space for "
+                    f"{outside}"
+                )
+            x = [float(v) for v in given if v is not None]
         else:
             opt.set_pending(np.array(list(self._pending.values())) if self._pending else [])
             x = [float(v) for v in opt.suggest().x]
@@ -226,7 +209,7 @@ class MeritSearch(Searcher):
         flat = flatten_dict(config, prevent_delimiter=True)
         self._space = config
         self._columns = [
-            _Column(name, value)
+            _column(name, value)
             for name, value in sorted(flat.items())
             if isinstance(value, Domain)
         ]
