@@ -285,25 +285,21 @@ class ParameterSpace:
         if self._plain:  # the original path: checked and clipped in the unit box
             U = self.to_unit(arr)
             outside = np.any((U < -BOUNDS_TOLERANCE) | (U > 1.0 + BOUNDS_TOLERANCE), axis=1)
-            if np.any(outside):
-                i = int(np.flatnonzero(outside)[0])
-                raise ValueError(
-                    f"{what} {arr[i].tolist()} is outside the bounds {self.bounds}: "
-                    "every parameter must lie within its [low, high]"
-                )
-            return np.clip(U, 0.0, 1.0)  # (n, d)
-        span = self.high - self.low
-        outside = np.any(
-            (arr < self.low - BOUNDS_TOLERANCE * span)
-            | (arr > self.high + BOUNDS_TOLERANCE * span),
-            axis=1,
-        )
+        else:  # checked in the user's units: a choice's unit coordinates are one-hot
+            span = self.high - self.low
+            outside = np.any(
+                (arr < self.low - BOUNDS_TOLERANCE * span)
+                | (arr > self.high + BOUNDS_TOLERANCE * span),
+                axis=1,
+            )
         if np.any(outside):
             i = int(np.flatnonzero(outside)[0])
             raise ValueError(
                 f"{what} {arr[i].tolist()} is outside the bounds {self.bounds}: "
                 "every parameter must lie within its [low, high]"
             )
+        if self._plain:
+            return np.clip(U, 0.0, 1.0)  # (n, d)
         for j, p in enumerate(self.parameters):
             if p.kind == "float":
                 continue
