@@ -8,6 +8,7 @@ and model), which are given beside the row.
 
 from __future__ import annotations
 
+from collections import Counter
 from datetime import UTC, datetime
 from types import SimpleNamespace
 from typing import Any, TypeVar
@@ -238,10 +239,7 @@ def trial_data(session: Session, study: Study, points: PointCache, now: datetime
             known[trial_id] = tuple(float(params[n]) for n in names)
     told: list[Told] = []
     pending = []
-    failures: dict[tuple[float, ...], int] = {}  # failed trials per point
-    for trial_id, state, _, _, _, _ in rows:
-        if state == FAILED:
-            failures[known[trial_id]] = failures.get(known[trial_id], 0) + 1
+    failures = Counter(known[row[0]] for row in rows if row[1] == FAILED)  # per point
     for trial_id, state, reward, told_at, lease, released in rows:
         x = known[trial_id]
         if state == COMPLETE and reward is not None:
