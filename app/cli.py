@@ -194,7 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--lease-seconds",
         type=float,
         default=float(os.environ.get("MERIT_LEASE_SECONDS", "900")),
-        help="how long an asked trial stays pending without a heartbeat (default: %(default)s)",
+        help="how long an asked trial stays pending without a heartbeat, in seconds, at most 1e8 "
+        "(default: %(default)s)",
     )
     serve.add_argument(
         "--log-level",

@@ -8,6 +8,7 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from app.errors import InvalidError
 from app.service import Service
 
 # auto_error=False: the check below answers 401 (not 403) with a message, and /docs still
@@ -47,3 +48,15 @@ async def require_token(
 
 
 ServiceDep = Annotated[Service, Depends(get_service)]
+
+
+def refuse_unknown_query(request: Request, known: dict[str, str]) -> None:
+    """Raises InvalidError naming the query parameters the operation does not take (`known`:
+    name: what it is): a misspelt filter (`?stat=pending`) would otherwise be ignored quietly."""
+    unknown = sorted(set(request.query_params) - set(known))
+    if unknown:
+        takes = ", ".join(f"{name!r} ({meaning})" for name, meaning in known.items())
+        raise InvalidError(
+            f"unknown query parameters {', '.join(map(repr, unknown))}; this operation takes "
+            f"{takes}"
+        )

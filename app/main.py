@@ -30,7 +30,9 @@ from app import __version__
 from app.db import Database, require_head
 from app.deps import require_token
 from app.errors import MeritError
+from app.http_methods import HttpMethods
 from app.limits import BodyLimit
+from app.processes import stop_with_supervisor
 from app.routes import studies, trials
 from app.schemas import ErrorAnswer, Health, SettingsReference
 from app.service import Service
@@ -117,14 +119,6 @@ def _install_error_handlers(app: FastAPI) -> None:
             status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
         )
 
-    @app.exception_handler(Exception)
-    async def _bug(_request: Request, error: Exception) -> JSONResponse:
-        log.exception("unhandled error")
-        return JSONResponse(
-            {"detail": f"internal error, a bug in Merit: {type(error).__name__}: {error}"},
-            status_code=status.HTTP_500_INTERNAL_SERVER_ERROR,
-        )
-
 
 def _warm(service: Service) -> None:
     """Starts the service's model process; a failure is logged (the first ask retries it)."""
@@ -189,6 +183,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        if settings.supervisor_pid is not None:
+            stop_with_supervisor(settings.supervisor_pid)
         # The model process starts now, beside the first requests, not inside the first ask.
         threading.Thread(target=_warm, args=(service,), name="merit-warm", daemon=True).start()
         # What start-up made (modules, the app, SQLAlchemy's and pydantic's machinery) lives as
@@ -219,6 +215,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.service = service
     _install_error_handlers(app)
     app.add_middleware(BodyLimit)
+    # Outside the body cap: HEAD, OPTIONS, Allow, and a 500 that keeps the connection.
+    app.add_middleware(HttpMethods, routers=(app.router, studies.router, trials.router))
 
     @app.get("/v1/health", response_model=Health, tags=["health"])
     def health() -> Health:

@@ -85,10 +85,13 @@ class Suggested(BaseModel):
     confidence_share: FiniteOrNone
     shift: FiniteOrNone
     initial: Annotated[bool, BeforeValidator(bool)]
+    # False: the mode search stopped at the study's deadline (search_seconds); not stored.
+    complete: Annotated[bool, BeforeValidator(bool)] = True
 
     def expectation(self) -> dict[str, Any]:
-        """Gives every field but the point: mean, std, merit, confidence_share, shift, initial."""
-        return self.model_dump(exclude={"x"})
+        """Gives the fields a trial stores but the point: mean, std, merit, confidence_share,
+        shift, initial."""
+        return self.model_dump(exclude={"x", "complete"})
 
 
 @dataclass(frozen=True)

@@ -28,13 +28,40 @@ def watch_parent(parent_pid: int) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    when_orphaned(parent_pid, lambda: os._exit(0))
+
+
+def when_orphaned(parent_pid: int, act: Callable[[], None]) -> None:
+    """Calls `act` (in a daemon thread) once this process's parent is no longer `parent_pid`:
+    it died, and this process was handed to init."""
 
     def watch() -> None:
         while os.getppid() == parent_pid:
             time.sleep(PARENT_CHECK_S)
-        os._exit(0)
+        act()
 
     threading.Thread(target=watch, name="merit-parent-watch", daemon=True).start()
+
+
+# How long a server worker whose supervisor died may take to stop in order (seconds).
+ORPHAN_STOP_S = 10.0
+
+
+def stop_with_supervisor(supervisor_pid: int) -> None:
+    """Makes this uvicorn worker process stop once its supervisor (`merit serve --workers N`) is
+    gone: a SIGTERM to itself, which uvicorn answers by finishing the requests under way and
+    running the app's shutdown (which stops the model process), then an exit if that hangs.
+
+    Without it a SIGKILLed supervisor left its workers serving as orphans, holding the port, so
+    the next `merit serve` failed with "Address already in use".
+    """
+
+    def stop() -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(ORPHAN_STOP_S)
+        os._exit(1)
+
+    when_orphaned(supervisor_pid, stop)
 
 
 def spawned_worker(initializer: Callable[[int], None]) -> ProcessPoolExecutor:

@@ -80,8 +80,10 @@ SearchState = Literal["exploring", "exploiting one mode"]
 
 
 class _Body(BaseModel):
-    # A misspelt key is an error, not silently ignored.
-    model_config = ConfigDict(extra="forbid")
+    # A misspelt key is an error, not silently ignored; and a value of the wrong JSON type is
+    # one too (strict): `{"reward": true}` was stored as 1.0, `"0.5"` as 0.5. An integer is
+    # still a number.
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class Parameter(_Body):
@@ -251,7 +253,9 @@ class StudyPublic(BaseModel):
         description="the version of the defaults the settings were resolved with"
     )
     initial_points: list[dict[str, float]] | None
-    metadata: dict[str, Any]
+    metadata: dict[str, Any] | None = Field(
+        description="the free JSON kept with it (null in `GET /v1/studies` without `full=true`)"
+    )
     seed: int
     direction: Literal["maximize", "minimize"] = "maximize"
     created_at: datetime
@@ -272,6 +276,14 @@ class AskAnswer(BaseModel):
     confidence_share: float | None
     shift: float | None
     initial: bool
+    complete: bool = Field(
+        default=True,
+        description=(
+            "false: the mode search stopped at the study's `search_seconds` deadline and gave "
+            "the best mode found by then (the search is anytime: each of its steps raised the "
+            "merit)"
+        ),
+    )
     lease_expires_at: datetime | None
 
 

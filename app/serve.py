@@ -11,6 +11,7 @@ from typing import Any
 from sqlalchemy.exc import SQLAlchemyError
 
 from app.db import normalize_url, upgrade_database
+from app.settings import MAX_LEASE_SECONDS
 
 
 def run(args: argparse.Namespace) -> int:
@@ -21,8 +22,12 @@ def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         print("merit serve: --workers must be at least 1", file=sys.stderr)
         return 2
-    if not args.lease_seconds > 0:
-        print("merit serve: --lease-seconds must be a positive number", file=sys.stderr)
+    if not 0 < args.lease_seconds <= MAX_LEASE_SECONDS:  # NaN fails this too
+        print(
+            f"merit serve: --lease-seconds must be above 0 and at most {MAX_LEASE_SECONDS:g} "
+            f"(about 3 years), got {args.lease_seconds}",
+            file=sys.stderr,
+        )
         return 2
     try:
         upgrade_database(url)
@@ -40,6 +45,10 @@ def run(args: argparse.Namespace) -> int:
         os.environ["MERIT_TOKEN"] = args.token
     else:
         os.environ.pop("MERIT_TOKEN", None)
+    if args.workers > 1:
+        os.environ["MERIT_SUPERVISOR_PID"] = str(os.getpid())
+    else:
+        os.environ.pop("MERIT_SUPERVISOR_PID", None)
     shown = "0.0.0.0" if args.host in ("", "0.0.0.0") else args.host
     print(
         f"Merit serving on http://{shown}:{args.port} (API docs at /docs), database {args.db}, "

@@ -7,6 +7,9 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 DEFAULT_DB = "sqlite:///merit.db"
 DEFAULT_LEASE_SECONDS = 900.0
+# The longest lease, a server's or a study's (about 3 years): a lease ends at a date, and one of
+# 1e12 seconds lay past the year 9999, which no date can hold (every ask failed).
+MAX_LEASE_SECONDS = 1e8
 
 
 class ServerSettings(BaseSettings):
@@ -25,6 +28,7 @@ class ServerSettings(BaseSettings):
     lease_seconds: float = Field(
         default=DEFAULT_LEASE_SECONDS,
         gt=0,
+        le=MAX_LEASE_SECONDS,
         allow_inf_nan=False,
         description="how long an asked trial stays pending without a heartbeat",
     )
@@ -43,6 +47,14 @@ class ServerSettings(BaseSettings):
             "move what start-up made out of the garbage collector's sight (gc.freeze), so a "
             "full collection under load pauses every thread for milliseconds, not tens of them "
             "(off in tests, where many apps come and go in one process)"
+        ),
+    )
+
+    supervisor_pid: int | None = Field(
+        default=None,
+        description=(
+            "the process id of `merit serve --workers N`, set by it for its worker processes, "
+            "which stop once it is gone"
         ),
     )
 

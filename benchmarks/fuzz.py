@@ -2,12 +2,13 @@
 
 For each operation and each generation mode (positive: bodies the schema allows; negative: bodies
 it forbids) hypothesis draws `--examples` requests, twice: once with generated path parameters
-(mostly unknown studies and trials) and once aimed at a study that exists, with told, failed and
+(mostly unknown studies and trials), once aimed at a study that exists, with told, failed and
 pending trials (fixed hyperparameters, so hundreds of asks stay quick), so the requests reach the
-deep code. Each answer goes through schemathesis' checks (no 5xx, status code, content type and
-body conforming to the schema, negative data rejected). The app runs in this process over a
-fresh SQLite file (or `--db URL`), the same app `merit serve` runs, with a token. Writes
-results/fuzz.json and results/fuzz.png.
+deep code, and once aimed at a study at the allowed extremes (bounds of ±1e15 and of a span of
+1e-90, rewards of ±1e300 and 5e-324 told). Each answer goes through schemathesis' checks (no
+5xx, status code, content type and body conforming to the schema, negative data rejected). The
+app runs in this process over a fresh SQLite file (or `--db URL`), the same app `merit serve`
+runs, with a token. Writes results/fuzz.json and results/fuzz.png.
 """
 
 from __future__ import annotations
@@ -26,6 +27,10 @@ from benchmarks._common import save_figure
 
 MODES = ("positive", "negative")
 STUDY = "fz"
+# A second study aimed at, at the edges of what is allowed: bounds of ±1e15 and of a span of
+# 1e-90, rewards of ±1e300 and 5e-324 told (such values once poisoned a study for good).
+EXTREME = "fx"
+TARGETS = {"study": STUDY, "extreme": EXTREME}  # target: the study it aims at
 # The server runs with a token, so the auth checks (a wrong token must get a 401) mean something.
 TOKEN = "fuzz-token"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -88,15 +93,39 @@ class FuzzReport:
 
 
 def seed_study(client: Any) -> None:
-    """Creates study `fz` with trial 1 complete, 2 failed and 3 pending (through the API)."""
+    """Creates study `fz` with its first trial complete, the second failed and the third
+    pending (through the API; trial ids are the server's, 1, 2 and 3 on an empty one)."""
     parameters = [{"name": "x", "low": 0.0, "high": 1.0}, {"name": "y", "low": -2.0, "high": 2.0}]
     body = {"name": STUDY, "parameters": parameters, "settings": FAST_SETTINGS}
     client.post("/v1/studies", json=body, headers=AUTH).raise_for_status()
+    ids = []
     for _ in range(3):
-        client.post(f"/v1/studies/{STUDY}/ask", json={}, headers=AUTH).raise_for_status()
-    tell = client.post(f"/v1/studies/{STUDY}/trials/1/tell", json={"reward": 0.5}, headers=AUTH)
-    tell.raise_for_status()
-    client.post(f"/v1/studies/{STUDY}/trials/2/fail", json={}, headers=AUTH).raise_for_status()
+        asked = client.post(f"/v1/studies/{STUDY}/ask", json={}, headers=AUTH)
+        ids.append(asked.raise_for_status().json()["trial_id"])
+    trials = f"/v1/studies/{STUDY}/trials"
+    client.post(f"{trials}/{ids[0]}/tell", json={"reward": 0.5}, headers=AUTH).raise_for_status()
+    client.post(f"{trials}/{ids[1]}/fail", json={}, headers=AUTH).raise_for_status()
+
+
+def seed_extreme_study(client: Any) -> None:
+    """Creates study `fx` at the allowed extremes, with told trials of extreme rewards."""
+    parameters = [
+        {"name": "x", "low": -1e15, "high": 1e15},
+        {"name": "y", "low": 0.0, "high": 1e-90},
+    ]
+    body = {"name": EXTREME, "parameters": parameters, "settings": FAST_SETTINGS}
+    client.post("/v1/studies", json=body, headers=AUTH).raise_for_status()
+    for reward in (1e300, -1e300, 5e-324, 0.0):
+        asked = client.post(f"/v1/studies/{EXTREME}/ask", json={}, headers=AUTH)
+        asked.raise_for_status()
+        url = f"/v1/studies/{EXTREME}/trials/{asked.json()['trial_id']}/tell"
+        client.post(url, json={"reward": reward}, headers=AUTH).raise_for_status()
+    client.post(f"/v1/studies/{EXTREME}/ask", json={}, headers=AUTH).raise_for_status()
+
+
+def _seed(client: Any, target: str) -> None:
+    """Creates the study a target aims at."""
+    (seed_extreme_study if target == "extreme" else seed_study)(client)
 
 
 def build_app(db_url: str) -> Any:
@@ -123,8 +152,8 @@ def fuzz_operation(
 
     report = OperationReport(operation.label, mode, target)
     fixed: dict[str, Any] = {}
-    if target == "study" and "{name}" in operation.path:
-        fixed = {"name": STUDY}
+    if target in TARGETS and "{name}" in operation.path:
+        fixed = {"name": TARGETS[target]}
     strategy = operation.as_strategy(
         generation_mode=GenerationMode(mode), path_parameters=fixed or None
     )
@@ -174,6 +203,7 @@ def run_fuzz(
     started = time.monotonic()
     with TestClient(app) as client:
         seed_study(client)
+        seed_extreme_study(client)
         schema = schemathesis.openapi.from_asgi("/openapi.json", app)
         operations = [r.ok() for r in schema.get_all_operations() if isinstance(r, Ok)]
         # Aimed at the seeded study only where a path names a study.
@@ -181,18 +211,17 @@ def run_fuzz(
             (o, m, t)
             for o in operations
             for m in modes
-            for t in (("generated", "study") if "{name}" in o.path else ("generated",))
+            for t in (("generated", *TARGETS) if "{name}" in o.path else ("generated",))
         ]
-        # Deleting the seeded study would leave the operations after it facing a 404: deletes
+        # Deleting a seeded study would leave the operations after it facing a 404: deletes
         # go last, and the study is seeded again after each of them.
         plan.sort(key=lambda step: step[0].method.upper() == "DELETE")
         for operation, mode, target in tqdm(plan, desc="fuzz", unit="op", disable=not progress):
             report.operations.append(fuzz_operation(operation, mode, target, examples, seed))
-            if (
-                operation.method.upper() == "DELETE"
-                and client.get(f"/v1/studies/{STUDY}", headers=AUTH).status_code == 404
-            ):
-                seed_study(client)
+            if operation.method.upper() == "DELETE":
+                for kind, name in TARGETS.items():
+                    if client.get(f"/v1/studies/{name}", headers=AUTH).status_code == 404:
+                        _seed(client, kind)
     report.seconds = time.monotonic() - started
     return report
 

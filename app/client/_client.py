@@ -173,9 +173,12 @@ class MeritClient:
         answer: dict[str, Any] = self._request("GET", "/v1/settings")
         return answer
 
-    def studies(self) -> list[dict[str, Any]]:
-        """Gives every study."""
-        answer: list[dict[str, Any]] = self._request("GET", "/v1/studies")
+    def studies(self, full: bool = False) -> list[dict[str, Any]]:
+        """Gives every study with its counts and best trial (`full`: with its metadata and
+        model too, as `get_study` gives them)."""
+        answer: list[dict[str, Any]] = self._request(
+            "GET", "/v1/studies", full="true" if full else None
+        )
         return answer
 
     def get_study(self, name: str) -> dict[str, Any]:

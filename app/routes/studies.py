@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Path, status
+from fastapi import APIRouter, Body, Path, Query, Request, status
 
-from app.deps import ServiceDep
+from app.deps import ServiceDep, refuse_unknown_query
 from app.schemas import (
     AskAnswer,
     AskRequest,
@@ -36,9 +36,20 @@ def create_study(body: StudyCreate, service: ServiceDep) -> StudyPublic:
 
 
 @router.get("", response_model=list[StudyPublic])
-def list_studies(service: ServiceDep) -> list[StudyPublic]:
-    """Lists every study, oldest first."""
-    return service.list_studies()
+def list_studies(
+    service: ServiceDep,
+    request: Request,
+    full: Annotated[
+        bool,
+        Query(
+            description="also each study's metadata and model, as GET /v1/studies/{name} "
+            "gives them (off: `metadata` and `model` are null, so the list stays fast)"
+        ),
+    ] = False,
+) -> list[StudyPublic]:
+    """Lists every study, oldest first, with its counts and best trial."""
+    refuse_unknown_query(request, {"full": "true to add metadata and model"})
+    return service.list_studies(full)
 
 
 @router.get("/{name}", response_model=StudyPublic, responses=_404)

@@ -7,8 +7,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Body, Path, Query, Request, status
 from fastapi.responses import Response
 
-from app.deps import ServiceDep
-from app.errors import InvalidError
+from app.deps import ServiceDep, refuse_unknown_query
 from app.schemas import (
     MAX_INT,
     ErrorAnswer,
@@ -77,13 +76,7 @@ def list_trials(
     state: Annotated[State | None, Query(description="only trials in this state")] = None,
 ) -> list[TrialPublic] | Response:
     """Lists the study's trials in id order, as JSON or (`?format=csv`) as CSV."""
-    # A misspelt filter (`?stat=pending`) would otherwise quietly give every trial.
-    unknown = sorted(set(request.query_params) - {"format", "state"})
-    if unknown:
-        raise InvalidError(
-            f"unknown query parameters {', '.join(map(repr, unknown))}; this list takes "
-            "'format' (json or csv) and 'state'"
-        )
+    refuse_unknown_query(request, {"format": "json or csv", "state": "a trial state"})
     if format == "csv":
         return Response(
             service.trials_csv(name, state),

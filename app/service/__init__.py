@@ -52,9 +52,9 @@ class Service:
         """Stores a new study and gives it; ConflictError if the name is taken."""
         return self.studies.create(body)
 
-    def list_studies(self) -> list[StudyPublic]:
-        """Gives every study, oldest first."""
-        return self.studies.all()
+    def list_studies(self, full: bool = False) -> list[StudyPublic]:
+        """Gives every study, oldest first; `full`: with metadata and model."""
+        return self.studies.all(full)
 
     def get_study(self, name: str) -> StudyPublic:
         """Gives one study with its counts, best trial and current model."""

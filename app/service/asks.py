@@ -132,4 +132,7 @@ class Asks:
         trials = store.add_asked(
             session, study, suggestions, workers, now, now + timedelta(seconds=lease)
         )
-        return [store.ask_answer(trial) for trial in trials]
+        return [
+            store.ask_answer(trial, suggestion.complete)
+            for trial, suggestion in zip(trials, suggestions, strict=True)
+        ]

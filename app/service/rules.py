@@ -13,6 +13,7 @@ from app.models import COMPLETE, FAILED, Study, Trial
 from app.schemas import StudyCreate
 from app.service import store
 from app.service.store import LEASE_SETTING
+from app.settings import MAX_LEASE_SECONDS
 
 
 def point_vector(study: Study, point: dict[str, float], what: str = "the point") -> list[float]:
@@ -52,9 +53,12 @@ def check_new_study(body: StudyCreate) -> None:
         isinstance(lease, bool)
         or not isinstance(lease, int | float)
         or not math.isfinite(lease)
-        or lease <= 0
+        or not 0 < lease <= MAX_LEASE_SECONDS
     ):
-        raise InvalidError(f"settings.{LEASE_SETTING} must be a positive number of seconds")
+        raise InvalidError(
+            f"settings.{LEASE_SETTING} must be a number of seconds above 0 and at most "
+            f"{MAX_LEASE_SECONDS:g} (about 3 years), got {lease!r}"
+        )
     probe = store.study_row(body)
     probe.id = 0
     for index, point in enumerate(body.initial_points or []):

@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel
 from sqlalchemy import delete as sql_delete
 from sqlalchemy import func, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, defer
 
 from app.errors import NotFoundError
 from app.model_backend import StudyView, Suggested, Told, TrialData
@@ -145,9 +145,13 @@ def name_taken(session: Session, name: str) -> bool:
     return session.scalar(select(Study.id).where(Study.name == name)) is not None
 
 
-def all_studies(session: Session) -> list[Study]:
-    """Gives every study, oldest first."""
-    return list(session.scalars(select(Study).order_by(Study.id)).all())
+def all_studies(session: Session, with_metadata: bool = True) -> list[Study]:
+    """Gives every study, oldest first (without `with_metadata`, its metadata is not read: it
+    may be megabytes)."""
+    query = select(Study).order_by(Study.id)
+    if not with_metadata:
+        query = query.options(defer(Study.meta))
+    return list(session.scalars(query).all())
 
 
 def counts(session: Session, study: Study, now: datetime) -> Counts:
@@ -187,14 +191,20 @@ def best_trial(session: Session, study: Study) -> Trial | None:
 
 
 def study_public(
-    study: Study, now: datetime, counted: Counts, best: Trial | None, model: Model | None
+    study: Study,
+    now: datetime,
+    counted: Counts,
+    best: Trial | None,
+    model: Model | None,
+    with_metadata: bool = True,
 ) -> StudyPublic:
-    """Gives the study as clients see it, with its counts, best trial and model."""
+    """Gives the study as clients see it, with its counts, best trial, model and (unless told
+    otherwise) metadata."""
     return _public(
         StudyPublic,
         study,
         parameters=parameters(study),
-        metadata=study.meta,
+        metadata=study.meta if with_metadata else None,
         counts=counted,
         best=None if best is None else trial_public(best, study.name, now),
         model=model,
@@ -206,9 +216,10 @@ def trial_public(trial: Trial, study: str, now: datetime) -> TrialPublic:
     return _public(TrialPublic, trial, study=study, state=trial.public_state(now))
 
 
-def ask_answer(trial: Trial) -> AskAnswer:
-    """Gives the answer of the ask that stored the (pending) trial."""
-    return _public(AskAnswer, trial, trial_id=trial.id)
+def ask_answer(trial: Trial, complete: bool = True) -> AskAnswer:
+    """Gives the answer of the ask that stored the (pending) trial (`complete`: whether its mode
+    search ran to the end, not to its deadline)."""
+    return _public(AskAnswer, trial, trial_id=trial.id, complete=complete)
 
 
 def trial_data(session: Session, study: Study, points: PointCache, now: datetime) -> TrialData:

@@ -51,25 +51,29 @@ class Studies:
             store.delete_study(session, study)
         self.points.pop(key, None)
 
-    def all(self) -> list[StudyPublic]:
-        """Gives every study, oldest first."""
+    def all(self, full: bool = False) -> list[StudyPublic]:
+        """Gives every study, oldest first; without `full`, without its metadata and model
+        (megabytes of metadata, or a fit per study, made the list slow)."""
         with self.db.session() as session:
-            return [self._public(session, s) for s in store.all_studies(session)]
+            return [
+                self._public(session, s, full=full)
+                for s in store.all_studies(session, with_metadata=full)
+            ]
 
     def get(self, name: str) -> StudyPublic:
         """Gives one study with its counts, best trial and current model."""
         with self.db.session() as session:
             return self._public(session, store.study_by_name(session, name))
 
-    def _public(self, session: Session, study: Study) -> StudyPublic:
+    def _public(self, session: Session, study: Study, full: bool = True) -> StudyPublic:
         now = store.utc_now()
         counted = store.counts(session, study, now)
         best = store.best_trial(session, study)
         model = None
-        if counted.complete:
+        if full and counted.complete:
             data = store.trial_data(session, study, self.points, store.utc_now())
             model = self.models.hyperparameters(store.view(study), data).model
-        return store.study_public(study, now, counted, best, model)
+        return store.study_public(study, now, counted, best, model, with_metadata=full)
 
     def recommend(self, name: str) -> Recommendation:
         """Gives the point to deploy: the told trial of the best posterior mean; ConflictError

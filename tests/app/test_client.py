@@ -22,7 +22,8 @@ def test_the_client_covers_the_whole_api(merit_server: ServerProcess) -> None:
             "c", PARAMETERS, settings={**FAST, "n_initial": 2}, metadata={"task": "test"}, seed=3
         )
         assert study["name"] == "c" and study["seed"] == 3
-        assert client.studies()[0]["metadata"] == {"task": "test"}
+        assert client.studies()[0]["metadata"] is None
+        assert client.studies(full=True)[0]["metadata"] == {"task": "test"}
         asked = client.ask("c", worker="me")
         assert client.heartbeat("c", asked["trial_id"])["state"] == "pending"
         told = client.tell("c", asked["trial_id"], 0.5, info={"k": 1})

@@ -136,6 +136,8 @@ CASES = [
     Case("trials as xml", "GET", f"{T}?format=xml", words="format"),
     Case("trials in a bogus state", "GET", f"{T}?state=bogus", words="state"),
     Case("trials: a misspelt filter", "GET", f"{T}?stat=pending", words="unknown query"),
+    Case("studies: a misspelt option", "GET", f"{S}?ful=true", words="unknown query"),
+    Case("studies: full not a boolean", "GET", f"{S}?full=maybe", words="full"),
     # --- ask ----------------------------------------------------------------------------
     Case("ask: worker a number", "POST", "/v1/studies/s/ask", {"worker": 5}, words="worker"),
     Case(
@@ -182,6 +184,8 @@ CASES = [
     # --- tell ---------------------------------------------------------------------------
     Case("tell: reward missing", "POST", f"{T}/3/tell", {}, words="reward"),
     Case("tell: reward a string", "POST", f"{T}/3/tell", {"reward": "high"}, words="reward"),
+    Case("tell: reward a boolean", "POST", f"{T}/3/tell", {"reward": True}, words="reward"),
+    Case("tell: reward a numeric string", "POST", f"{T}/3/tell", {"reward": "0.5"}, words="reward"),
     Case("tell: reward NaN", "POST", f"{T}/3/tell", b'{"reward": NaN}', words="finite"),
     Case("tell: reward Infinity", "POST", f"{T}/3/tell", b'{"reward": Infinity}', words="finite"),
     Case("tell: reward -1e400", "POST", f"{T}/3/tell", b'{"reward": -1e400}', words="finite"),
@@ -364,6 +368,6 @@ def test_the_table_covers_every_operation_of_the_api(served: tuple[httpx.Client,
         if len(parts) > 5:
             parts[5] = "{trial_id}"
         covered.add((case.method, templates.get(path, "/".join(parts))))
-    # Health, the settings reference and the study list take no input at all.
-    inputless = {("GET", "/v1/health"), ("GET", "/v1/settings"), ("GET", "/v1/studies")}
+    # Health and the settings reference take no input at all.
+    inputless = {("GET", "/v1/health"), ("GET", "/v1/settings")}
     assert operations - inputless <= covered, operations - inputless - covered
