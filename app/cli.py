@@ -319,9 +319,17 @@ def build_parser() -> argparse.ArgumentParser:
     dash.add_argument(
         "--port", type=int, default=8080, help="page port, 0: any free (default: %(default)s)"
     )
-    dash.add_argument("--study", default=None, help="study to show first (default: the first)")
     dash.add_argument(
-        "--token", default=os.environ.get("MERIT_TOKEN"), help="bearer token of the server"
+        "--study",
+        default=None,
+        help="study a new tab shows first (default: the first; a tab opened on "
+        "/?study=NAME shows NAME)",
+    )
+    dash.add_argument(
+        "--token",
+        default=os.environ.get("MERIT_TOKEN"),
+        help="bearer token of the server (default: MERIT_TOKEN); the page's viewers must sign "
+        "in with it too",
     )
     dash.add_argument(
         "--interval", type=float, default=1.0, help="seconds between polls (default: %(default)s)"

@@ -1,10 +1,13 @@
 """`merit dashboard`: a viser page that polls the REST API about once a second.
 
-One polling thread owns every update of the page: it reads the trial list, computes the views
-(pure functions in views.py and geometry.py) and assigns them to handles created once, grouped
-in ``server.atomic()``. What costs the server a model — the study with its hyperparameters and
-the slice's predictions, about a second each at 1000 trials — is re-read by a second thread,
-at most every MODEL_EVERY_S, so the page keeps its one-second pace on a big study. GUI callbacks
+Each browser tab gets a page of its own (its handles created once, when it connects), so what
+one viewer picks is its own; dashboard/access.py decides who may connect. One polling thread
+owns every update of the pages: it reads the trial list of each study viewed (once, however
+many tabs show it), computes the views (pure functions in views.py and geometry.py) and assigns
+them to each tab's handles, grouped in ``server.atomic()``. What costs the server a model — the
+study with its hyperparameters and the slice's predictions, about a second each at 1000 trials
+— is re-read by a second thread, at most every MODEL_EVERY_S, so the page keeps its one-second
+pace on a big study. GUI callbacks
 run in viser's thread pool and only wake the poller; state shared between threads sits behind
 one lock.
 """
@@ -28,6 +31,7 @@ import viser
 
 from app.client import MeritAPIError, MeritClient, ServerUnreachableError
 from dashboard import views
+from dashboard.access import Gate, gated, view_of
 from dashboard.page import NO_STUDY, Page, build_page, slice_scales
 from dashboard.scene import Scene
 from dashboard.source import connect
@@ -35,7 +39,7 @@ from dashboard.source import connect
 _EMPTY = np.zeros(0)
 # With many trials every model answer costs the server a refit (about a second at 1000 trials),
 # so what only changes slowly is asked for less often than the once-a-second poll.
-LIST_EVERY_S = 5.0  # the study list, for the selector (GET /v1/studies carries every model)
+LIST_EVERY_S = 5.0  # the study list, for the selectors
 HISTORY = 1000  # timings kept, for `merit`'s benchmark of the page
 MODEL_EVERY_S = 3.0  # the study's model and the slice; counts and best come from the trials
 
@@ -60,21 +64,42 @@ class _SlicePrediction:
     made_at: float  # time.monotonic()
 
 
+@dataclass(frozen=True)
+class _StudyRead:
+    """A study as last read with its model, and how many complete trials it had then."""
+
+    study: dict[str, Any]
+    read_at: float  # time.monotonic()
+    complete: int
+
+
 @dataclass
 class _Shared:
     """State read by the poller and written by callbacks (guarded by Dashboard._lock)."""
 
-    preferred_study: str | None = None
     names: list[str] | None = None  # the study list, as last read
     listed_at: float = -math.inf
-    study: dict[str, Any] | None = None  # the chosen study (with its model), as last read
-    study_at: float = -math.inf
-    model_complete: int = -1  # complete trials when the study was last read
-    slice: _SlicePrediction | None = None
-    wanted: tuple[str, str, int] | None = None  # (study, parameter, complete) to read anew
-    signature: str | None = None
+    studies: dict[str, _StudyRead] = field(default_factory=dict)  # the viewed ones, with model
+    slices: dict[tuple[str, str], _SlicePrediction] = field(default_factory=dict)
+    wanted: set[tuple[str, str, int]] = field(default_factory=set)  # (study, parameter, complete)
     history: list[Timing] = field(default_factory=list)
     model_reads: list[float] = field(default_factory=list)  # seconds per model read
+
+
+@dataclass(eq=False)
+class Viewer:
+    """One browser tab: its own page and scene, so that its choices (study, slice parameter)
+    are its own; or, for tests and benchmarks without a browser, the server's page, which every
+    tab sees (`Dashboard.add_server_viewer`)."""
+
+    key: int | str  # viser's client id, or "server"
+    page: Page
+    scene: Scene
+    preferred_study: str | None = None  # asked for in the page's address (?study=…)
+    signature: str | None = None  # of what its page shows now
+
+
+Fetched = tuple[Mapping[str, Any] | None, list[dict[str, Any]], "views.MeritSlice | None"]
 
 
 def _signature(study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]) -> str:
@@ -86,8 +111,21 @@ def _signature(study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]) ->
     return digest.hexdigest()
 
 
+def _request_headers(server: viser.ViserServer, client: viser.ClientHandle) -> Any:
+    """Gives the headers of a tab's websocket request, None where viser hides them (it does not
+    expose them; its websocket server keeps each client's connection)."""
+    connections = getattr(getattr(server, "_websock_server", None), "_live_connections", {})
+    request = getattr(connections.get(client.client_id), "request", None)
+    return getattr(request, "headers", None)
+
+
 class Dashboard:
-    """The live page: a viser server, its handles and the poller that keeps them current."""
+    """The live page: a viser server, a page per viewer, and the poller that keeps them current.
+
+    Every browser tab that connects gets a page and a 3D scene of its own (built on its
+    `client.gui` and `client.scene`): what one viewer picks changes nothing for another, and the
+    server's shared page, which every connection is sent, holds nothing of any study.
+    """
 
     def __init__(
         self,
@@ -100,19 +138,57 @@ class Dashboard:
         self.server = server
         self.source = source
         self.interval = interval
+        self.preferred_study = study
         # With follow, a study created after the page started is shown as soon as it appears.
         self.follow = follow
         self._seen: set[str] | None = None
-        self.page: Page = build_page(server, source.server)
-        self.scene = Scene(server)
         self._lock = threading.Lock()
-        self._shared = _Shared(preferred_study=study)
+        self._viewers: dict[int | str, Viewer] = {}
+        self._shared = _Shared()
         self._wake = threading.Event()
         self._model_wake = threading.Event()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
-        self.page.study.on_update(lambda _event: self._wake.set())
-        self.page.slice_parameter.on_update(lambda _event: self._wake.set())
+        server.gui.set_panel_label("Merit")
+        server.on_client_connect(self._connect)
+        server.on_client_disconnect(self._disconnect)
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        """Builds the new tab's page and scene, on the study its address asked for."""
+        headers = _request_headers(self.server, client)
+        view = view_of(headers) if headers is not None else None
+        page = build_page(client.gui, self.source.server)
+        scene = Scene(client.scene, lambda: [client.camera])
+        self._add(Viewer(client.client_id, page, scene, view.study if view else None))
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            self._viewers.pop(client.client_id, None)
+
+    def add_server_viewer(self) -> Viewer:
+        """Gives a viewer on the server's page, which every tab sees: for tests and benchmarks
+        that read the page's handles without a browser."""
+        server = self.server
+
+        def cameras() -> list[Any]:
+            return [server.initial_camera, *(c.camera for c in server.get_clients().values())]
+
+        page = build_page(server.gui, self.source.server)
+        return self._add(Viewer("server", page, Scene(server.scene, cameras)))
+
+    def _add(self, viewer: Viewer) -> Viewer:
+        viewer.page.study.on_update(lambda _event: self._wake.set())
+        viewer.page.slice_parameter.on_update(lambda _event: self._wake.set())
+        with self._lock:
+            self._viewers[viewer.key] = viewer
+        self._wake.set()
+        return viewer
+
+    @property
+    def viewers(self) -> list[Viewer]:
+        """Gives the viewers connected now."""
+        with self._lock:
+            return list(self._viewers.values())
 
     @property
     def timings(self) -> list[Timing]:
@@ -142,17 +218,18 @@ class Dashboard:
             thread.join(timeout=10)
 
     def _model_loop(self) -> None:
-        """Re-read the model when the poller saw new trials, at most every MODEL_EVERY_S."""
+        """Re-read the models the poller saw new trials for, at most every MODEL_EVERY_S."""
         while not self._stop.is_set():
             self._model_wake.wait()
             self._model_wake.clear()
             with self._lock:
-                wanted, self._shared.wanted = self._shared.wanted, None
-            if wanted is None:
+                wanted, self._shared.wanted = self._shared.wanted, set()
+            if not wanted:
                 continue
-            # A failure is the poller's to show; the next new trial asks again.
-            with contextlib.suppress(ServerUnreachableError, MeritAPIError):
-                self._read_model(*wanted)
+            for name, parameter, complete in sorted(wanted):
+                # A failure is the poller's to show; the next new trial asks again.
+                with contextlib.suppress(ServerUnreachableError, MeritAPIError):
+                    self._read_model(name, parameter, complete)
             self._wake.set()
             self._stop.wait(MODEL_EVERY_S)
 
@@ -164,114 +241,137 @@ class Dashboard:
             self._wake.clear()
 
     def refresh(self) -> Timing:
-        """Read the server once and bring the page up to date; give how long it took."""
+        """Read the server once for the studies viewed and bring every viewer's page up to
+        date; give how long it took."""
         timing = Timing()
+        viewers = self.viewers
         start = time.perf_counter()
         try:
-            fetched = self._fetch()
+            fetched = self._fetch(viewers)
         except ServerUnreachableError:
-            self.page.status.content = (
+            self._status(
+                viewers,
                 f"**server unreachable** at {self.source.server}: retrying every "
-                f"{self.interval:g} s (is `merit serve` running?)"
+                f"{self.interval:g} s (is `merit serve` running?)",
             )
             return timing
         except MeritAPIError as error:
-            self.page.status.content = f"**server error** from {self.source.server}: {error}"
+            self._status(viewers, f"**server error** from {self.source.server}: {error}")
             return timing
         timing.fetch = time.perf_counter() - start
         start = time.perf_counter()
-        timing.changed = self._render(*fetched)
+        for viewer, (study, trials, merit_slice) in fetched:
+            timing.changed |= self._render(viewer, study, trials, merit_slice)
+            timing.trials = max(timing.trials, len(trials))
         timing.render = time.perf_counter() - start
-        timing.trials = len(fetched[1])
         with self._lock:
             self._shared.history = [*self._shared.history[-(HISTORY - 1) :], timing]
         return timing
 
-    def _choose_study(self, names: list[str]) -> str | None:
-        """Give the study to show: the selected one, else the preferred, else the first."""
-        current = self.page.study.value
-        with self._lock:
-            preferred = self._shared.preferred_study
+    @staticmethod
+    def _status(viewers: Sequence[Viewer], text: str) -> None:
+        for viewer in viewers:
+            viewer.page.status.content = text
+
+    def _choose_study(self, viewer: Viewer, names: list[str]) -> str | None:
+        """Give the study a viewer is shown: the one it selected, else the one its address
+        asked for, else the dashboard's --study, else the first."""
+        current = viewer.page.study.value
         if current in names:
             return str(current)
-        if preferred in names:
-            return preferred
+        for preferred in (viewer.preferred_study, self.preferred_study):
+            if preferred in names:
+                return preferred
         return names[0] if names else None
 
-    def _study_names(self) -> list[str]:
-        """Give the studies' names, re-read every LIST_EVERY_S or when the selection is unknown."""
+    def _study_names(self, viewers: Sequence[Viewer]) -> list[str]:
+        """Give the studies' names, re-read every LIST_EVERY_S or when a selection is unknown."""
         now = time.monotonic()
         with self._lock:
             names, listed_at = self._shared.names, self._shared.listed_at
-        if names is None or now - listed_at > LIST_EVERY_S or self.page.study.value not in names:
+        # A selection not in the list (NO_STUDY included: nothing to show yet) asks again now.
+        unknown = names is not None and any(v.page.study.value not in names for v in viewers)
+        if names is None or now - listed_at > LIST_EVERY_S or unknown:
             names = [str(s["name"]) for s in self.source.studies()]
             with self._lock:
                 self._shared.names, self._shared.listed_at = names, now
         return names
 
-    def _fetch(self) -> tuple[Mapping[str, Any] | None, list[dict[str, Any]], Any]:
-        """Give the chosen study, its trials and the merit slice, read from the server."""
-        names = self._study_names()
+    def _select(self, viewer: Viewer, names: list[str], new: list[str]) -> str | None:
+        """Offer the studies in the viewer's selector; give the one it is to show."""
+        study = viewer.page.study
         options = tuple(names) if names else (NO_STUDY,)
-        new = [n for n in names if self._seen is not None and n not in self._seen]
-        self._seen = set(names)
         if self.follow and new:
             # viser's setter takes `str | ndarray`, which mypy reads as a read-only property.
-            self.page.study.options = options
-            self.page.study.value = new[-1]  # type: ignore[misc]
-        elif tuple(self.page.study.options) != options:
-            chosen = self._choose_study(names)
-            self.page.study.options = options
-            # viser's setter takes `str | ndarray`, which mypy reads as a read-only property.
-            self.page.study.value = chosen or NO_STUDY  # type: ignore[misc]
-        name = self._choose_study(names)
-        if name is None:
-            return None, [], None
-        trials = self.source.trials(name)
-        study = views.with_trials(self._model(name, trials), trials)
-        return study, trials, self._slice(study, trials)
+            study.options = options
+            study.value = new[-1]  # type: ignore[misc]
+        elif tuple(study.options) != options:
+            chosen = self._choose_study(viewer, names)
+            study.options = options
+            study.value = chosen or NO_STUDY  # type: ignore[misc]
+        return self._choose_study(viewer, names)
 
-    def _parameter(self, study: Mapping[str, Any]) -> str:
-        """Give the slice's parameter, after offering the study's parameters in its selector."""
+    def _fetch(self, viewers: Sequence[Viewer]) -> list[tuple[Viewer, Fetched]]:
+        """Give per viewer its study, that study's trials and its merit slice; each study's
+        trials are read from the server once, however many viewers show it."""
+        names = self._study_names(viewers)
+        new = [n for n in names if self._seen is not None and n not in self._seen]
+        self._seen = set(names)
+        chosen = [(viewer, self._select(viewer, names, new)) for viewer in viewers]
+        trials_of = {name: self.source.trials(name) for _, name in chosen if name}
+        fetched: list[tuple[Viewer, Fetched]] = []
+        for viewer, name in chosen:
+            if name is None:
+                fetched.append((viewer, (None, [], None)))
+                continue
+            trials = trials_of[name]
+            with self._lock:
+                cached = self._shared.studies.get(name)
+            parameter = self._parameter(viewer, cached.study) if cached else ""
+            study = views.with_trials(self._model(name, parameter, trials), trials)
+            parameter = self._parameter(viewer, study)
+            fetched.append((viewer, (study, trials, self._slice(study, parameter, trials))))
+        with self._lock:  # forget the studies and slices no viewer shows any more
+            shared = self._shared
+            shared.studies = {n: r for n, r in shared.studies.items() if n in trials_of}
+            shared.slices = {k: p for k, p in shared.slices.items() if k[0] in trials_of}
+        return fetched
+
+    @staticmethod
+    def _parameter(viewer: Viewer, study: Mapping[str, Any]) -> str:
+        """Give the viewer's slice parameter, after offering the study's parameters in its
+        selector."""
         names = views.parameter_names(study)
-        if tuple(self.page.slice_parameter.options) != tuple(names):
-            self.page.slice_parameter.options = tuple(names)
-            self.page.slice_parameter.value = names[0]  # type: ignore[misc]
-        return str(self.page.slice_parameter.value)
+        selector = viewer.page.slice_parameter
+        if tuple(selector.options) != tuple(names):
+            selector.options = tuple(names)
+            selector.value = names[0]  # type: ignore[misc]
+        return str(selector.value)
 
-    def _model(self, name: str, trials: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    def _model(
+        self, name: str, parameter: str, trials: Sequence[Mapping[str, Any]]
+    ) -> dict[str, Any]:
         """Give the study with its model: read now when there is none to show, else as cached.
 
         New trials only ask the model thread to read it again, so this poll is not held up.
         """
         complete = sum(1 for t in trials if t.get("state") == "complete")
         with self._lock:
-            cached, seen, prediction = (
-                self._shared.study,
-                self._shared.model_complete,
-                self._shared.slice,
-            )
-        parameter = self._parameter(cached) if cached and cached.get("name") == name else ""
-        missing = (
+            cached = self._shared.studies.get(name)
+            prediction = self._shared.slices.get((name, parameter))
+        if (
             cached is None
-            or cached.get("name") != name
             # The first told trial brings the first model: show it without waiting.
-            or (complete > 0 and not cached.get("model"))
-            or (
-                bool(cached.get("model"))
-                and (prediction is None or prediction.ident != (name, parameter))
-            )
-        )
-        if missing:
+            or (complete > 0 and not cached.study.get("model"))
+            or (bool(cached.study.get("model")) and prediction is None)
+        ):
             self._read_model(name, parameter, complete)
-        elif seen != complete:
+        elif cached.complete != complete:
             with self._lock:
-                self._shared.wanted = (name, parameter, complete)
+                self._shared.wanted.add((name, parameter, complete))
             self._model_wake.set()
         with self._lock:
-            study = self._shared.study
-        assert study is not None
-        return study
+            return self._shared.studies[name].study
 
     def _read_model(self, name: str, parameter: str, complete: int) -> None:
         """Read the study (with its model) and the slice's predictions into the shared state."""
@@ -285,45 +385,46 @@ class Dashboard:
             predictions = self.source.predict(name, points)
             prediction = _SlicePrediction((name, parameter), points, predictions, time.monotonic())
         with self._lock:
-            self._shared.study, self._shared.study_at = study, time.monotonic()
-            self._shared.model_complete = complete
+            self._shared.studies[name] = _StudyRead(study, time.monotonic(), complete)
             if prediction is not None:
-                self._shared.slice = prediction
+                self._shared.slices[prediction.ident] = prediction
             spent = time.perf_counter() - start
             self._shared.model_reads = [*self._shared.model_reads[-(HISTORY - 1) :], spent]
 
     def _slice(
-        self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]
+        self, study: Mapping[str, Any], parameter: str, trials: Sequence[Mapping[str, Any]]
     ) -> views.MeritSlice | None:
         """Give the merit slice from the last predictions, with the trials as they are now."""
-        parameter = self._parameter(study)
         with self._lock:
-            prediction = self._shared.slice
+            prediction = self._shared.slices.get((str(study.get("name")), parameter))
         if not study.get("model") or prediction is None:
-            return None
-        if prediction.ident != (study.get("name"), parameter):
-            return None  # another parameter was just chosen: drawn once the model thread read it
+            return None  # another parameter was just chosen: drawn once the model is read
         return views.merit_slice(parameter, prediction.points, prediction.predictions, trials)
 
     def _render(
         self,
+        viewer: Viewer,
         study: Mapping[str, Any] | None,
         trials: Sequence[Mapping[str, Any]],
         merit_slice: views.MeritSlice | None,
     ) -> bool:
-        """Assign the views to the handles; give whether anything but the status changed."""
-        page = self.page
+        """Assign the views to the viewer's handles; give whether anything but the status
+        changed."""
+        page = viewer.page
         stamp = time.strftime("%H:%M:%S")
         page.status.content = f"REST server {self.source.server}: reachable, updated {stamp}"
+        name = None if study is None else str(study.get("name"))
+        parameter = str(page.slice_parameter.value)
+        with self._lock:
+            read = self._shared.studies.get(name) if name else None
+            prediction = self._shared.slices.get((name, parameter)) if name else None
         signature = None if study is None else _signature(study, trials)
-        with self._lock:
-            made_at = self._shared.slice.made_at if self._shared.slice else None
-            read_at = self._shared.study_at
-        key = f"{signature}|{page.slice_parameter.value}|{made_at}|{read_at}|{merit_slice is None}"
-        with self._lock:
-            if key == self._shared.signature:
-                return False
-            self._shared.signature = key
+        made_at = prediction.made_at if prediction else None
+        read_at = read.read_at if read else None
+        key = f"{signature}|{parameter}|{made_at}|{read_at}|{merit_slice is None}"
+        if key == viewer.signature:
+            return False
+        viewer.signature = key
         with self.server.atomic():
             if study is None:
                 page.summary.content = "No study on the server yet: start a worker."
@@ -341,7 +442,7 @@ class Dashboard:
             else:
                 page.merit_slice.data = tuple(_EMPTY for _ in range(6))
             page.recent.content = views.recent_table_markdown(trials)
-            self.scene.update(study, trials)
+            viewer.scene.update(study, trials)
         return True
 
 
@@ -353,7 +454,9 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Serve the dashboard until Ctrl-C or SIGTERM; give the exit status."""
     source = connect(args.server, token=args.token)
-    server = viser.ViserServer(host=args.host, port=args.port, label="Merit", verbose=False)
+    # The page asks its viewers for the server's token, and serves only its own origin.
+    with gated(Gate(args.token)):
+        server = viser.ViserServer(host=args.host, port=args.port, label="Merit", verbose=False)
     dashboard = Dashboard(
         server, source, study=args.study, interval=args.interval, follow=args.follow
     )

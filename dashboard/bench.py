@@ -32,7 +32,7 @@ import viser
 from tqdm import tqdm
 
 from app.client import MeritClient
-from dashboard.app import Dashboard
+from dashboard.app import Dashboard, Viewer
 from dashboard.source import connect
 
 PARAMETERS: list[dict[str, Any]] = [
@@ -77,11 +77,11 @@ def _random_trial(rng: np.random.Generator) -> dict[str, Any]:
     return {"params": params, "reward": float(rng.uniform())}
 
 
-def _latency(dashboard: Dashboard, expected: int, timeout: float = 60.0) -> float:
+def _latency(viewer: Viewer, expected: int, timeout: float = 60.0) -> float:
     """Give the seconds until the page's summary shows ``expected`` complete trials."""
     start = time.perf_counter()
     text = f"{expected} complete"
-    while text not in dashboard.page.summary.content:
+    while text not in viewer.page.summary.content:
         if time.perf_counter() - start > timeout:
             raise RuntimeError(f"the page did not show {text!r} within {timeout:g} s")
         time.sleep(0.005)
@@ -108,10 +108,11 @@ def _measure_page(
     viser_server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     source = connect(url, timeout=120)
     dashboard = Dashboard(viser_server, source, study=STUDY)
+    viewer = dashboard.add_server_viewer()
     dashboard.start()
     try:
         # The first sight reads the model in the poll itself (there is none to show yet).
-        first_sight = _latency(dashboard, stored, timeout=300)
+        first_sight = _latency(viewer, stored, timeout=300)
         while not dashboard.timings:
             time.sleep(0.01)  # the refresh records its timing just after drawing
         before, reads_before = len(dashboard.timings), len(dashboard.model_reads)
@@ -119,7 +120,7 @@ def _measure_page(
         for _ in range(repeats):
             _store_trial(http, rng)
             stored += 1
-            latency.append(_latency(dashboard, stored))
+            latency.append(_latency(viewer, stored))
             time.sleep(float(rng.uniform(0.0, 1.0)))  # tell at any phase of the poll
         timings = [t for t in dashboard.timings[before:] if t.changed]
         return {

@@ -68,9 +68,9 @@ class Page:
     recent: viser.GuiMarkdownHandle
 
 
-def build_page(server: viser.ViserServer, server_url: str) -> Page:
-    """Give the panel, built once: status, study selector, summary, plots A-C, slice, table."""
-    gui = server.gui
+def build_page(gui: viser.GuiApi, server_url: str) -> Page:
+    """Give the panel, built once on `gui` (a browser tab's `client.gui`, or the server's, which
+    every tab sees): status, study selector, summary, plots A-C, slice, table."""
     gui.configure_theme(control_width="large", show_share_button=False)
     gui.set_panel_label("Merit")
     status = gui.add_markdown(f"REST server {server_url}: waiting for the first answer")

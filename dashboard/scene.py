@@ -7,7 +7,7 @@ tracking) and ``/cloud`` (trials over the first three parameters, in the unit cu
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -34,12 +34,14 @@ def _rgb(n: int, color: tuple[int, int, int]) -> np.ndarray:
 
 
 class Scene:
-    """The 3D handles of the page and the one method that brings them up to date."""
+    """The 3D handles of one viewer's page and the one method that brings them up to date."""
 
-    def __init__(self, server: viser.ViserServer) -> None:
-        scene = server.scene
+    def __init__(self, scene: viser.SceneApi, cameras: Callable[[], Sequence[Any]]) -> None:
+        """`scene`: a browser tab's (`client.scene`), or the server's, which every tab sees;
+        `cameras`: gives the cameras to point at the layer shown (the tab's, or the server's
+        initial camera and every tab's)."""
         scene.set_up_direction("+z")
-        self._server = server
+        self._cameras = cameras
         self.ground = scene.add_grid(
             "/ground", width=2.0, height=2.0, cell_size=0.1, section_size=0.5
         )
@@ -127,10 +129,8 @@ class Scene:
         """Make only the layer of ``task`` visible and point the cameras at it."""
         if task != self._task:
             position, look_at = _CAMERAS[task]
-            camera = self._server.initial_camera
-            camera.position, camera.look_at = position, look_at
-            for client in self._server.get_clients().values():
-                client.camera.position, client.camera.look_at = position, look_at
+            for camera in self._cameras():
+                camera.position, camera.look_at = position, look_at
         self._task = task
         # The paddle floats in its own frame: a floor under it would only hide the handle.
         self.ground.visible = task != "grasp"

@@ -28,7 +28,8 @@ def test_dashboard_shows_an_empty_server_then_a_study_and_survives_a_restart(
 ):
     source = connect(merit_server.url)
     dashboard = Dashboard(viser_server, source)
-    page = dashboard.page
+    viewer = dashboard.add_server_viewer()
+    page = viewer.page
 
     dashboard.refresh()
     assert "reachable" in page.status.content
@@ -50,8 +51,8 @@ def test_dashboard_shows_an_empty_server_then_a_study_and_survives_a_restart(
     assert page.slice_parameter.value == "x"
     assert np.isfinite(page.merit_slice.data[1]).sum() >= 61
     # Every tried hand pose is a frame.
-    assert len(dashboard.scene.hand_points.points) == count
-    assert dashboard.scene.best_hand.visible
+    assert len(viewer.scene.hand_points.points) == count
+    assert viewer.scene.best_hand.visible
 
     # Nothing changed: nothing is sent again.
     assert dashboard.refresh().changed is False
@@ -69,9 +70,10 @@ def test_dashboard_shows_an_empty_server_then_a_study_and_survives_a_restart(
 def test_dashboard_reports_a_wrong_token_as_a_server_error(start_server, sqlite_url, viser_server):
     server = start_server(sqlite_url, token="right")
     dashboard = Dashboard(viser_server, connect(server.url, token="wrong"))
+    viewer = dashboard.add_server_viewer()
     dashboard.refresh()
-    assert "server error" in dashboard.page.status.content
-    assert "401" in dashboard.page.status.content
+    assert "server error" in viewer.page.status.content
+    assert "401" in viewer.page.status.content
 
 
 @pytest.mark.parametrize("follow", [True, False])
@@ -86,9 +88,10 @@ def test_a_following_dashboard_switches_to_a_new_study(
     client.create_study("second", PARAMETERS, settings=FAST)
     source = connect(merit_server.url)
     dashboard = Dashboard(viser_server, source, study="first", follow=follow)
+    viewer = dashboard.add_server_viewer()
     dashboard.refresh()
-    assert dashboard.page.study.value == "first"  # the preferred one, though not the newest
+    assert viewer.page.study.value == "first"  # the preferred one, though not the newest
     client.create_study("third", PARAMETERS, settings=FAST)
     dashboard.refresh()
-    assert dashboard.page.study.value == ("third" if follow else "first")
+    assert viewer.page.study.value == ("third" if follow else "first")
     source.close()

@@ -122,3 +122,64 @@ def test_page_shows_the_study_and_follows_a_new_trial(merit_server, dashboard_ur
             page.get_by_text(f"{count + 1} complete").wait_for()
         finally:
             browser.close()
+
+
+def test_each_tab_has_its_own_study_and_a_token_page_first(start_server, sqlite_url, tmp_path):
+    """Two tabs opened on two studies (`?study=`) each show their own; a token server's
+    dashboard shows a sign-in page first; a foreign page's websocket gets nothing."""
+    import http.server
+    import threading
+
+    from tests.app.helpers import FAST, PARAMETERS
+    from tests.dashboard.test_access import TOKEN, start_dashboard
+
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    server = start_server(sqlite_url, token=TOKEN)
+    client = MeritClient(server.url, token=TOKEN, retries=0)
+    for name in ("first", "second"):
+        client.create_study(name, PARAMETERS, settings=FAST)
+    url, process = start_dashboard(server.url, "--token", TOKEN)
+    # A page of another origin that opens the dashboard's websocket and notes what it got.
+    (tmp_path / "index.html").write_text(
+        "<script>const s = new WebSocket('" + url.replace("http://", "ws://") + "', "
+        "['viser-v" + __import__("viser").__version__ + "']); window.got = 'pending';"
+        "s.onmessage = () => { window.got = 'message'; };"
+        "s.onclose = () => { if (window.got === 'pending') window.got = 'closed'; };</script>"
+    )
+    handler = lambda *a: http.server.SimpleHTTPRequestHandler(*a, directory=str(tmp_path))  # noqa: E731
+    foreign = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=foreign.serve_forever, daemon=True).start()
+    try:
+        with playwright_api.sync_playwright() as playwright:
+            browser = playwright.chromium.launch(
+                executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS
+            )
+            try:
+                context = browser.new_context()
+                first = context.new_page()
+                first.set_default_timeout(PAGE_TIMEOUT_MS)
+                first.goto(f"{url}?study=second")
+                shown = first.inner_text("body")  # the sign-in page: no study named
+                assert "first" not in shown and "second" not in shown, shown
+                first.get_by_label("token").fill(TOKEN)
+                first.get_by_role("button", name="Open").click()
+                first.get_by_text(re.compile(r"Study\s+second")).wait_for()
+                # A second tab in the same browser (signed in by the cookie), on another study.
+                other = context.new_page()
+                other.set_default_timeout(PAGE_TIMEOUT_MS)
+                other.goto(f"{url}?study=first")
+                other.get_by_text(re.compile(r"Study\s+first")).wait_for()
+                first.wait_for_timeout(2000)  # a few polls: the first tab stays on its study
+                assert first.get_by_text(re.compile(r"Study\s+second")).count() == 1
+                assert first.get_by_text(re.compile(r"Study\s+first")).count() == 0
+
+                stranger = context.new_page()
+                stranger.goto(f"http://127.0.0.1:{foreign.server_address[1]}/index.html")
+                stranger.wait_for_function("window.got !== 'pending'", timeout=30_000)
+                assert stranger.evaluate("window.got") == "closed"
+            finally:
+                browser.close()
+    finally:
+        foreign.shutdown()
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=20) == 0
