@@ -33,6 +33,7 @@ BENCHMARKS = {
     "gym": "benchmarks.gym",
     "bbob": "benchmarks.bbob",
     "optuna": "benchmarks.via_optuna",
+    "isolation": "benchmarks.isolation",
 }
 
 
@@ -196,6 +197,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=float(os.environ.get("MERIT_LEASE_SECONDS", "900")),
         help="how long an asked trial stays pending without a heartbeat, in seconds, at most 1e8 "
         "(default: %(default)s)",
+    )
+    serve.add_argument(
+        "--model-processes",
+        type=int,
+        default=int(os.environ.get("MERIT_MODEL_PROCESSES", "2")),
+        help="model processes per server process (default: %(default)s): a study whose "
+        "settings make each ask cost seconds holds one, the others serve the other studies",
     )
     serve.add_argument(
         "--log-level",

@@ -179,7 +179,12 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     database = Database(settings.db)
     require_head(database)
 
-    service = Service(database, settings.lease_seconds, model_process=settings.model_process)
+    service = Service(
+        database,
+        settings.lease_seconds,
+        model_process=settings.model_process,
+        model_processes=settings.model_processes,
+    )
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:

@@ -45,6 +45,17 @@ if TYPE_CHECKING:  # the optimizer is imported where it runs: the model process,
 
 # Studies whose optimizers stay in memory; the least recently used beyond this are dropped.
 MAX_CACHED_STUDIES = 64
+# And beyond this estimate of their memory: an optimizer on N told trials holds about 8 N² bytes
+# (its Cholesky factor; measured with tracemalloc in 8-D: 32.5 MB at N = 2000, 4.1 MB at 500),
+# so one process holds, say, five studies of 5,000 trials, or hundreds of small ones.
+MAX_CACHED_BYTES = 1 << 30
+
+
+def cached_bytes(told: int) -> int:
+    """Gives the estimated memory of a cached optimizer on `told` trials."""
+    return 8 * told * told
+
+
 # How much lower the fitting process's CPU priority is than its parent's (Unix nice).
 FIT_NICENESS = 10
 log = logging.getLogger("merit.server")
@@ -132,8 +143,11 @@ class ModelCache:
         with self._guard:
             self._entries[key] = entry
             self._entries.move_to_end(key)
-            while len(self._entries) > self._max_studies:
-                self._entries.popitem(last=False)
+            while len(self._entries) > 1 and (
+                len(self._entries) > self._max_studies
+                or sum(cached_bytes(len(e.told)) for e in self._entries.values()) > MAX_CACHED_BYTES
+            ):
+                self._entries.popitem(last=False)  # the least recently used, never this one
         self._start_fit(entry)
         return entry.optimizer
 

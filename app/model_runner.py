@@ -2,11 +2,12 @@
 threads answering tells and reads never wait for the GIL behind a mode search.
 
 Two `ModelBackend`s: `ModelCache` (app.model_cache) computes in this process;
-`ChildProcessModels` sends each call to a child process that holds a ModelCache of its own
-(one optimizer per study, kept up to date). The child keeps a copy of each study's told trials,
+`ChildProcessModels` sends each call to one of its child processes, each holding a ModelCache of
+its own (one optimizer per study, kept up to date), where the study's home is unless another
+study keeps that one busy. The child keeps a copy of each study's told trials,
 so each call sends only the told trials it has not seen, and every pending point. `ModelRunner`
 puts the per-study locks and the memo of hyperparameters in front of either: the locks stay in
-the server process, serialising its asks; the child runs one call at a time anyway.
+the server process, serialising its asks; each child runs one call at a time.
 """
 
 from __future__ import annotations
@@ -124,19 +125,63 @@ def _recommend(cache: ModelCache, view: StudyView, data: TrialData) -> Recommend
     return cache.recommend(view, data)
 
 
-class ChildProcessModels:
-    """The ModelBackend in a child process (spawned; uvicorn's threads make forking unsafe),
-    started on first use and again after it died."""
+# Model processes per server process: a study whose settings make each ask cost seconds holds
+# one of them, and the other studies are served by the others.
+DEFAULT_MODEL_PROCESSES = 2
+# How long a stopping server lets a model process finish the call it is running (seconds):
+# then it is killed, since an ask's search may run for up to its study's deadline.
+STOP_GRACE_S = 5.0
+
+
+class _Slot:
+    """One model process: its executor, the told keys its child holds per study (as far as
+    this process knows), and how many calls it is running."""
 
     def __init__(self) -> None:
-        self._pool = LazyExecutor(partial(spawned_worker, watch_parent))
-        # Per study, the told keys the child holds (as far as this process knows).
-        self._sent: dict[StudyKey, list[ToldKey]] = {}
+        self.pool = LazyExecutor(partial(spawned_worker, watch_parent))
+        self.sent: dict[StudyKey, list[ToldKey]] = {}
+        self.running = 0
+
+
+class ChildProcessModels:
+    """The ModelBackend in child processes (spawned; uvicorn's threads make forking unsafe),
+    each started on first use and again after it died.
+
+    Each study has a home process, which keeps its optimizer between calls. A call whose home is
+    busy with another study's work moves to an idle process (which is sent all the study's
+    trials once and becomes its home), so one study with costly settings holds one process, not
+    the server: the others keep answering.
+    """
+
+    def __init__(self, processes: int = DEFAULT_MODEL_PROCESSES) -> None:
+        if processes < 1:
+            raise ValueError(f"at least one model process is needed, got {processes}")
+        self._slots = [_Slot() for _ in range(processes)]
+        self._home: OrderedDict[StudyKey, int] = OrderedDict()
         self._guard = threading.Lock()
 
-    def _delta(self, view: StudyView, data: TrialData, order: list[ToldKey]) -> TrialDelta:
+    def _take(self, key: StudyKey) -> _Slot:
+        """Gives the process to run the study's call on (counted as running it)."""
         with self._guard:
-            sent = self._sent.get(view.key)
+            home = self._home.get(key)
+            if home is None or self._slots[home].running > 0:
+                # The idlest process; the home itself when all are as busy.
+                least = min(range(len(self._slots)), key=lambda i: self._slots[i].running)
+                if home is None or self._slots[least].running < self._slots[home].running:
+                    home = least
+            self._home[key] = home
+            self._home.move_to_end(key)
+            while len(self._home) > MAX_CACHED_STUDIES * len(self._slots):
+                self._home.popitem(last=False)
+            slot = self._slots[home]
+            slot.running += 1
+            return slot
+
+    def _delta(
+        self, slot: _Slot, view: StudyView, data: TrialData, order: list[ToldKey]
+    ) -> TrialDelta:
+        with self._guard:
+            sent = slot.sent.get(view.key)
         base = 0 if sent is None or order[: len(sent)] != sent else len(sent)
         return TrialDelta(
             base=base,
@@ -148,35 +193,45 @@ class ChildProcessModels:
 
     def _call(self, work: Work[T], view: StudyView, data: TrialData) -> T:
         """Gives work(child's cache, view, data), sending the child only what it lacks."""
+        slot = self._take(view.key)
+        try:
+            return self._call_on(slot, work, view, data)
+        finally:
+            with self._guard:
+                slot.running -= 1
+
+    def _call_on(self, slot: _Slot, work: Work[T], view: StudyView, data: TrialData) -> T:
         order = data.order()
-        delta = self._delta(view, data, order)
+        delta = self._delta(slot, view, data, order)
         with self._guard:
-            self._sent.pop(view.key, None)  # until the child has answered
+            slot.sent.pop(view.key, None)  # until the child has answered
         restarted = False
         while True:
-            pool = self._pool.get()
+            pool = slot.pool.get()
             try:
                 answer = pool.submit(_run_in_child, work, view, delta).result()
             except UnsyncedError:
-                delta = self._delta(view, data, [])  # everything
+                delta = self._delta(slot, view, data, [])  # everything
                 continue
             except BrokenProcessPool:
                 # The child died (killed, out of memory): start a new one, which is sent every
                 # trial, and try once more.
-                self._pool.discard(pool)
+                slot.pool.discard(pool)
                 with self._guard:
-                    self._sent.clear()
+                    slot.sent.clear()
                 if restarted:
                     raise
-                restarted, delta = True, self._delta(view, data, [])
+                restarted, delta = True, self._delta(slot, view, data, [])
                 continue
             with self._guard:
-                self._sent[view.key] = order
+                slot.sent[view.key] = order
             return answer
 
     def warm(self) -> None:
-        """Starts the model process and loads the optimizer there."""
-        self._pool.get().submit(_warm_child).result()
+        """Starts the model processes and loads the optimizer in each."""
+        futures = [slot.pool.get().submit(_warm_child) for slot in self._slots]
+        for future in futures:
+            future.result()
 
     def suggest_batch(self, view: StudyView, data: TrialData, k: int) -> list[Suggested]:
         return self._call(partial(_suggest_batch, k), view, data)
@@ -191,9 +246,10 @@ class ChildProcessModels:
         return self._call(_recommend, view, data)
 
     def close(self) -> None:
-        """Stops the child process, if one was started, and waits until it has: it stops its
-        fitting process first, so neither leaves anything behind."""
-        self._pool.close(wait=True)
+        """Stops the child processes that were started, and waits until they have: each stops
+        its fitting process first, so nothing is left behind."""
+        for slot in self._slots:
+            slot.pool.close(wait=True, grace=STOP_GRACE_S)
 
 
 class ModelRunner:
@@ -208,9 +264,11 @@ class ModelRunner:
         self._hyper: dict[StudyKey, tuple[list[ToldKey], Fitted]] = {}
 
     @classmethod
-    def make(cls, in_child_process: bool = True) -> ModelRunner:
-        """Gives a runner on a child process's models, or on this process's."""
-        return cls(ChildProcessModels() if in_child_process else ModelCache())
+    def make(
+        cls, in_child_process: bool = True, processes: int = DEFAULT_MODEL_PROCESSES
+    ) -> ModelRunner:
+        """Gives a runner on `processes` child processes' models, or on this process's."""
+        return cls(ChildProcessModels(processes) if in_child_process else ModelCache())
 
     def lock(self, study_id: int) -> threading.Lock:
         """Gives the lock that serialises the study's optimizer work in this process."""

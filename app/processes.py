@@ -100,9 +100,25 @@ class LazyExecutor:
             if self._executor is executor:
                 self._executor = None
 
-    def close(self, wait: bool = False) -> None:
-        """Stops the executor, if one was made (`wait`: until it has), cancelling queued work."""
+    def close(self, wait: bool = False, grace: float | None = None) -> None:
+        """Stops the executor, if one was made (`wait`: until it has), cancelling queued work;
+        with `grace`, a process pool's workers still busy after that many seconds are killed
+        (a mode search may run for minutes under its study's deadline)."""
         with self._guard:
             executor, self._executor = self._executor, None
-        if executor is not None:
+        if executor is None:
+            return
+        if grace is None or not isinstance(executor, ProcessPoolExecutor):
             executor.shutdown(wait=wait, cancel_futures=True)
+            return
+        # The pool's own list of its worker processes: the executor offers no other way to
+        # end one in the middle of a task (terminate_workers comes with Python 3.14).
+        processes = list(getattr(executor, "_processes", {}).values())
+        executor.shutdown(wait=False, cancel_futures=True)
+        deadline = time.monotonic() + grace
+        for process in processes:
+            process.join(max(0.0, deadline - time.monotonic()))
+            if process.is_alive():
+                process.kill()  # its fitting process sees it gone and ends too (watch_parent)
+        if wait:
+            executor.shutdown(wait=True)

@@ -13,6 +13,8 @@ from sqlalchemy.exc import SQLAlchemyError
 from app.db import normalize_url, upgrade_database
 from app.settings import MAX_LEASE_SECONDS
 
+GRACEFUL_SHUTDOWN_S = 10
+
 
 def run(args: argparse.Namespace) -> int:
     """Runs the server until interrupted; gives the process's exit code."""
@@ -21,6 +23,9 @@ def run(args: argparse.Namespace) -> int:
     url = normalize_url(args.db)
     if args.workers < 1:
         print("merit serve: --workers must be at least 1", file=sys.stderr)
+        return 2
+    if not 1 <= args.model_processes <= 64:
+        print("merit serve: --model-processes must be between 1 and 64", file=sys.stderr)
         return 2
     if not 0 < args.lease_seconds <= MAX_LEASE_SECONDS:  # NaN fails this too
         print(
@@ -41,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
     # Each uvicorn worker process builds the app from these (app.main:create_app).
     os.environ["MERIT_DB"] = url
     os.environ["MERIT_LEASE_SECONDS"] = repr(float(args.lease_seconds))
+    os.environ["MERIT_MODEL_PROCESSES"] = str(args.model_processes)
     if args.token:
         os.environ["MERIT_TOKEN"] = args.token
     else:
@@ -63,6 +69,9 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         log_level=args.log_level,
         log_config=_log_config(args.log_level),
+        # Requests under way get this long to finish on SIGTERM: an ask on a study with costly
+        # settings may otherwise hold the shutdown for its whole search deadline.
+        timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
     )
     return 0
 

@@ -41,6 +41,16 @@ class ServerSettings(BaseSettings):
         ),
     )
 
+    model_processes: int = Field(
+        default=2,
+        ge=1,
+        le=64,
+        description=(
+            "model processes per server process: a study whose settings make each ask cost "
+            "seconds holds one of them while the others serve the other studies"
+        ),
+    )
+
     freeze_gc: bool = Field(
         default=True,
         description=(

@@ -111,11 +111,12 @@ def _free_port() -> int:
 
 
 @contextmanager
-def running_server(db_url: str, token: str | None) -> Iterator[str]:
-    """Gives the URL of a `merit serve` started on the database, stopped afterwards."""
+def running_server(db_url: str, token: str | None, options: Sequence[str] = ()) -> Iterator[str]:
+    """Gives the URL of a `merit serve` (with `options`) started on the database, stopped
+    afterwards."""
     port = _free_port()
     command = [sys.executable, "-m", "app.cli", "serve", "--db", db_url, "--port", str(port)]
-    command += ["--log-level", "warning"] + (["--token", token] if token else [])
+    command += ["--log-level", "warning"] + (["--token", token] if token else []) + [*options]
     process = subprocess.Popen(command, start_new_session=True)
     url = f"http://127.0.0.1:{port}"
     try:

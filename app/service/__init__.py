@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from app.db import Database
-from app.model_runner import ModelRunner
+from app.model_runner import DEFAULT_MODEL_PROCESSES, ModelRunner
 from app.schemas import (
     AskAnswer,
     Predictions,
@@ -38,10 +38,16 @@ __all__ = ["Service", "utc_now"]
 class Service:
     """Gives the answers of the HTTP API, on one database."""
 
-    def __init__(self, db: Database, lease_seconds: float, model_process: bool = True) -> None:
+    def __init__(
+        self,
+        db: Database,
+        lease_seconds: float,
+        model_process: bool = True,
+        model_processes: int = DEFAULT_MODEL_PROCESSES,
+    ) -> None:
         self.db = db
         self.lease_seconds = lease_seconds
-        self.models = ModelRunner.make(in_child_process=model_process)
+        self.models = ModelRunner.make(in_child_process=model_process, processes=model_processes)
         points: PointCache = {}  # study id: trial id: x, shared by every part that reads them
         self.studies = Studies(db, self.models, points)
         self.asks = Asks(db, self.models, points, lease_seconds)

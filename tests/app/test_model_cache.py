@@ -81,3 +81,27 @@ def test_without_background_fits_every_answer_is_a_fresh_optimizers() -> None:
     got = cache.suggest_batch(VIEW, _data(X), 1)[0]
     np.testing.assert_array_equal(got.x, _fresh(X).suggest().x)
     assert cache.hyperparameters(VIEW, _data(X)).final
+
+
+def test_the_cache_drops_the_least_recent_studies_beyond_its_memory_budget(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from dataclasses import replace
+
+    from app.model_cache import cached_bytes
+
+    X = np.random.default_rng(2).random((30, 3))
+    # Room for two studies of 30 trials, not three.
+    monkeypatch.setattr("app.model_cache.MAX_CACHED_BYTES", 2 * cached_bytes(30) + 1)
+    cache = ModelCache(background_fits=False)
+    views = [replace(VIEW, id=k) for k in (1, 2, 3)]
+    kept = [cache.optimizer(view, _data(X)) for view in views[:2]]
+    assert cache.optimizer(views[0], _data(X)) is kept[0]  # both held, the first used last
+    cache.optimizer(views[2], _data(X))
+    assert cache.optimizer(views[0], _data(X)) is kept[0]  # the recently used one stays
+    assert cache.optimizer(views[1], _data(X)) is not kept[1]  # the other was dropped, rebuilt
+    # A single study beyond the budget is still served (and kept while it is the only one).
+    monkeypatch.setattr("app.model_cache.MAX_CACHED_BYTES", 1)
+    alone = ModelCache(background_fits=False)
+    first = alone.optimizer(VIEW, _data(X))
+    assert alone.optimizer(VIEW, _data(X)) is first

@@ -7,6 +7,7 @@ import signal
 from collections import OrderedDict
 from collections.abc import Iterator
 from datetime import datetime
+from typing import Any
 
 import numpy as np
 import pytest
@@ -50,8 +51,8 @@ def test_the_child_is_sent_only_new_trials_and_answers_as_the_cache(
     sent: list[TrialDelta] = []
     delta = child._delta
 
-    def recording(view: StudyView, data: TrialData, order: list[ToldKey]) -> TrialDelta:
-        sent.append(delta(view, data, order))
+    def recording(slot: Any, view: StudyView, data: TrialData, order: list[ToldKey]) -> TrialDelta:
+        sent.append(delta(slot, view, data, order))
         return sent[-1]
 
     child._delta = recording  # type: ignore[method-assign]
@@ -71,8 +72,9 @@ def test_a_changed_told_order_or_a_new_child_sends_everything_again(
     data = _data(8)
     first = child.suggest_batch(VIEW, data, 1)
     reordered = TrialData(told=data.told[1:] + data.told[:1], pending=(), max_trial_id=8)
-    assert child._delta(VIEW, reordered, reordered.order()).base == 0
-    pid = child._pool.get().submit(os.getpid).result()
+    home = child._slots[child._home[VIEW.key]]  # the process that holds the study
+    assert child._delta(home, VIEW, reordered, reordered.order()).base == 0
+    pid = home.pool.get().submit(os.getpid).result()
     os.kill(pid, signal.SIGKILL)  # the child dies: the next call starts one and resends all
     assert child.suggest_batch(VIEW, data, 1) == first
 
@@ -89,3 +91,41 @@ def test_a_delta_on_trials_the_child_lacks_is_refused() -> None:
     full = TrialDelta(base=0, base_key=None, told=data.told[:2], pending=(), max_trial_id=2)
     assert state.data(VIEW, full).told == data.told[:2]
     assert state.data(VIEW, delta).told == data.told
+
+
+def _pid_after(seconds: float, cache: ModelCache, view: StudyView, data: TrialData) -> int:
+    """A model call that keeps its process busy for `seconds`, giving the process's id."""
+    import time
+
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def test_a_study_whose_home_is_busy_is_served_by_another_process(
+    child: ChildProcessModels,
+) -> None:
+    import threading
+    import time
+    from dataclasses import replace
+    from functools import partial
+
+    other = replace(VIEW, id=VIEW.id + 1)
+    data = _data(4)
+    child.warm()
+    slow: list[int] = []
+    # The first study keeps its process busy for 5 s (as costly settings would) ...
+    worker = threading.Thread(
+        target=lambda: slow.append(child._call(partial(_pid_after, 5.0), VIEW, data))
+    )
+    worker.start()
+    time.sleep(0.5)
+    # ... while the other study's calls are answered at once, by the other process.
+    started = time.monotonic()
+    fast = child._call(partial(_pid_after, 0.0), other, data)
+    assert time.monotonic() - started < 3.0
+    assert child.suggest_batch(other, data, 1)
+    worker.join()
+    assert slow and slow[0] != fast
+    # Once idle, each study stays in its own process (its optimizer kept there).
+    assert child._call(partial(_pid_after, 0.0), VIEW, data) == slow[0]
+    assert child._call(partial(_pid_after, 0.0), other, data) == fast
