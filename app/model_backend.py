@@ -36,6 +36,9 @@ class StudyView:
     initial_points: tuple[tuple[float, ...], ...] | None
     seed: int
     direction: str = "maximize"
+    # The optimizer's `parameters=` specs when some parameter is typed (log, int, choice);
+    # None when every one is a plain float, whose optimizer is built from `bounds`.
+    parameters: tuple[dict[str, Any], ...] | None = None
 
     @property
     def key(self) -> tuple[int, datetime]:

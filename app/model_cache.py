@@ -81,16 +81,31 @@ class _Entry:
     fit: tuple[int, Future[Hyperparameters]] | None = None
 
 
+def width_labels(view: StudyView) -> list[str]:
+    """Gives a name per width of the model: the parameter's, and `name=choice` for each of a
+    choice parameter's one-hot coordinates (each choice has its own width)."""
+    if view.parameters is None:
+        return list(view.names)
+    labels = []
+    for spec in view.parameters:
+        if "choices" in spec:
+            labels += [f"{spec['name']}={choice}" for choice in spec["choices"]]
+        else:
+            labels.append(str(spec["name"]))
+    return labels
+
+
 def build_optimizer(view: StudyView) -> Optimizer:
     """Gives a fresh optimizer for the study; ValueError if its settings are not acceptable."""
     from app.optimizer import Optimizer
 
     initial = None if view.initial_points is None else np.asarray(view.initial_points, float)
     return Optimizer(
-        bounds=list(view.bounds),
+        bounds=list(view.bounds) if view.parameters is None else None,
         seed=view.seed,
         settings=dict(view.settings),
         initial_points=initial,
+        parameters=None if view.parameters is None else [dict(p) for p in view.parameters],
         direction=view.direction,
     )
 
@@ -237,12 +252,13 @@ class ModelCache:
         optimizer = self.optimizer(view, data)
         hyper = optimizer.hyperparameters
         fitted = hyper["fitted_trials"]
-        widths = np.broadcast_to(np.asarray(hyper["widths"], float), (len(view.names),))
+        labels = width_labels(view)
+        widths = np.broadcast_to(np.asarray(hyper["widths"], float), (len(labels),))
         search, note = optimizer.search_state()
         model = Model(
             amplitude=float(hyper["amplitude"]),
             noise=float(hyper["noise"]),
-            widths={n: float(w) for n, w in zip(view.names, widths, strict=True)},
+            widths={n: float(w) for n, w in zip(labels, widths, strict=True)},
             max_step=float(hyper["max_step"]),
             kappa=float(hyper["kappa"]),
             merit_at_infinity=float(hyper["merit_at_infinity"]),

@@ -70,7 +70,7 @@ def _finite_json(value: Any, where: str = "", depth: int = 0) -> Any:
 JSONObject = Annotated[dict[str, Any], AfterValidator(_finite_json)]
 Name = Annotated[str, StringConstraints(min_length=1, max_length=100, pattern=NAME_PATTERN)]
 # Keys checked too: a lone surrogate in a parameter name made the 422 naming it a 500.
-Point = Annotated[dict[str, FiniteFloat], AfterValidator(_finite_json)]
+Point = Annotated[dict[str, bool | int | float | str], AfterValidator(_finite_json)]
 # Free text stored in a column; PostgreSQL text cannot hold a NUL character.
 Text = Annotated[str, StringConstraints(max_length=2000, pattern=r"^[^\x00]*$")]
 Worker = Annotated[str, StringConstraints(max_length=200, pattern=r"^[^\x00]*$")]
@@ -86,20 +86,114 @@ class _Body(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
 
 
+# A parameter's value in a point: a number, or one of a choice parameter's choices.
+Value = bool | int | float | str
+ChoiceValue = Annotated[Value, AfterValidator(_finite_json)]
+Kind = Literal["float", "int", "choice"]
+
+
 class Parameter(_Body):
-    """One tuned parameter and its bounds."""
+    """One tuned parameter: a float or integer range (`log` for a log scale), or choices."""
 
     name: Name
-    low: FiniteFloat
-    high: FiniteFloat
+    low: FiniteFloat | None = Field(default=None, description="lower bound (not for choices)")
+    high: FiniteFloat | None = Field(default=None, description="upper bound, > low")
+    type: Kind | None = Field(
+        default=None,
+        description="float (the default), int (whole numbers), or choice (given `choices`)",
+    )
+    log: bool = Field(
+        default=False, description="search on a log scale (low > 0): gains that span decades"
+    )
+    choices: list[ChoiceValue] | None = Field(
+        default=None,
+        min_length=2,
+        max_length=1000,
+        description="the values of a choice parameter (strings, numbers or booleans)",
+    )
 
     @model_validator(mode="after")
-    def _low_below_high(self) -> Parameter:
+    def _consistent(self) -> Parameter:
+        kind = self.type or ("choice" if self.choices is not None else "float")
+        self.type = kind
+        if kind == "choice":
+            if self.choices is None:
+                raise ValueError(f"parameter {self.name!r} of type 'choice' needs `choices`")
+            if self.low is not None or self.high is not None or self.log:
+                raise ValueError(
+                    f"parameter {self.name!r} has choices: it takes no low, high or log"
+                )
+            keys = [(type(c).__name__, c) for c in self.choices]
+            if len(set(keys)) != len(keys):
+                raise ValueError(f"parameter {self.name!r} has repeated choices")
+            return self
+        if self.choices is not None:
+            raise ValueError(f"parameter {self.name!r} of type {kind!r} takes low and high")
+        if self.low is None or self.high is None:
+            raise ValueError(f"parameter {self.name!r} needs low and high")
         if not self.low < self.high:
             raise ValueError(
                 f"parameter {self.name!r} has low={self.low} >= high={self.high}; give low < high"
             )
+        if self.log and self.low <= 0:
+            raise ValueError(
+                f"parameter {self.name!r} is on a log scale: it needs low > 0, got {self.low}"
+            )
+        if kind == "int" and not (self.low.is_integer() and self.high.is_integer()):
+            raise ValueError(
+                f"parameter {self.name!r} is an integer: low and high must be whole numbers"
+            )
         return self
+
+    @property
+    def plain(self) -> bool:
+        """Whether it is a float on a linear scale (what every parameter was before types)."""
+        return self.type in (None, "float") and not self.log
+
+    def spec(self) -> dict[str, Any]:
+        """Gives it as the optimizer's `parameters=` entry."""
+        if self.type == "choice":
+            return {"name": self.name, "choices": list(self.choices or [])}
+        return {
+            "name": self.name,
+            "low": self.low,
+            "high": self.high,
+            "type": self.type or "float",
+            "log": self.log,
+        }
+
+    def coordinate(self, value: Any, what: str) -> float:
+        """Gives the optimizer's coordinate of a value (a choice's index into its choices);
+        ValueError says what is wrong."""
+        if self.type == "choice":
+            choices = self.choices or []
+            for index, choice in enumerate(choices):
+                if type(choice) is type(value) and choice == value:
+                    return float(index)
+            raise ValueError(
+                f"{what} has {self.name}={value!r}, not one of its choices "
+                f"{', '.join(map(repr, choices))}"
+            )
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{what} has {self.name}={value!r}; it takes a number")
+        number = float(value)
+        assert self.low is not None and self.high is not None
+        if not self.low <= number <= self.high:
+            raise ValueError(
+                f"{what} has {self.name}={number}, outside its bounds [{self.low}, {self.high}]; "
+                "give a value inside them"
+            )
+        if self.type == "int" and not number.is_integer():
+            raise ValueError(f"{what} has {self.name}={number}; it takes a whole number")
+        return number
+
+    def value(self, coordinate: float) -> Value:
+        """Gives the user's value of an optimizer coordinate: a float, an int or a choice."""
+        if self.type == "choice":
+            return (self.choices or [])[round(coordinate)]
+        if self.type == "int":
+            return round(coordinate)
+        return float(coordinate)
 
 
 class StudyCreate(_Body):
@@ -180,7 +274,7 @@ class TrialPublic(BaseModel):
     number: int = Field(description="the trial's place in its study: 0, 1, 2 …")
     study: str
     state: State
-    params: dict[str, float]
+    params: dict[str, Value]
     reward: float | None
     info: dict[str, Any] | None
     mean: float | None
@@ -252,7 +346,7 @@ class StudyPublic(BaseModel):
     settings_version: int = Field(
         description="the version of the defaults the settings were resolved with"
     )
-    initial_points: list[dict[str, float]] | None
+    initial_points: list[dict[str, Value]] | None
     metadata: dict[str, Any] | None = Field(
         description="the free JSON kept with it (null in `GET /v1/studies` without `full=true`)"
     )
@@ -269,7 +363,7 @@ class AskAnswer(BaseModel):
 
     trial_id: int
     number: int = Field(description="the trial's place in its study: 0, 1, 2 …")
-    params: dict[str, float]
+    params: dict[str, Value]
     mean: float | None
     std: float | None
     merit: float | None
@@ -301,7 +395,7 @@ class Recommendation(BaseModel):
     around it)."""
 
     trial_id: int = Field(description="the told trial at the recommended point")
-    params: dict[str, float]
+    params: dict[str, Value]
     mean: float = Field(description="the model's μ there, in reward units")
     std: float = Field(description="σ of μ there")
     reward: float = Field(description="the reward told there")

@@ -37,6 +37,7 @@ from dashboard.scene import Scene
 from dashboard.source import connect
 
 _EMPTY = np.zeros(0)
+NO_NUMERIC = "(no numeric parameter)"  # the slice's selector on a study of choices only
 # With many trials every model answer costs the server a refit (about a second at 1000 trials),
 # so what only changes slowly is asked for less often than the once-a-second poll.
 LIST_EVERY_S = 5.0  # the study list, for the selectors
@@ -341,7 +342,7 @@ class Dashboard:
     def _parameter(viewer: Viewer, study: Mapping[str, Any]) -> str:
         """Give the viewer's slice parameter, after offering the study's parameters in its
         selector."""
-        names = views.parameter_names(study)
+        names = views.parameter_names(study) or [NO_NUMERIC]
         selector = viewer.page.slice_parameter
         if tuple(selector.options) != tuple(names):
             selector.options = tuple(names)
@@ -377,10 +378,11 @@ class Dashboard:
         """Read the study (with its model) and the slice's predictions into the shared state."""
         start = time.perf_counter()
         study = self.source.get_study(name)
-        if parameter not in views.parameter_names(study):
-            parameter = views.parameter_names(study)[0]
+        numeric = views.parameter_names(study)
+        if parameter not in numeric:
+            parameter = numeric[0] if numeric else NO_NUMERIC
         prediction = None
-        if study.get("model"):
+        if study.get("model") and numeric:
             points = views.slice_points(study, parameter)
             predictions = self.source.predict(name, points)
             prediction = _SlicePrediction((name, parameter), points, predictions, time.monotonic())

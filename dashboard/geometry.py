@@ -406,6 +406,20 @@ class TrialCloud:
     colors: np.ndarray  # (n, 3) uint8
 
 
+def _unit(spec: Mapping[str, Any], value: Any) -> float:
+    """Give a parameter's value as a coordinate in [0, 1] (0.5 when it has none): a choice by
+    its place among the choices, a log-scale value on its log scale."""
+    choices = spec.get("choices")
+    if choices is not None:
+        return choices.index(value) / (len(choices) - 1) if value in choices else 0.5
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return 0.5
+    low, high = float(spec["low"]), float(spec["high"])
+    if spec.get("log") and value > 0:
+        return (math.log(value) - math.log(low)) / (math.log(high) - math.log(low))
+    return (value - low) / (high - low)
+
+
 def trial_cloud(study: Study, trials: Sequence[Trial]) -> TrialCloud:
     """Give the point cloud for a study that is neither a grasp nor a PD study."""
     specs = list(study.get("parameters", []))[:3]
@@ -414,9 +428,7 @@ def trial_cloud(study: Study, trials: Sequence[Trial]) -> TrialCloud:
         params = trial.get("params") or {}
         coords = np.full(3, 0.5)
         for i, spec in enumerate(specs):
-            value = params.get(spec["name"])
-            if isinstance(value, int | float):
-                coords[i] = (value - spec["low"]) / (spec["high"] - spec["low"])
+            coords[i] = _unit(spec, params.get(spec["name"]))
         points.append(coords)
     return TrialCloud(np.asarray(points, dtype=float).reshape(-1, 3), _state_colors(trials))
 

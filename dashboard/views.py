@@ -146,28 +146,48 @@ def with_trials(study: Study, trials: Sequence[Trial]) -> dict[str, Any]:
 
 
 def parameter_names(study: Study) -> list[str]:
-    """Give the study's parameter names in their declared order."""
-    return [str(p["name"]) for p in study.get("parameters", [])]
+    """Give the names of the study's numeric parameters (a slice's possible axes; a choice
+    parameter is none), in their declared order."""
+    return [str(p["name"]) for p in study.get("parameters", []) if p.get("choices") is None]
 
 
-def incumbent(study: Study) -> dict[str, float]:
+def _middle(spec: Mapping[str, Any]) -> Any:
+    """Give the middle of a parameter's range: its first choice, the geometric middle on a log
+    scale, a whole number for an integer."""
+    if spec.get("choices") is not None:
+        return spec["choices"][0]
+    low, high = float(spec["low"]), float(spec["high"])
+    middle = math.sqrt(low * high) if spec.get("log") else 0.5 * (low + high)
+    return round(middle) if spec.get("type") == "int" else middle
+
+
+def incumbent(study: Study) -> dict[str, Any]:
     """Give the best trial's parameters, or the middle of the box when nothing is told yet."""
     best = study.get("best") or {}
     params = best.get("params") or {}
     point = {}
     for p in study.get("parameters", []):
-        value = _number(params.get(p["name"]))
-        point[p["name"]] = value if math.isfinite(value) else 0.5 * (p["low"] + p["high"])
+        value = params.get(p["name"])
+        if p.get("choices") is not None:
+            point[p["name"]] = value if value in p["choices"] else _middle(p)
+        else:
+            number = _number(value)
+            point[p["name"]] = value if math.isfinite(number) else _middle(p)
     return point
 
 
-def slice_points(study: Study, name: str, count: int = 61) -> list[dict[str, float]]:
-    """Give ``count`` points along parameter ``name`` from low to high through the incumbent."""
+def slice_points(study: Study, name: str, count: int = 61) -> list[dict[str, Any]]:
+    """Give up to ``count`` points along numeric parameter ``name`` from low to high through the
+    incumbent: evenly spaced on its scale (log or linear), whole numbers for an integer."""
     spec = next((p for p in study.get("parameters", []) if p["name"] == name), None)
-    if spec is None:
-        raise ValueError(f"study {study.get('name')!r} has no parameter {name!r}")
+    if spec is None or spec.get("choices") is not None:
+        raise ValueError(f"study {study.get('name')!r} has no numeric parameter {name!r}")
     base = incumbent(study)
-    return [{**base, name: float(v)} for v in np.linspace(spec["low"], spec["high"], count)]
+    low, high = float(spec["low"]), float(spec["high"])
+    grid = np.geomspace(low, high, count) if spec.get("log") else np.linspace(low, high, count)
+    if spec.get("type") == "int":
+        return [{**base, name: int(v)} for v in np.unique(np.rint(grid))]
+    return [{**base, name: float(v)} for v in grid]
 
 
 @dataclass(frozen=True)

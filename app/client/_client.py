@@ -191,7 +191,7 @@ class MeritClient:
         name: str,
         parameters: Sequence[Mapping[str, Any]],
         settings: Mapping[str, Any] | None = None,
-        initial_points: Sequence[Mapping[str, float]] | None = None,
+        initial_points: Sequence[Mapping[str, Any]] | None = None,
         metadata: Mapping[str, Any] | None = None,
         seed: int | None = None,
         direction: str = "maximize",
@@ -273,7 +273,7 @@ class MeritClient:
     def add_trial(
         self,
         study: str,
-        params: Mapping[str, float],
+        params: Mapping[str, Any],
         reward: float,
         info: Mapping[str, Any] | None = None,
     ) -> dict[str, Any]:
@@ -298,7 +298,7 @@ class MeritClient:
         answer: str = self._request("GET", f"/v1/studies/{_segment(study)}/trials", format="csv")
         return answer
 
-    def predict(self, study: str, points: Sequence[Mapping[str, float]]) -> list[dict[str, float]]:
+    def predict(self, study: str, points: Sequence[Mapping[str, Any]]) -> list[dict[str, float]]:
         """Gives the model's {"mean", "std", "merit"} at each point, in order."""
         answer = self._request(
             "POST",

@@ -164,12 +164,19 @@ class Optimizer:
         else:
             raise ValueError(f"seed must be an int or a numpy Generator, got {seed!r}")
         self._user_initial = initial_points is not None
+        # The user's initial points as given, handed out as they are (a log scale's round trip
+        # through the unit box would change their last digits); None on a plain float space,
+        # whose round trip is exact enough and whose trials stay as they always were.
+        self._initial_x: NDArray[np.float64] | None = None
         if initial_points is not None:
             points = np.asarray(initial_points, dtype=float)
             if points.size == 0:
                 self._initial = np.empty((0, self._D))
             else:
                 self._initial = self.space.validate(points, "initial point")
+                if not self.space.plain:
+                    rows = points.reshape(self._initial.shape[0], -1)
+                    self._initial_x = np.clip(rows, self.space.low, self.space.high)
         else:
             self._initial = self._initial_design()
         self._U = np.empty((0, self._D))
@@ -960,6 +967,10 @@ class Optimizer:
     def _explain(self, u: NDArray[np.float64], *, initial: bool) -> Suggestion:
         """Gives the Suggestion of the unit-box point u with its μ, σ, merit and shift."""
         x = self.space.from_unit(u[None, :])[0]
+        if initial and self._initial_x is not None:
+            given = self._find(self._initial, u)
+            if given is not None:
+                x = self._initial_x[given].copy()
         kappa = self.kappa
         if self.n_told == 0 and self._P.shape[0] == 0:
             mean, std, merit_value, share = math.nan, math.nan, math.nan, math.nan

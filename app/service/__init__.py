@@ -74,7 +74,7 @@ class Service:
         """Gives the point to deploy (the told trial of the best posterior mean)."""
         return self.studies.recommend(name)
 
-    def predict(self, name: str, points: Sequence[dict[str, float]]) -> Predictions:
+    def predict(self, name: str, points: Sequence[dict[str, Any]]) -> Predictions:
         """Gives μ, σ and merit at each point, from the model the next ask would use."""
         return self.studies.predict(name, points)
 
@@ -101,7 +101,7 @@ class Service:
     def add_trial(
         self,
         name: str,
-        params: dict[str, float],
+        params: dict[str, Any],
         reward: float,
         info: dict[str, Any] | None,
         worker: str | None,

@@ -16,8 +16,9 @@ from app.service.store import LEASE_SETTING
 from app.settings import MAX_LEASE_SECONDS
 
 
-def point_vector(study: Study, point: dict[str, float], what: str = "the point") -> list[float]:
-    """Gives the point as a vector in parameter order; InvalidError says what is wrong."""
+def point_vector(study: Study, point: dict[str, Any], what: str = "the point") -> list[float]:
+    """Gives the point as the optimizer's coordinates in parameter order (a choice's index into
+    its choices); InvalidError says what is wrong."""
     parameters = store.parameters(study)
     names = [p.name for p in parameters]
     unknown = sorted(set(point) - set(names))
@@ -29,16 +30,10 @@ def point_vector(study: Study, point: dict[str, float], what: str = "the point")
     missing = [n for n in names if n not in point]
     if missing:
         raise InvalidError(f"{what} lacks parameters {', '.join(missing)}; give a value for each")
-    vector = []
-    for p in parameters:
-        value = float(point[p.name])
-        if not p.low <= value <= p.high:
-            raise InvalidError(
-                f"{what} has {p.name}={value}, outside its bounds [{p.low}, {p.high}]; "
-                "give a value inside them"
-            )
-        vector.append(value)
-    return vector
+    try:
+        return [p.coordinate(point[p.name], what) for p in parameters]
+    except ValueError as error:
+        raise InvalidError(str(error)) from None
 
 
 def lease_seconds(settings: dict[str, Any], default: float) -> float:

@@ -9,6 +9,7 @@ and model), which are given beside the row.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from types import SimpleNamespace
 from typing import Any, TypeVar
@@ -89,21 +90,45 @@ def study_row(body: StudyCreate) -> Study:
     )
 
 
+def coordinates(params: list[Parameter], point: dict[str, Any]) -> tuple[float, ...]:
+    """Gives a stored point (validated when it was stored) as the optimizer's coordinates: each
+    value, a choice's index into its choices."""
+    return tuple(
+        p.coordinate(point[p.name], "the point") if p.type == "choice" else float(point[p.name])
+        for p in params
+    )
+
+
+def point_values(params: list[Parameter], x: Sequence[float]) -> dict[str, Any]:
+    """Gives the optimizer's coordinates as the point the user sees: {name: value}, integers as
+    integers and choices as themselves."""
+    return {p.name: p.value(v) for p, v in zip(params, x, strict=True)}
+
+
+def _bounds(p: Parameter) -> tuple[float, float]:
+    """Gives a parameter's range (a choice parameter's: its indices)."""
+    if p.low is None or p.high is None:
+        return (0.0, float(len(p.choices or []) - 1))
+    return (p.low, p.high)
+
+
 def view(study: Study) -> StudyView:
     """Gives what the study's optimizer is built from."""
     params = parameters(study)
     initial = None
     if study.initial_points is not None:
-        initial = tuple(tuple(p[q.name] for q in params) for p in study.initial_points)
+        initial = tuple(coordinates(params, p) for p in study.initial_points)
+    typed = not all(p.plain for p in params)
     return StudyView(
         id=study.id,
         created_at=study.created_at,
         names=tuple(p.name for p in params),
-        bounds=tuple((p.low, p.high) for p in params),
+        bounds=tuple(_bounds(p) for p in params),
         settings=optimizer_settings(study.settings),
         initial_points=initial,
         seed=study.seed,
         direction=study.direction,
+        parameters=tuple(p.spec() for p in params) if typed else None,
     )
 
 
@@ -224,7 +249,7 @@ def ask_answer(trial: Trial, complete: bool = True) -> AskAnswer:
 
 def trial_data(session: Session, study: Study, points: PointCache, now: datetime) -> TrialData:
     """Gives the study's complete trials in told order and its pending, unexpired points."""
-    names = [p.name for p in parameters(study)]
+    typed = parameters(study)
     # One statement, so the trials and the newest id come from the same snapshot even under
     # PostgreSQL's READ COMMITTED (two statements could see different commits).
     rows = session.execute(
@@ -247,7 +272,7 @@ def trial_data(session: Session, study: Study, points: PointCache, now: datetime
         for trial_id, params in session.execute(
             select(Trial.id, Trial.params).where(Trial.id.in_(chunk))
         ):
-            known[trial_id] = tuple(float(params[n]) for n in names)
+            known[trial_id] = coordinates(typed, params)
     told: list[Told] = []
     pending = []
     failures = Counter(known[row[0]] for row in rows if row[1] == FAILED)  # per point
@@ -283,14 +308,14 @@ def add_asked(
     lease_expires_at: datetime,
 ) -> list[Trial]:
     """Stores a pending trial per suggestion, ids and numbers in the suggestions' order."""
-    names = [p.name for p in parameters(study)]
+    params = parameters(study)
     first = next_number(session, study.id)
     trials = [
         Trial(
             study_id=study.id,
             number=first + k,
             state=PENDING,
-            params={n: float(v) for n, v in zip(names, suggestion.x, strict=True)},
+            params=point_values(params, suggestion.x),
             **suggestion.expectation(),
             worker=worker,
             asked_at=now,

@@ -4,6 +4,7 @@ model's predictions."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
@@ -89,13 +90,13 @@ class Studies:
         best = self.models.recommend(view, data)
         return Recommendation(
             trial_id=best.key[1],
-            params=dict(zip(view.names, best.x, strict=True)),
+            params=store.point_values(store.parameters(study), best.x),
             mean=best.mean,
             std=best.std,
             reward=best.reward,
         )
 
-    def predict(self, name: str, points: Sequence[dict[str, float]]) -> Predictions:
+    def predict(self, name: str, points: Sequence[dict[str, Any]]) -> Predictions:
         """Gives μ, σ and merit at each point, from the model the next ask would use."""
         with self.db.session() as session:
             study = store.study_by_name(session, name)

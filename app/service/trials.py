@@ -81,7 +81,7 @@ class Trials:
     def add(
         self,
         name: str,
-        params: dict[str, float],
+        params: dict[str, Any],
         reward: float,
         info: dict[str, Any] | None,
         worker: str | None,
@@ -89,13 +89,13 @@ class Trials:
         """Stores a completed trial run elsewhere (a demonstration, imported history)."""
         with self.db.session(write=True) as session:
             study = store.study_by_name(session, name, lock=True)
-            rules.point_vector(study, params, "params")
+            x = rules.point_vector(study, params, "params")
             now = store.utc_now()
             trial = Trial(
                 study_id=study.id,
                 number=store.next_number(session, study.id),
                 state=COMPLETE,
-                params={p.name: float(params[p.name]) for p in store.parameters(study)},
+                params=store.point_values(store.parameters(study), x),
                 reward=reward,
                 info=info,
                 initial=False,

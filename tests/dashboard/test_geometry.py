@@ -212,3 +212,16 @@ def test_the_pd_workers_metadata_draws_its_arm_at_home():
     assert arm.forearm == metadata["arm"]["wrist_offset"]
     assert arm.home_elbow == metadata["arm"]["home"]["elbow"]
     np.testing.assert_allclose(arm.shoulder_amplitude, metadata["reference"]["shoulder_amplitude"])
+
+
+def test_trial_cloud_places_choices_by_their_place_and_log_values_on_their_scale():
+    study = {
+        "parameters": [
+            {"name": "kp", "low": 1.0, "high": 100.0, "log": True},
+            {"name": "finger", "choices": ["a", "b", "c"]},
+            {"name": "x", "low": 0.0, "high": 2.0},
+        ]
+    }
+    trials = [{"params": {"kp": 10.0, "finger": "c", "x": 0.5}, "state": "complete", "reward": 1}]
+    cloud = geometry.trial_cloud(study, trials)
+    assert np.allclose(cloud.points, [[0.5, 1.0, 0.25]])

@@ -87,7 +87,7 @@ def test_slice_points_vary_one_parameter_through_the_incumbent():
     points = views.slice_points(STUDY, "b", count=5)
     assert [p["b"] for p in points] == [-1.0, -0.5, 0.0, 0.5, 1.0]
     assert all(p["a"] == 1.5 for p in points)
-    with pytest.raises(ValueError, match="no parameter 'c'"):
+    with pytest.raises(ValueError, match="no numeric parameter 'c'"):
         views.slice_points(STUDY, "c")
 
 
@@ -164,3 +164,24 @@ def test_best_trial_and_counts_come_from_the_trials():
     assert study["counts"] == {"pending": 1, "complete": 3, "failed": 1, "expired": 0}
     assert study["model"] == STUDY["model"]
     assert views.best_trial([_trial(1, state="pending")]) is None
+
+
+def test_typed_parameters_slice_on_their_own_scale_and_choices_are_no_axis() -> None:
+    study = {
+        "name": "t",
+        "parameters": [
+            {"name": "kp", "low": 1.0, "high": 1e4, "log": True, "type": "float"},
+            {"name": "n", "low": 1, "high": 8, "type": "int"},
+            {"name": "finger", "choices": ["a", "b"], "type": "choice"},
+        ],
+        "best": None,
+    }
+    assert views.parameter_names(study) == ["kp", "n"]
+    # No trial yet: the geometric middle, a whole number, the first choice.
+    assert views.incumbent(study) == {"kp": 100.0, "n": 4, "finger": "a"}
+    kp = [p["kp"] for p in views.slice_points(study, "kp", count=5)]
+    assert np.allclose(kp, [1.0, 10.0, 100.0, 1000.0, 1e4])
+    n = [p["n"] for p in views.slice_points(study, "n", count=61)]
+    assert n == list(range(1, 9)) and all(isinstance(v, int) for v in n)
+    with pytest.raises(ValueError, match="no numeric parameter 'finger'"):
+        views.slice_points(study, "finger")
