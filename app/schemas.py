@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Required, cast
 
 from pydantic import (
     AfterValidator,
@@ -16,9 +16,12 @@ from pydantic import (
     ConfigDict,
     Field,
     FiniteFloat,
+    SerializerFunctionWrapHandler,
     StringConstraints,
+    model_serializer,
     model_validator,
 )
+from typing_extensions import TypedDict
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$"
 # The database's INTEGER (PostgreSQL int4): larger ids or seeds cannot exist.
@@ -69,8 +72,28 @@ def _finite_json(value: Any, where: str = "", depth: int = 0) -> Any:
 
 JSONObject = Annotated[dict[str, Any], AfterValidator(_finite_json)]
 Name = Annotated[str, StringConstraints(min_length=1, max_length=100, pattern=NAME_PATTERN)]
+
+
 # Keys checked too: a lone surrogate in a parameter name made the 422 naming it a 500.
-Point = Annotated[dict[str, bool | int | float | str], AfterValidator(_finite_json)]
+def _point(value: dict[str, Any]) -> dict[str, Any]:
+    """Gives the point back, or raises ValueError naming a value no parameter can take."""
+    for name, item in value.items():
+        _utf8(name, "a parameter name")
+        if isinstance(item, float) and not math.isfinite(item):
+            raise ValueError(f"{name} must be a finite number, not {item}")
+        if isinstance(item, str):
+            _utf8(item, name)
+        elif not isinstance(item, bool | int | float):
+            raise ValueError(
+                f"{name} must be a number, or one of its choices (a string, number or boolean); "
+                f"got {type(item).__name__}"
+            )
+    return value
+
+
+# A point: each parameter's value (a number, or one of a choice parameter's choices), checked by
+# the study's parameters where it is used (rules.point_vector).
+Point = Annotated[dict[str, Any], AfterValidator(_point)]
 # Free text stored in a column; PostgreSQL text cannot hold a NUL character.
 Text = Annotated[str, StringConstraints(max_length=2000, pattern=r"^[^\x00]*$")]
 Worker = Annotated[str, StringConstraints(max_length=200, pattern=r"^[^\x00]*$")]
@@ -90,6 +113,18 @@ class _Body(BaseModel):
 Value = bool | int | float | str
 ChoiceValue = Annotated[Value, AfterValidator(_finite_json)]
 Kind = Literal["float", "int", "choice"]
+
+
+class WrittenParameter(TypedDict, total=False):
+    """A parameter as answers give it: the keys its type needs (a float range: name, low,
+    high; a log scale adds `log`, an integer `type`, a choice `type` and `choices`)."""
+
+    name: Required[str]
+    low: float
+    high: float
+    type: Kind
+    log: bool
+    choices: list[Value]
 
 
 class Parameter(_Body):
@@ -144,6 +179,17 @@ class Parameter(_Body):
                 f"parameter {self.name!r} is an integer: low and high must be whole numbers"
             )
         return self
+
+    @model_serializer(mode="wrap")
+    def _written(self, handler: SerializerFunctionWrapHandler) -> WrittenParameter:
+        # As a user writes it: a float range as {"name", "low", "high"}, what a type adds only
+        # where it has one (so plain studies answer, and are stored, as before types).
+        out: dict[str, Any] = handler(self)
+        if out.get("type") == "float":
+            del out["type"]
+        if out.get("log") is False:
+            del out["log"]
+        return cast(WrittenParameter, {k: v for k, v in out.items() if v is not None})
 
     @property
     def plain(self) -> bool:

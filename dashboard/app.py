@@ -378,6 +378,11 @@ class Dashboard:
         """Read the study (with its model) and the slice's predictions into the shared state."""
         start = time.perf_counter()
         study = self.source.get_study(name)
+        if (study.get("counts") or {}).get("complete"):
+            # With noisy returns the best told reward is often a lucky draw: the server's
+            # recommendation is the told trial of the best posterior mean.
+            with contextlib.suppress(MeritAPIError):
+                study["recommendation"] = self.source.recommendation(name)
         numeric = views.parameter_names(study)
         if parameter not in numeric:
             parameter = numeric[0] if numeric else NO_NUMERIC

@@ -64,15 +64,18 @@ def merit_at_infinity(study: Study) -> float:
 
 
 def return_series(study: Study, trials: Sequence[Trial]) -> ReturnSeries:
-    """Give plot A's series: every complete trial's reward at its trial number."""
+    """Give plot A's series: every complete trial's reward at its number in the study (0, 1, …,
+    as the trial table and the summary count), the best so far (the lowest for a cost)."""
     numbers, rewards = [], []
-    for number, trial in enumerate(ordered(trials), start=1):
+    for index, trial in enumerate(ordered(trials)):
         reward = _number(trial.get("reward"))
         if trial.get("state") == "complete" and math.isfinite(reward):
-            numbers.append(float(number))
+            number = _number(trial.get("number"))
+            numbers.append(number if math.isfinite(number) else float(index))
             rewards.append(reward)
     reward_array = np.asarray(rewards, dtype=float)
-    best = np.maximum.accumulate(reward_array) if rewards else reward_array
+    running = np.minimum if study.get("direction") == "minimize" else np.maximum
+    best = running.accumulate(reward_array) if rewards else reward_array
     line = np.full(len(rewards), merit_at_infinity(study))
     return ReturnSeries(np.asarray(numbers, dtype=float), reward_array, best, line)
 
@@ -122,13 +125,15 @@ def confidence_series(trials: Sequence[Trial]) -> TrialSeries:
     return TrialSeries(np.asarray(numbers, dtype=float), percent, line)
 
 
-def best_trial(trials: Sequence[Trial]) -> Trial | None:
-    """Give the complete trial with the highest reward (the earliest on a tie), None if none."""
+def best_trial(trials: Sequence[Trial], minimize: bool = False) -> Trial | None:
+    """Give the complete trial with the highest reward (`minimize`: the lowest; the earliest on
+    a tie), None if none."""
+    sign = -1.0 if minimize else 1.0
     best: Trial | None = None
     for trial in ordered(trials):
-        reward = _number(trial.get("reward"))
+        reward = sign * _number(trial.get("reward"))
         complete = trial.get("state") == "complete" and math.isfinite(reward)
-        if complete and (best is None or reward > _number(best.get("reward"))):
+        if complete and (best is None or reward > sign * _number(best.get("reward"))):
             best = trial
     return best
 
@@ -142,7 +147,8 @@ def with_trials(study: Study, trials: Sequence[Trial]) -> dict[str, Any]:
     for trial in trials:
         state = str(trial.get("state"))
         counts[state] = counts.get(state, 0) + 1
-    return {**study, "counts": counts, "best": best_trial(trials)}
+    minimize = study.get("direction") == "minimize"
+    return {**study, "counts": counts, "best": best_trial(trials, minimize)}
 
 
 def parameter_names(study: Study) -> list[str]:
@@ -257,7 +263,10 @@ def merit_slice(
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
-    """Give a number for a table cell, an en dash when there is none."""
+    """Give a value for a table cell: a number to `digits` digits, a choice (a string or a
+    boolean) as it is, an en dash when there is none."""
+    if isinstance(value, str | bool):
+        return str(value)
     number = _number(value)
     return "–" if math.isnan(number) else f"{number:.{digits}g}"
 
@@ -279,10 +288,20 @@ def summary_markdown(study: Study, trials: Sequence[Trial]) -> str:
     best = study.get("best")
     if best:
         params = ", ".join(f"{k} = {_fmt(v)}" for k, v in (best.get("params") or {}).items())
-        lines.append(f"**Best return:** {_fmt(best.get('reward'))} (trial {best.get('id')})")
+        lines.append(
+            f"**Best return:** {_fmt(best.get('reward'))} (trial {best.get('number', '–')})"
+        )
         lines += ["", f"at {params}", ""]
     else:
         lines += ["**Best return:** none told yet", ""]
+    deploy = study.get("recommendation")
+    if deploy:
+        params = ", ".join(f"{k} = {_fmt(v)}" for k, v in (deploy.get("params") or {}).items())
+        lines += [
+            f"**To deploy:** μ {_fmt(deploy.get('mean'))} ± {_fmt(deploy.get('std'))} "
+            f"(the best posterior mean; told {_fmt(deploy.get('reward'))}) at {params}",
+            "",
+        ]
     model = study.get("model")
     if model:
         widths = model.get("widths") or {}

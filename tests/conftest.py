@@ -160,9 +160,13 @@ class ServerProcess:
         workers: int = 1,
         cwd: Path | None = None,
         model_process: bool = True,
+        model_processes: int = 1,
     ) -> None:
         self.db_url, self.token, self.workers = db_url, token, workers
         self.model_process = model_process
+        # One model process, not the server's two: each costs a second of start-up (scipy), and
+        # the tests start dozens of servers; the ones about several model processes ask for 2.
+        self.model_processes = model_processes
         self.lease_seconds, self.cwd = lease_seconds, cwd
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -183,6 +187,7 @@ class ServerProcess:
         env = {k: v for k, v in os.environ.items() if not k.startswith("MERIT_")}
         # False: the GP work in the request threads, sparing a child process start per server.
         env["MERIT_MODEL_PROCESS"] = "1" if self.model_process else "0"
+        env["MERIT_MODEL_PROCESSES"] = str(self.model_processes)
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
         with open(self.log_path, "ab") as log:
             self.process = subprocess.Popen(
@@ -232,7 +237,7 @@ class ServerProcess:
 @pytest.fixture
 def start_server(tmp_path: Path) -> Iterator[Callable[..., ServerProcess]]:
     """Gives a function that starts `merit serve` (db_url, token=, lease_seconds=, workers=,
-    model_process=)."""
+    model_process=, model_processes=)."""
     started: list[ServerProcess] = []
 
     def start(db_url: str, **options: object) -> ServerProcess:

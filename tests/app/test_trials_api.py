@@ -262,7 +262,8 @@ def test_added_trials_are_complete_and_validated(api: httpx.Client) -> None:
         content='{"params": {"x": NaN, "y": 0}, "reward": 0.1}',
         headers={"content-type": "application/json"},
     )
-    assert nan.status_code == 422 and "params.x must be a finite number" in nan.json()["detail"]
+    assert nan.status_code == 422
+    assert "params: x must be a finite number, not nan" in nan.json()["detail"]
     assert len(api.get("/v1/studies/s/trials").json()) == 1
 
 

@@ -51,7 +51,9 @@ def test_typed_parameters_are_asked_told_and_shown_in_the_users_values(
     api: httpx.Client,
 ) -> None:
     study = _create(api)
-    assert [p["type"] for p in study["parameters"]] == ["float", "int", "choice", "float"]
+    kinds = [p.get("type", "float") for p in study["parameters"]]
+    assert kinds == ["float", "int", "choice", "float"]
+    assert "type" not in study["parameters"][0] and "choices" not in study["parameters"][0]
     assert study["parameters"][0]["log"] is True
     assert study["parameters"][2]["choices"] == ["thumb", "index", "middle"]
     seen_fingers = set()

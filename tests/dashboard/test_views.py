@@ -18,7 +18,7 @@ STUDY = {
     "name": "s",
     "parameters": [{"name": "a", "low": 0.0, "high": 2.0}, {"name": "b", "low": -1.0, "high": 1.0}],
     "metadata": {"task": "pd"},
-    "best": {"id": 13, "reward": 0.9, "params": {"a": 1.5, "b": -0.25}},
+    "best": {"id": 13, "number": 3, "reward": 0.9, "params": {"a": 1.5, "b": -0.25}},
     "model": {"amplitude": 0.7, "noise": 0.1, "kappa": 1.0, "max_step": 0.5,
               "widths": {"a": 0.2, "b": 0.3}, "merit_at_infinity": 0.7},
 }  # fmt: skip
@@ -34,8 +34,12 @@ def test_return_series_is_complete_trials_in_id_order_with_running_best():
         _trial(15, reward=0.1),
     ]
     series = views.return_series(STUDY, trials)
-    # Trial numbers are ranks in id order: 10 → 1, 11 → 2 (pending, absent), 12 → 3, ...
-    np.testing.assert_array_equal(series.trial, [1, 3, 4, 6])
+    # Without the server's numbers, ranks in id order from 0: 10 → 0, 11 → 1 (pending, absent)
+    np.testing.assert_array_equal(series.trial, [0, 2, 3, 5])
+    numbered = [{**t, "number": int(t["id"]) - 10} for t in trials]
+    np.testing.assert_array_equal(views.return_series(STUDY, numbered).trial, [0, 2, 3, 5])
+    cost = views.return_series({**STUDY, "direction": "minimize"}, trials)
+    np.testing.assert_array_equal(cost.best_so_far, [0.5, 0.2, 0.2, 0.1])
     np.testing.assert_array_equal(series.reward, [0.5, 0.2, 0.9, 0.1])
     np.testing.assert_array_equal(series.best_so_far, [0.5, 0.5, 0.9, 0.9])
     np.testing.assert_array_equal(series.merit_at_infinity, [0.7] * 4)
@@ -131,7 +135,7 @@ def test_summary_shows_counts_best_and_hyperparameters():
               _trial(13, reward=0.9)]  # fmt: skip
     text = views.summary_markdown(STUDY, trials)
     assert "**Trials:** 2 complete · 1 pending · 1 failed · 0 expired" in text
-    assert "**Best return:** 0.9 (trial 13)" in text
+    assert "**Best return:** 0.9 (trial 3)" in text  # its number in the study, not its id
     assert "a = 1.5, b = -0.25" in text
     assert "σa 0.7" in text and "merit at ∞ 0.7" in text
     assert "a 0.2, b 0.3" in text
@@ -185,3 +189,21 @@ def test_typed_parameters_slice_on_their_own_scale_and_choices_are_no_axis() -> 
     assert n == list(range(1, 9)) and all(isinstance(v, int) for v in n)
     with pytest.raises(ValueError, match="no numeric parameter 'finger'"):
         views.slice_points(study, "finger")
+
+
+def test_summary_shows_the_recommendation_and_choices_as_they_are():
+    study = {
+        **STUDY,
+        "best": {"id": 7, "number": 2, "reward": 0.9, "params": {"a": 1.5, "b": "left"}},
+        "recommendation": {"params": {"a": 1.0, "b": "right"}, "mean": 0.8, "std": 0.05,
+                           "reward": 0.7, "trial_id": 5},
+    }  # fmt: skip
+    text = views.summary_markdown(study, [])
+    assert "at a = 1.5, b = left" in text
+    assert "**To deploy:** μ 0.8 ± 0.05" in text and "at a = 1, b = right" in text
+
+
+def test_the_best_trial_of_a_cost_is_the_lowest():
+    trials = [_trial(1, reward=0.2), _trial(2, reward=0.9), _trial(3, reward=0.5)]
+    assert views.with_trials({**STUDY, "direction": "minimize"}, trials)["best"]["id"] == 1
+    assert views.with_trials(STUDY, trials)["best"]["id"] == 2

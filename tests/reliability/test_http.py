@@ -236,8 +236,9 @@ def _alive(pid: int) -> bool:
 def test_workers_and_model_processes_stop_when_the_supervisor_is_killed(
     start_server: Callable[..., ServerProcess], sqlite_url: str
 ) -> None:
-    server = start_server(sqlite_url, workers=2)
-    client = httpx.Client(base_url=server.url)
+    server = start_server(sqlite_url, workers=2, model_processes=2)
+    # Four model processes start at once beside the workers: the first asks may take seconds.
+    client = httpx.Client(base_url=server.url, timeout=120)
     client.post("/v1/studies", json={"name": "s", "parameters": PARAMETERS, "settings": FAST})
     for _ in range(4):  # asks reach both workers, which start their model processes
         client.post("/v1/studies/s/ask").raise_for_status()
@@ -245,10 +246,10 @@ def test_workers_and_model_processes_stop_when_the_supervisor_is_killed(
     assert server.process is not None
     supervisor = server.process.pid
     deadline = time.monotonic() + 30
-    while len(_children(supervisor)) < 3 and time.monotonic() < deadline:
-        time.sleep(0.2)  # two workers, and at least one model process
+    while len(_children(supervisor)) < 6 and time.monotonic() < deadline:
+        time.sleep(0.2)  # two workers, and two model processes each
     descendants = _children(supervisor)
-    assert len(descendants) >= 3, descendants
+    assert len(descendants) >= 6, descendants
     os.kill(supervisor, signal.SIGKILL)  # the supervisor alone, as an OOM killer would
     server.process.wait(timeout=10)
     deadline = time.monotonic() + 30
