@@ -61,6 +61,7 @@ nav:
       - optuna: benchmarks/optuna.md
       - latency: benchmarks/latency.md
       - service: benchmarks/service.md
+      - isolation: benchmarks/isolation.md
       - replay: benchmarks/replay.md
   - Reliability: reliability.md
   - Deployment: deployment.md
