@@ -182,8 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     serve.add_argument(
         "--token",
-        default=os.environ.get("MERIT_TOKEN"),
-        help="require 'Authorization: Bearer TOKEN' on every endpoint but /v1/health",
+        default=None,
+        help="require 'Authorization: Bearer TOKEN' on every endpoint but /v1/health (default: "
+        "MERIT_TOKEN, which `ps` does not show, else none)",
     )
     serve.add_argument(
         "--workers",
@@ -194,16 +195,17 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument(
         "--lease-seconds",
         type=float,
-        default=float(os.environ.get("MERIT_LEASE_SECONDS", "900")),
+        default=None,
         help="how long an asked trial stays pending without a heartbeat, in seconds, at most 1e8 "
-        "(default: %(default)s)",
+        "(default: MERIT_LEASE_SECONDS, else 900)",
     )
     serve.add_argument(
         "--model-processes",
         type=int,
-        default=int(os.environ.get("MERIT_MODEL_PROCESSES", "2")),
-        help="model processes per server process (default: %(default)s): a study whose "
-        "settings make each ask cost seconds holds one, the others serve the other studies",
+        default=None,
+        help="model processes per server process (default: MERIT_MODEL_PROCESSES, else 2): a "
+        "study whose settings make each ask cost seconds holds one, the others serve the "
+        "other studies",
     )
     serve.add_argument(
         "--log-level",

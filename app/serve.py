@@ -8,32 +8,63 @@ import os
 import sys
 from typing import Any
 
+from pydantic import ValidationError
 from sqlalchemy.exc import SQLAlchemyError
 
 from app.db import normalize_url, upgrade_database
-from app.settings import MAX_LEASE_SECONDS
+from app.settings import MAX_LEASE_SECONDS, ServerSettings
 
 GRACEFUL_SHUTDOWN_S = 10
+
+
+# Each setting's flag, for the messages about a value the settings refuse.
+_FLAGS = {
+    "db": "--db",
+    "token": "--token",
+    "lease_seconds": "--lease-seconds",
+    "model_processes": "--model-processes",
+}
+
+
+def server_settings(args: argparse.Namespace) -> ServerSettings:
+    """Gives the server's settings, read once: each flag given, else its `MERIT_*` variable,
+    else the default; ValueError with a sentence per value they refuse."""
+    given = {
+        "db": normalize_url(args.db),
+        "token": args.token,
+        "lease_seconds": args.lease_seconds,
+        "model_processes": args.model_processes,
+    }
+    try:
+        return ServerSettings(**{k: v for k, v in given.items() if v is not None})
+    except ValidationError as error:
+        problems = []
+        for e in error.errors():
+            field = str(e["loc"][0]) if e["loc"] else ""
+            where = f"{_FLAGS.get(field, field)} (or MERIT_{field.upper()})"
+            if field == "lease_seconds":
+                problems.append(
+                    f"{where} must be above 0 and at most {MAX_LEASE_SECONDS:g} (about 3 "
+                    f"years), got {e.get('input')}"
+                )
+            else:
+                problems.append(f"{where}: {e['msg']}, got {e.get('input')!r}")
+        raise ValueError("; ".join(problems)) from None
 
 
 def run(args: argparse.Namespace) -> int:
     """Runs the server until interrupted; gives the process's exit code."""
     import uvicorn
 
-    url = normalize_url(args.db)
     if args.workers < 1:
         print("merit serve: --workers must be at least 1", file=sys.stderr)
         return 2
-    if not 1 <= args.model_processes <= 64:
-        print("merit serve: --model-processes must be between 1 and 64", file=sys.stderr)
+    try:
+        settings = server_settings(args)
+    except ValueError as error:
+        print(f"merit serve: {error}", file=sys.stderr)
         return 2
-    if not 0 < args.lease_seconds <= MAX_LEASE_SECONDS:  # NaN fails this too
-        print(
-            f"merit serve: --lease-seconds must be above 0 and at most {MAX_LEASE_SECONDS:g} "
-            f"(about 3 years), got {args.lease_seconds}",
-            file=sys.stderr,
-        )
-        return 2
+    url = settings.db
     try:
         upgrade_database(url)
     except (SQLAlchemyError, ValueError) as error:
@@ -45,10 +76,10 @@ def run(args: argparse.Namespace) -> int:
         return 2
     # Each uvicorn worker process builds the app from these (app.main:create_app).
     os.environ["MERIT_DB"] = url
-    os.environ["MERIT_LEASE_SECONDS"] = repr(float(args.lease_seconds))
-    os.environ["MERIT_MODEL_PROCESSES"] = str(args.model_processes)
-    if args.token:
-        os.environ["MERIT_TOKEN"] = args.token
+    os.environ["MERIT_LEASE_SECONDS"] = repr(settings.lease_seconds)
+    os.environ["MERIT_MODEL_PROCESSES"] = str(settings.model_processes)
+    if settings.token:
+        os.environ["MERIT_TOKEN"] = settings.token
     else:
         os.environ.pop("MERIT_TOKEN", None)
     if args.workers > 1:
@@ -58,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     shown = "0.0.0.0" if args.host in ("", "0.0.0.0") else args.host
     print(
         f"Merit serving on http://{shown}:{args.port} (API docs at /docs), database {args.db}, "
-        f"{'token required' if args.token else 'no token'}, {args.workers} worker(s)",
+        f"{'token required' if settings.token else 'no token'}, {args.workers} worker(s)",
         flush=True,
     )
     uvicorn.run(

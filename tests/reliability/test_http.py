@@ -206,7 +206,9 @@ def test_lease_seconds_beyond_the_stated_range_are_refused(
             [*command, "--lease-seconds", flag], capture_output=True, text=True, env=env, timeout=60
         )
         assert done.returncode == 2, (flag, done.stderr)
-        assert "--lease-seconds must be above 0 and at most 1e+08" in done.stderr
+        assert "--lease-seconds (or MERIT_LEASE_SECONDS) must be above 0 and at most 1e+08" in (
+            done.stderr
+        )
 
 
 def _children(pid: int) -> set[int]:
