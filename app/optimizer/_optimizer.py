@@ -184,6 +184,7 @@ class Optimizer:
         self._told_gp: tuple[tuple[int, float, float, bytes], GaussianProcess] | None = None
         self._repeat_check: tuple[int, bool] | None = None  # (n_told, _deterministic())
         self._stall_check: tuple[tuple[int, bytes], int] | None = None  # (key, _stalled())
+        self._stagnation_check: tuple[tuple[int, float, float, bytes], int] | None = None
         self._deadline: float | None = None  # of the search under way (search_seconds)
         self._timed_out = False
         self._unexplored_check: tuple[tuple[int, bytes], bool] | None = None
@@ -275,7 +276,10 @@ class Optimizer:
     def kappa(self) -> float:
         """Gives κ of the merit M = μ + κσ now: the setting, grown with the told trials when
         ``kappa_growth`` > 0 as κ √(1 + g log(N / n0)), N ≥ n0 the told trials and n0 the
-        initial design's size (at least 1), so σ counts for more the longer a search runs; and
+        initial design's size (at least 1), so σ counts for more the longer a search runs; with
+        ``kappa_clock`` "stagnation" as κ √(1 + g log(1 + S / n0)) instead, S the told trials
+        since the search last made progress (`_stagnation`), which is the same while no trial
+        after the design made progress (S = N - n0) and κ itself while every trial does; and
         grown further while the search stays on one mode when ``kappa_stall`` > 0, by
         √(1 + g_s max(0, m - W) / W) with m the trailing trials within one width of the last
         one (`_stalled`) and W = EXPLOIT_WINDOW, so that σ elsewhere wins in the end."""
@@ -283,7 +287,11 @@ class Optimizer:
         kappa = s.kappa
         if s.kappa_growth > 0.0:
             n0 = max(1, self._initial.shape[0])
-            kappa *= math.sqrt(1.0 + s.kappa_growth * math.log(max(1.0, self.n_told / n0)))
+            if s.kappa_clock == "stagnation":
+                growth = math.log(1.0 + self._stagnation() / n0)
+            else:
+                growth = math.log(max(1.0, self.n_told / n0))
+            kappa *= math.sqrt(1.0 + s.kappa_growth * growth)
         if s.kappa_stall > 0.0:
             excess = max(0, self._stalled() - EXPLOIT_WINDOW) if self._unexplored() else 0
             kappa *= math.sqrt(1.0 + s.kappa_stall * excess / EXPLOIT_WINDOW)
@@ -328,6 +336,33 @@ class Optimizer:
             sobol = qmc.Sobol(d, scramble=True, seed=rng).random_base2(6)
             self._probe_points = np.vstack([corners.astype(float), faces, sobol])
         return self._probe_points
+
+    def _stagnation(self) -> int:
+        """Gives S, the number of told trials after the last one that made progress: that
+        raised the best posterior mean at the told points before it by more than the fitted
+        noise σs (μ and σs of the GP on every told trial, no believers; the design's trials
+        never count as progress, so S = N - n0 when no later trial made any). μ, not the told
+        reward, so that a lucky draw of noise is not taken for progress. Cached per number of
+        told trials and fit."""
+        n0 = self._initial.shape[0]
+        if self.n_told <= n0:
+            return 0
+        self._model()  # builds the GP on the told trials alone (no believers): _told_gp
+        assert self._told_gp is not None
+        key, gp = self._told_gp
+        if self._stagnation_check is not None and self._stagnation_check[0] == key:
+            return self._stagnation_check[1]
+        if gp.n == self.n_told:
+            mean = gp.t - gp.noise_var * gp.alpha  # μ at a stored point, exactly
+        else:  # beyond max_exact: the GP holds a subset of the told trials
+            mean, _ = gp.mean_var(self._U / self._hyperparameters().widths)
+        best = np.maximum.accumulate(np.concatenate([[-np.inf], mean]))  # best[k]: first k
+        earlier = best[n0:-1]  # (N - n0,) the best before each trial after the design
+        progress = np.flatnonzero(mean[n0:] > earlier + gp.noise)
+        last = n0 + int(progress[-1]) + 1 if progress.size else n0  # trials up to it
+        stagnation = self.n_told - last
+        self._stagnation_check = (key, stagnation)
+        return stagnation
 
     def _stalled(self) -> int:
         """Gives m, the number of trailing model-chosen trials that lie within one width

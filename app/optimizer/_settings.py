@@ -17,6 +17,7 @@ from ._kernels import KERNELS
 SETTINGS_VERSION = 2
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
+KAPPA_CLOCKS = ("trials", "stagnation")
 
 
 @dataclass(frozen=True)
@@ -39,8 +40,10 @@ class Settings:
     κ grows slowly with the told trials (``kappa_growth``, GP-UCB's growing β_t), the mode
     search also starts on the box's faces beside the best trial (``face_starts``), and a told
     point is not asked again once repeats have shown the rewards are deterministic
-    (``no_repeats``). The paper presets turn all three off. ``kappa_stall`` (off by default)
-    grows κ further while the search stalls on one mode where the box could still be covered.
+    (``no_repeats``). The paper presets turn all three off. ``kappa_clock`` "stagnation" counts
+    that growth from the last told trial that raised the best posterior mean, not from the
+    design's end. ``kappa_stall`` (off by default) grows κ further while the search stalls on
+    one mode where the box could still be covered.
     """
 
     preset: str | None = None
@@ -50,6 +53,7 @@ class Settings:
     max_step: float = 0.5
     kappa: float = 1.0
     kappa_growth: float = 2.0  # κ grows as κ √(1 + g log(N / n0)) (Optimizer.kappa); 0: fixed
+    kappa_clock: str = "trials"  # what drives κ's growth: N, or "stagnation" (Optimizer.kappa)
     kappa_stall: float = 0.0  # κ grows while the search stalls on one mode (Optimizer.kappa)
     face_starts: bool = True  # mode-search starts on the box's faces beside the best trial
     no_repeats: bool = True  # never ask a told point again once repeats gave the same reward
@@ -195,6 +199,10 @@ def _check(s: Settings) -> None:
     _number("kappa_growth", s.kappa_growth, positive=False)
     if s.kappa_growth < 0:
         raise ValueError(f"setting 'kappa_growth' must be >= 0, got {s.kappa_growth!r}")
+    if s.kappa_clock not in KAPPA_CLOCKS:
+        raise ValueError(
+            f"setting 'kappa_clock' must be one of {KAPPA_CLOCKS}, got {s.kappa_clock!r}"
+        )
     _number("kappa_stall", s.kappa_stall, positive=False)
     if s.kappa_stall < 0:
         raise ValueError(f"setting 'kappa_stall' must be >= 0, got {s.kappa_stall!r}")

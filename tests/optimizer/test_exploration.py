@@ -214,3 +214,80 @@ def test_kappa_stall_must_be_a_non_negative_number() -> None:
     for bad in (-1.0, math.inf, "1", True):
         with pytest.raises(ValueError, match="kappa_stall"):
             Optimizer([(0.0, 1.0)], settings={"kappa_stall": bad})
+
+
+_CLOCK = {"amplitude": 1.0, "noise": 0.05, "widths": 0.1, "standardize": False, "n_initial": 2}
+
+
+def test_the_stagnation_clock_resets_on_progress_and_runs_on_a_plateau() -> None:
+    g = 2.0
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings={**_CLOCK, "kappa_clock": "stagnation"})
+    for x in (0.1, 0.9):  # the initial design: never progress, and the clock starts after it
+        opt.tell([x], 0.0)
+    assert opt._stagnation() == 0 and opt.kappa == 1.0
+    # Each trial a step up a slope, far above the noise σs: progress every time, κ stays 1.
+    for k in range(6):
+        opt.tell([0.2 + 0.1 * k], 0.2 * (k + 1))
+        assert opt._stagnation() == 0 and opt.kappa == 1.0
+    # A plateau: the rewards stay at the best (within σs), the clock counts every trial and κ
+    # grows as the trials clock would from the design's end, κ √(1 + g log(1 + S / n0)).
+    for k in range(1, 11):
+        opt.tell([0.7 + 0.001 * k], 1.2 + 0.01 * (-1) ** k)
+        assert opt._stagnation() == k
+        assert opt.kappa == pytest.approx(math.sqrt(1.0 + g * math.log(1.0 + k / 2)), rel=1e-12)
+    grown = opt.kappa
+    assert grown > 1.8
+    # A trial well above the best mean: progress again, the clock back at 0 and κ at 1.
+    opt.tell([1.0], 2.0)
+    assert opt._stagnation() == 0 and opt.kappa == 1.0
+    opt.tell([0.99], 1.9)  # not above the new best: one trial of stagnation
+    assert opt._stagnation() == 1
+
+
+def test_the_stagnation_clock_takes_no_lucky_draw_for_progress() -> None:
+    # A second trial at the best point drawing 1.5σs above the first moves the posterior mean
+    # there by less than σs: no progress.
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings={**_CLOCK, "kappa_clock": "stagnation"})
+    for x, r in [(0.1, 0.0), (0.9, 0.0), (0.5, 1.0), (0.5, 1.0 + 1.5 * 0.05)]:
+        opt.tell([x], r)
+    assert opt._stagnation() == 1
+    # The same draws told as rewards alone would have been progress: the raw best rose by more
+    # than σs.
+    assert opt._r[3] > opt._r[2] + 0.05
+
+
+def test_the_stagnation_clock_equals_the_trials_clock_while_nothing_improves() -> None:
+    runs = {}
+    for clock in ("trials", "stagnation"):
+        opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings={**_CLOCK, "kappa_clock": clock})
+        values = []
+        for k in range(30):
+            values.append(opt.kappa)
+            opt.tell([k / 30, 0.5], 1.0 if k == 0 else 0.0)  # the best in the design
+        runs[clock] = values
+    assert runs["stagnation"] == pytest.approx(runs["trials"], rel=1e-12)
+
+
+def test_the_default_clock_is_the_trials_clock_bit_for_bit() -> None:
+    # Setting kappa_clock to its default changes nothing: the same points, bit for bit, on a
+    # noisy run of the defaults.
+    def run(settings: dict | None) -> np.ndarray:
+        opt = Optimizer([(0.0, 1.0), (0.0, 1.0)], seed=5, settings=settings)
+        noise = np.random.default_rng(1)
+        points = []
+        for _ in range(18):
+            x = opt.ask()
+            opt.tell(x, _slope(x) - 3.0 * float(np.sum((x - 0.3) ** 2)) + 0.05 * noise.normal())
+            points.append(x)
+        return np.array(points)
+
+    assert Optimizer([(0.0, 1.0)]).settings.kappa_clock == "trials"
+    default = run(None)
+    assert np.array_equal(default, run({"kappa_clock": "trials"}))
+    assert not np.array_equal(default, run({"kappa_clock": "stagnation"}))
+
+
+def test_kappa_clock_must_be_a_known_clock() -> None:
+    for bad in ("stall", "", 1, None):
+        with pytest.raises(ValueError, match="kappa_clock"):
+            Optimizer([(0.0, 1.0)], settings={"kappa_clock": bad})
