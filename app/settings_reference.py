@@ -41,6 +41,10 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
         "≥ 0",
         "g: κ in use is κ √(1 + g log(N / n0)) after N told trials on a design of n0 (at least 1), so σ counts for more the longer a search runs and an unexplored region wins in the end (GP-UCB's growing β_t); 0: κ fixed, as in the paper (exploration)",
     ),
+    "kappa_clock": (
+        '"trials", "stagnation"',
+        'what κ\'s growth counts: the told trials N (κ √(1 + g log(N / n0))), or "stagnation": S, the told trials since the last one that raised the best posterior mean at the told points by more than the noise σs (κ √(1 + g log(1 + S / n0)): κ itself while every trial makes progress, the same growth as "trials" while none after the design does) (exploration)',
+    ),
     "kappa_stall": (
         "≥ 0",
         "g_s: κ grows further while the search stays on one mode, by √(1 + g_s max(0, m − 5) / 5) with m the trailing trials within one width of the last one that did not beat the best reward by more than the noise σs; only while the box could be covered (no more corners 2^d, nor cells of one width ∏ 1/ℓ, than told trials) and some corner, face centre or probe point still has σ above 0.3 σa. Off by default: it finds optima on a bound in noisy 1-D and 2-D tasks and costs BBOB's precision (exploration)",
