@@ -43,7 +43,7 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
     ),
     "kappa_clock": (
         '"trials", "stagnation"',
-        'what κ\'s growth counts: the told trials N (κ √(1 + g log(N / n0))), or "stagnation": S, the told trials since the last one that raised the best posterior mean at the told points by more than the noise σs (κ √(1 + g log(1 + S / n0)): κ itself while every trial makes progress, the same growth as "trials" while none after the design does) (exploration)',
+        'what κ\'s growth counts: the told trials N (κ √(1 + g log(N / n0))), or "stagnation": S, the told trials since the last one that raised the best posterior mean at the told points by more than the noise σs (κ √(1 + g log(max(1, S / n0))): the trials clock restarted at each progress, so κ stays at its setting while the search makes progress and for n0 trials after). Measured, off by default: about as good as "trials" on BBOB and the boundary problems, not better (exploration)',
     ),
     "kappa_stall": (
         "≥ 0",

@@ -277,9 +277,10 @@ class Optimizer:
         """Gives κ of the merit M = μ + κσ now: the setting, grown with the told trials when
         ``kappa_growth`` > 0 as κ √(1 + g log(N / n0)), N ≥ n0 the told trials and n0 the
         initial design's size (at least 1), so σ counts for more the longer a search runs; with
-        ``kappa_clock`` "stagnation" as κ √(1 + g log(1 + S / n0)) instead, S the told trials
-        since the search last made progress (`_stagnation`), which is the same while no trial
-        after the design made progress (S = N - n0) and κ itself while every trial does; and
+        ``kappa_clock`` "stagnation" as κ √(1 + g log(max(1, S / n0))) instead, S the told
+        trials since the search last made progress (`_stagnation`): the trials clock restarted
+        at each progress, so a search that keeps making progress keeps κ, and after progress
+        the search refines for n0 trials at κ as it explored for n0 before the growth began; and
         grown further while the search stays on one mode when ``kappa_stall`` > 0, by
         √(1 + g_s max(0, m - W) / W) with m the trailing trials within one width of the last
         one (`_stalled`) and W = EXPLOIT_WINDOW, so that σ elsewhere wins in the end."""
@@ -288,7 +289,7 @@ class Optimizer:
         if s.kappa_growth > 0.0:
             n0 = max(1, self._initial.shape[0])
             if s.kappa_clock == "stagnation":
-                growth = math.log(1.0 + self._stagnation() / n0)
+                growth = math.log(max(1.0, self._stagnation() / n0))
             else:
                 growth = math.log(max(1.0, self.n_told / n0))
             kappa *= math.sqrt(1.0 + s.kappa_growth * growth)

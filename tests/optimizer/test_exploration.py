@@ -230,13 +230,13 @@ def test_the_stagnation_clock_resets_on_progress_and_runs_on_a_plateau() -> None
         opt.tell([0.2 + 0.1 * k], 0.2 * (k + 1))
         assert opt._stagnation() == 0 and opt.kappa == 1.0
     # A plateau: the rewards stay at the best (within σs), the clock counts every trial and κ
-    # grows as the trials clock would from the design's end, κ √(1 + g log(1 + S / n0)).
+    # grows as the trials clock restarted at the last progress, κ √(1 + g log(max(1, S / n0))).
     for k in range(1, 11):
         opt.tell([0.7 + 0.001 * k], 1.2 + 0.01 * (-1) ** k)
         assert opt._stagnation() == k
-        assert opt.kappa == pytest.approx(math.sqrt(1.0 + g * math.log(1.0 + k / 2)), rel=1e-12)
-    grown = opt.kappa
-    assert grown > 1.8
+        expected = math.sqrt(1.0 + g * math.log(max(1.0, k / 2)))
+        assert opt.kappa == pytest.approx(expected, rel=1e-12)
+    assert opt.kappa > 2.0
     # A trial well above the best mean: progress again, the clock back at 0 and κ at 1.
     opt.tell([1.0], 2.0)
     assert opt._stagnation() == 0 and opt.kappa == 1.0
@@ -256,16 +256,16 @@ def test_the_stagnation_clock_takes_no_lucky_draw_for_progress() -> None:
     assert opt._r[3] > opt._r[2] + 0.05
 
 
-def test_the_stagnation_clock_equals_the_trials_clock_while_nothing_improves() -> None:
-    runs = {}
-    for clock in ("trials", "stagnation"):
-        opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings={**_CLOCK, "kappa_clock": clock})
-        values = []
-        for k in range(30):
-            values.append(opt.kappa)
-            opt.tell([k / 30, 0.5], 1.0 if k == 0 else 0.0)  # the best in the design
-        runs[clock] = values
-    assert runs["stagnation"] == pytest.approx(runs["trials"], rel=1e-12)
+def test_without_progress_the_stagnation_clock_counts_from_the_design() -> None:
+    # The best reward is in the design and never beaten: S = N - n0, and κ is the trials clock's
+    # with the design's trials taken off, κ √(1 + g log(max(1, (N - n0) / n0))).
+    opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings={**_CLOCK, "kappa_clock": "stagnation"})
+    for k in range(30):
+        n = opt.n_told
+        assert opt._stagnation() == max(0, n - 2)
+        expected = math.sqrt(1.0 + 2.0 * math.log(max(1.0, (n - 2) / 2)))
+        assert opt.kappa == pytest.approx(expected, rel=1e-12)
+        opt.tell([k / 30, 0.5], 1.0 if k == 0 else 0.0)
 
 
 def test_the_default_clock_is_the_trials_clock_bit_for_bit() -> None:
