@@ -232,7 +232,11 @@ def build_parser() -> argparse.ArgumentParser:
             "workers may share a study. Ctrl-C fails the trial in hand and exits (code 130)."
         ),
     )
-    worker.add_argument("task", choices=["pd", "grasp"], help="which robot task to run")
+    worker.add_argument(
+        "task",
+        choices=["pd", "pd-log", "grasp"],
+        help="which robot task to run (pd-log: the PD gains on a log scale)",
+    )
     worker.add_argument(
         "--server",
         default=os.environ.get("MERIT_SERVER", DEFAULT_SERVER),

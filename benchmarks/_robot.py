@@ -66,11 +66,13 @@ def run_task(
     """Give one run: the task's initial trials then `trials` mode-search trials."""
     initial = task.initial_points(stream(seed, run, INITIAL_KEY))
     names = [p["name"] for p in task.parameters]
+    typed = any(p.get("log") for p in task.parameters)
     optimizer = Optimizer(
-        [(p["low"], p["high"]) for p in task.parameters],
+        None if typed else [(p["low"], p["high"]) for p in task.parameters],
         seed=stream(seed, run, _OPTIMIZER_KEY),
         settings=task.settings,
         initial_points=[[point[n] for n in names] for point in initial],
+        parameters=task.parameters if typed else None,
     )
     result = Run(seed=seed, run=run, n_initial=len(initial))
     episodes = stream(seed, run, _EPISODE_KEY)

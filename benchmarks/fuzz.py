@@ -168,6 +168,10 @@ def fuzz_operation(
     )
     @hypothesis.given(case=strategy)
     def run(case: Any) -> None:
+        if mode == "negative" and any(v is None for v in (case.query or {}).values()):
+            # A query parameter whose value is null is not sent at all by the HTTP client: the
+            # request that reaches the server may be valid, and its 200 no failure.
+            hypothesis.reject()
         response = case.call(headers=AUTH)
         report.examples += 1
         code = str(response.status_code)

@@ -39,6 +39,12 @@ def _parser() -> argparse.ArgumentParser:
         count_help="episodes after the 30 initial ones",
     )
     parser.add_argument(
+        "--log-gains",
+        action="store_true",
+        help="the variant whose gains are searched on a log scale over their top three decades "
+        "(writes pd-log.json and pd-log.png)",
+    )
+    parser.add_argument(
         "--landscape",
         type=int,
         default=0,
@@ -134,7 +140,7 @@ def plot(runs: list[Run], path: Path) -> Path:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark, print its table, write results/pd.json and pd.png; give 0."""
     args = _parser().parse_args(list(argv) if argv is not None else None)
-    task = PDTask()
+    task = PDTask(log_gains=args.log_gains)
     if args.landscape > 0:
         result = landscape(task, args.landscape, args.runs, args.seed)
         path = write_json(Path(args.out) / "pd.landscape.json", result)
@@ -159,8 +165,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     summary = run_and_record(task, args, argv, args.episodes, settings, summarise, plot, PAPER)
     print(
-        f"pd: {args.runs} runs x ({settings['initial']} initial + {args.episodes}) episodes, "
-        f"seed {args.seed}, settings {task.settings}"
+        f"{task.name}: {args.runs} runs x ({settings['initial']} initial + {args.episodes}) "
+        f"episodes, seed {args.seed}, settings {task.settings}"
     )
     print(f"{'run':>3} {'best initial':>12} {'last-20 mean':>12} {'ratio':>6} {'best':>6} goal")
     for p in summary["runs"]:
@@ -170,7 +176,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     print(f"paper: best initial {PAPER['best_initial']}, final about {PAPER['final']}")
     out = Path(args.out)
-    print(f"wrote {out / 'pd.json'} and {out / 'pd.png'}")
+    print(f"wrote {out / f'{task.name}.json'} and {out / f'{task.name}.png'}")
     return 0
 
 

@@ -38,10 +38,15 @@ class Parameter:
     low: float
     high: float
     unit: str = ""
+    log: bool = False  # searched on a log scale (low > 0)
 
     def to_dict(self) -> dict[str, Any]:
-        """Give the parameter in the HTTP API's form `{"name", "low", "high"}`."""
-        return {"name": self.name, "low": self.low, "high": self.high}
+        """Give the parameter in the HTTP API's form `{"name", "low", "high"}`, with
+        `"log": true` on a log scale."""
+        out: dict[str, Any] = {"name": self.name, "low": self.low, "high": self.high}
+        if self.log:
+            out["log"] = True
+        return out
 
 
 class Task(ABC):

@@ -180,13 +180,24 @@ class Tracking:
     peak_torque: float  # largest |τ| commanded, N m, before clipping
 
 
+# The log-scale variant's gains span three decades below the linear box's top (a zero gain,
+# which a log scale cannot hold, is no control at all).
+LOG_DECADES = 3.0
+LOG_PARAMETERS = tuple(
+    Parameter(p.name, p.high * 10.0**-LOG_DECADES, p.high, p.unit, log=True) for p in PARAMETERS
+)
+
+
 class PDTask(Task):
-    """The paper's PD-gain task (Sec. III-B) on a simulated PA-10-like 4-DoF arm."""
+    """The paper's PD-gain task (Sec. III-B) on a simulated PA-10-like 4-DoF arm; with
+    `log_gains`, each gain searched on a log scale over its top three decades."""
 
     name = "pd"
     policy_parameters = PARAMETERS
 
-    def __init__(self) -> None:
+    def __init__(self, log_gains: bool = False) -> None:
+        if log_gains:
+            self.name, self.policy_parameters = "pd-log", LOG_PARAMETERS
         self.model = mujoco.MjModel.from_xml_string(_mjcf())
         self.steps = round(PERIODS / FREQUENCY / TIMESTEP)
         self.reference = reference(self.steps)
@@ -245,6 +256,8 @@ class PDTask(Task):
 
     def initial_points(self, rng: np.random.Generator) -> list[dict[str, float]]:
         """Give 30 initial gains as small clusters in different regions (Sec. III-B)."""
+        # Drawn in the linear box (so both variants start from the same gains), then clipped
+        # into this task's box.
         low = np.array([p.low for p in PARAMETERS])
         high = np.array([p.high for p in PARAMETERS])
         span = high - low
@@ -252,10 +265,10 @@ class PDTask(Task):
         centres = low + span * rng.uniform(0.1, 0.9, size=(N_CLUSTERS, len(PARAMETERS)))
         sizes = np.full(N_CLUSTERS, N_INITIAL // N_CLUSTERS)
         sizes[: N_INITIAL % N_CLUSTERS] += 1
-        points = []
+        points: list[np.ndarray] = []
         for centre, size in zip(centres, sizes, strict=True):
             offsets = rng.normal(0.0, CLUSTER_SPREAD, size=(size, len(PARAMETERS))) * span
-            points.extend(np.clip(centre + offsets, low, high))
+            points.extend(self.clip(np.clip(centre + offsets, low, high)))
         return [self.as_params(x) for x in points]
 
     def simulate(

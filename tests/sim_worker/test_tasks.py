@@ -44,8 +44,22 @@ FACE = {"x": 0.0, "y": 0.02, "z": 0.0, "azimuth": math.pi / 2, "elevation": 0.0,
 
 def test_get_task_names_and_unknown() -> None:
     assert get_task("pd").name == "pd"
-    with pytest.raises(ValueError, match="choose one of pd, grasp"):
+    with pytest.raises(ValueError, match="choose one of pd, pd-log, grasp"):
         get_task("cartpole")
+
+
+def test_the_log_gain_variant_starts_from_the_same_gains_on_a_log_scale(pd: PDTask) -> None:
+    log = get_task("pd-log")
+    assert log.name == "pd-log" and log.metadata["task"] == "pd"  # drawn as the PD arm
+    for linear, logged in zip(pd.parameters, log.parameters, strict=True):
+        assert logged["log"] is True and logged["high"] == linear["high"]
+        assert logged["low"] == pytest.approx(linear["high"] / 1000)
+    # The same clusters, clipped into the log box (a gain below its lowest is raised to it).
+    ours = log.initial_points(np.random.default_rng(0))
+    theirs = pd.initial_points(np.random.default_rng(0))
+    for a, b in zip(ours, theirs, strict=True):
+        for p in log.parameters:
+            assert a[p["name"]] == max(b[p["name"]], p["low"])
 
 
 @pytest.mark.parametrize("name", ["pd", "grasp"])
