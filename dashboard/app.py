@@ -98,6 +98,8 @@ class Viewer:
     scene: Scene
     preferred_study: str | None = None  # asked for in the page's address (?study=…)
     signature: str | None = None  # of what its page shows now
+    table: views.TrialTable | None = None  # the trial table as last drawn, for its download
+    table_study: str | None = None
 
 
 Fetched = tuple[Mapping[str, Any] | None, list[dict[str, Any]], "views.MeritSlice | None"]
@@ -178,8 +180,20 @@ class Dashboard:
         return self._add(Viewer("server", page, Scene(server.scene, cameras)))
 
     def _add(self, viewer: Viewer) -> Viewer:
-        viewer.page.study.on_update(lambda _event: self._wake.set())
-        viewer.page.slice_parameter.on_update(lambda _event: self._wake.set())
+        page = viewer.page
+        for control in (page.study, page.slice_parameter, page.table_state, page.table_order):
+            control.on_update(lambda _event: self._wake.set())
+        page.table_page.on_update(lambda _event: self._wake.set())
+
+        @page.download.on_click
+        def _download(event: viser.GuiEvent) -> None:
+            # What the table selects (every page), for the viewer who clicked.
+            if event.client is not None and viewer.table is not None:
+                name = f"{viewer.table_study or 'trials'}-trials.csv"
+                event.client.send_file_download(
+                    name, viewer.table.csv.encode(), save_immediately=True
+                )
+
         with self._lock:
             self._viewers[viewer.key] = viewer
         self._wake.set()
@@ -428,7 +442,8 @@ class Dashboard:
         signature = None if study is None else _signature(study, trials)
         made_at = prediction.made_at if prediction else None
         read_at = read.read_at if read else None
-        key = f"{signature}|{parameter}|{made_at}|{read_at}|{merit_slice is None}"
+        choice = (page.table_state.value, page.table_order.value, page.table_page.value)
+        key = f"{signature}|{parameter}|{made_at}|{read_at}|{merit_slice is None}|{choice}"
         if key == viewer.signature:
             return False
         viewer.signature = key
@@ -436,6 +451,8 @@ class Dashboard:
             if study is None:
                 page.summary.content = "No study on the server yet: start a worker."
                 page.recent.content = "No trials yet."
+                page.table_pages.content = ""
+                viewer.table = None
                 for plot in (page.returns, page.shifts, page.confidence, page.merit_slice):
                     plot.data = tuple(_EMPTY for _ in plot.data)
                 return True
@@ -448,7 +465,18 @@ class Dashboard:
                 page.merit_slice.data = merit_slice.as_data()
             else:
                 page.merit_slice.data = tuple(_EMPTY for _ in range(6))
-            page.recent.content = views.recent_table_markdown(trials)
+            table = views.trial_table(
+                study,
+                trials,
+                str(page.table_state.value),
+                str(page.table_order.value),
+                int(page.table_page.value),
+            )
+            viewer.table, viewer.table_study = table, name
+            page.recent.content = table.markdown
+            page.table_pages.content = (
+                f"page {table.page} of {table.pages} · {table.shown} trials shown"
+            )
             viewer.scene.update(study, trials)
         return True
 

@@ -11,6 +11,8 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
+from dashboard.views import TABLE_ORDERS, TABLE_STATES
+
 TITLE_RETURN = "A · Return per trial"
 TITLE_SHIFT = "B · Shift between trials (width units)"
 TITLE_CONFIDENCE = "C · Merit share from confidence (%)"
@@ -65,7 +67,12 @@ class Page:
     confidence: viser.GuiUplotHandle
     slice_parameter: viser.GuiDropdownHandle[str]
     merit_slice: viser.GuiUplotHandle
-    recent: viser.GuiMarkdownHandle
+    table_state: viser.GuiDropdownHandle[str]
+    table_order: viser.GuiDropdownHandle[str]
+    table_page: viser.GuiNumberHandle[int]
+    table_pages: viser.GuiMarkdownHandle
+    download: viser.GuiButtonHandle
+    recent: viser.GuiMarkdownHandle  # the trial table's page
 
 
 def build_page(gui: viser.GuiApi, server_url: str) -> Page:
@@ -137,8 +144,26 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
             axes=(uplot.Axis(label="parameter"), uplot.Axis(label="return")),
             aspect=1.6,
         )
-    with tabs.add_tab("Recent trials"):
+    with tabs.add_tab("Trials"):
+        table_state = gui.add_dropdown("Show", TABLE_STATES, initial_value="all")
+        table_order = gui.add_dropdown("Order", TABLE_ORDERS, initial_value="newest first")
+        table_page = gui.add_number("Page", initial_value=1, min=1, step=1)
+        table_pages = gui.add_markdown("")
+        download = gui.add_button("Download these trials (CSV)")
         recent = gui.add_markdown("No trials yet.")
     return Page(
-        status, study, summary, returns, shifts, confidence, slice_parameter, merit_slice, recent
+        status,
+        study,
+        summary,
+        returns,
+        shifts,
+        confidence,
+        slice_parameter,
+        merit_slice,
+        table_state,
+        table_order,
+        table_page,
+        table_pages,
+        download,
+        recent,
     )

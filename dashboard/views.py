@@ -9,6 +9,8 @@ studies, so the rank is what a person counts as "the 12th trial").
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -324,21 +326,86 @@ def summary_markdown(study: Study, trials: Sequence[Trial]) -> str:
     return "\n".join(lines)
 
 
-def recent_table_markdown(trials: Sequence[Trial], count: int = 12) -> str:
-    """Give the ``count`` most recent trials as a Markdown table, newest first."""
-    rows = ordered(trials)
-    numbered = list(enumerate(rows, start=1))[-count:][::-1]
-    if not numbered:
-        return "No trials yet."
+# The trial table's choices: which trials, in which order, how many to a page.
+TABLE_STATES = ("all", "complete", "pending", "failed", "expired")
+TABLE_ORDERS = ("newest first", "oldest first", "best first", "worst first")
+TABLE_PAGE_SIZE = 25
+_COLUMNS = ("mean", "std", "merit", "shift")
+
+
+@dataclass(frozen=True)
+class TrialTable:
+    """One page of the trial table, and the CSV of every trial it selects (all pages)."""
+
+    markdown: str
+    csv: str
+    shown: int  # trials selected by the filter
+    pages: int
+    page: int  # 1-based, within [1, pages]
+
+
+def _table_value(value: Any) -> str:
+    """Give a cell for the CSV: numbers in full, choices as they are, nothing for none."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    return str(value)
+
+
+def trial_table(
+    study: Study,
+    trials: Sequence[Trial],
+    state: str = "all",
+    order: str = "newest first",
+    page: int = 1,
+    page_size: int = TABLE_PAGE_SIZE,
+) -> TrialTable:
+    """Give every trial of the study in `state` (or all), in `order`, as the page `page`'s
+    Markdown table (number, state, return, each parameter in the user's units, μ, σ, merit,
+    shift) and as CSV of all pages. "best first" puts the best return first (the lowest for a
+    cost), trials without a return last."""
+    if state not in TABLE_STATES:
+        raise ValueError(f"state must be one of {', '.join(TABLE_STATES)}, got {state!r}")
+    if order not in TABLE_ORDERS:
+        raise ValueError(f"order must be one of {', '.join(TABLE_ORDERS)}, got {order!r}")
+    names = [str(p["name"]) for p in study.get("parameters", [])]
+    rows = [t for t in ordered(trials) if state == "all" or t.get("state") == state]
+    if order == "newest first":
+        rows = rows[::-1]
+    elif order in ("best first", "worst first"):
+        sign = -1.0 if study.get("direction") == "minimize" else 1.0
+        best_first = order == "best first"
+
+        def key(t: Trial) -> tuple[bool, float]:
+            reward = sign * _number(t.get("reward"))
+            missing = math.isnan(reward)
+            return (missing, -reward if best_first else reward) if not missing else (True, 0.0)
+
+        rows = sorted(rows, key=key)
+    pages = max(1, math.ceil(len(rows) / page_size))
+    page = min(max(1, page), pages)
+    header = ["number", "state", "reward", *names, *_COLUMNS]
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(header)
+    for t in rows:
+        params = t.get("params") or {}
+        cells = [t.get("number"), t.get("state"), t.get("reward"), *(params.get(n) for n in names)]
+        writer.writerow([_table_value(v) for v in [*cells, *(t.get(c) for c in _COLUMNS)]])
+    if not rows:
+        markdown = "No trials yet." if state == "all" else f"No {state} trials."
+        return TrialTable(markdown, out.getvalue(), 0, 1, 1)
     lines = [
-        "| # | id | state | return | merit | conf. % | shift | worker |",
-        "|---|---|---|---|---|---|---|---|",
+        "| # | state | return | " + " | ".join(names) + " | μ | σ | merit | shift |",
+        "|" + "---|" * (len(names) + 7),
     ]
-    for number, t in numbered:
-        share = _number(t.get("confidence_share"))
-        lines.append(
-            f"| {number} | {t.get('id')} | {t.get('state')} | {_fmt(t.get('reward'))} "
-            f"| {_fmt(t.get('merit'))} | {_fmt(100 * share, 2)} | {_fmt(t.get('shift'), 2)} "
-            f"| {t.get('worker') or '–'} |"
-        )
-    return "\n".join(lines)
+    for t in rows[(page - 1) * page_size : page * page_size]:
+        params = t.get("params") or {}
+        row: list[str] = [
+            str(t.get("number", "–")),
+            str(t.get("state")),
+            _fmt(t.get("reward")),
+            *(_fmt(params.get(n)) for n in names),
+            *(_fmt(t.get(c), 2 if c == "shift" else 3) for c in _COLUMNS),
+        ]
+        lines.append("| " + " | ".join(row) + " |")
+    return TrialTable("\n".join(lines), out.getvalue(), len(rows), pages, page)

@@ -54,6 +54,15 @@ def test_dashboard_shows_an_empty_server_then_a_study_and_survives_a_restart(
     assert len(viewer.scene.hand_points.points) == count
     assert viewer.scene.best_hand.visible
 
+    # Every trial in the table, with its parameters; the viewer's filter applies at once.
+    assert page.recent.content.splitlines()[0].startswith("| # | state | return | x | y | z |")
+    assert f"{count} trials shown" in page.table_pages.content
+    page.table_state.value = "pending"  # type: ignore[misc]
+    assert dashboard.refresh().changed and page.recent.content == "No pending trials."
+    assert viewer.table is not None and viewer.table.csv.count("\n") == 1  # the header only
+    page.table_state.value = "all"  # type: ignore[misc]
+    dashboard.refresh()
+
     # Nothing changed: nothing is sent again.
     assert dashboard.refresh().changed is False
 

@@ -120,6 +120,15 @@ def test_page_shows_the_study_and_follows_a_new_trial(merit_server, dashboard_ur
 
             tell_one(client, rng)
             page.get_by_text(f"{count + 1} complete").wait_for()
+
+            # The trial table, and the CSV of what it shows, downloaded by this viewer.
+            page.get_by_role("tab", name="Trials").click()
+            page.get_by_text(f"{count + 1} trials shown").wait_for()
+            with page.expect_download() as download:
+                page.get_by_role("button", name="Download these trials (CSV)").click()
+            rows = Path(download.value.path()).read_text().splitlines()
+            assert rows[0].startswith("number,state,reward,x,y,z,azimuth")
+            assert len(rows) == 1 + count + 1
         finally:
             browser.close()
 

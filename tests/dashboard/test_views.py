@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 
 import numpy as np
@@ -61,7 +63,7 @@ def test_empty_study_gives_empty_series():
     ):
         assert all(len(a) == 0 for a in data)
     assert "none told yet" in views.summary_markdown(study, [])
-    assert views.recent_table_markdown([]) == "No trials yet."
+    assert views.trial_table(study, []).markdown == "No trials yet."
 
 
 def test_shift_series_skips_trials_without_a_shift():
@@ -149,13 +151,28 @@ def test_summary_says_when_the_search_exploits_one_mode_in_the_servers_words():
     assert "**Search:**" not in views.summary_markdown(STUDY, [])
 
 
-def test_recent_table_lists_newest_first_and_only_the_last_ones():
-    trials = [_trial(i, reward=i / 100, merit=0.5, confidence_share=0.25, shift=1.0)
-              for i in range(1, 31)]  # fmt: skip
-    table = views.recent_table_markdown(trials, count=3).splitlines()
-    assert len(table) == 2 + 3
-    assert table[2].startswith("| 30 | 30 | complete | 0.3 | 0.5 | 25 | 1 |")
-    assert table[4].startswith("| 28 | 28 |")
+def test_the_trial_table_filters_sorts_pages_and_exports_what_it_selects():
+    trials = [
+        _trial(i + 10, reward=None if i % 5 == 4 else i / 100, number=i, merit=0.5, shift=1.0,
+               state="pending" if i % 5 == 4 else "complete", params={"a": i / 30, "b": "left"})
+        for i in range(30)
+    ]  # fmt: skip
+    newest = views.trial_table(STUDY, trials, page_size=10)
+    assert (newest.shown, newest.pages, newest.page) == (30, 3, 1)
+    lines = newest.markdown.splitlines()
+    assert lines[0] == "| # | state | return | a | b | μ | σ | merit | shift |"
+    assert len(lines) == 2 + 10 and lines[2].startswith("| 29 | pending | – | 0.967 | left |")
+    assert views.trial_table(STUDY, trials, page=9, page_size=10).page == 3  # clamped
+    best = views.trial_table(STUDY, trials, "complete", "best first", page_size=10)
+    assert best.shown == 24 and best.markdown.splitlines()[2].startswith("| 28 | complete | 0.28")
+    cost = views.trial_table({**STUDY, "direction": "minimize"}, trials, "complete", "best first")
+    assert cost.markdown.splitlines()[2].startswith("| 0 | complete | 0 |")
+    rows = list(csv.reader(io.StringIO(best.csv)))
+    assert rows[0] == ["number", "state", "reward", "a", "b", "mean", "std", "merit", "shift"]
+    assert len(rows) == 1 + 24 and rows[1][:5] == ["28", "complete", "0.28", str(28 / 30), "left"]
+    assert views.trial_table(STUDY, trials, "failed").markdown == "No failed trials."
+    with pytest.raises(ValueError, match="state must be one of"):
+        views.trial_table(STUDY, trials, "done")
 
 
 def test_best_trial_and_counts_come_from_the_trials():
