@@ -168,9 +168,7 @@ def fuzz_operation(
     )
     @hypothesis.given(case=strategy)
     def run(case: Any) -> None:
-        if mode == "negative" and any(v is None for v in (case.query or {}).values()):
-            # A query parameter whose value is null is not sent at all by the HTTP client: the
-            # request that reaches the server may be valid, and its 200 no failure.
+        if mode == "negative" and _valid_as_sent(case):
             hypothesis.reject()
         response = case.call(headers=AUTH)
         report.examples += 1
@@ -185,6 +183,22 @@ def fuzz_operation(
     except (Exception, BaseExceptionGroup) as error:
         report.failure = f"{type(error).__name__}: {error}"[:4000]
     return report
+
+
+def _valid_as_sent(case: Any) -> bool:
+    """Whether a negative case reaches the server as a valid request, so that its 200 is no
+    failure: its only invalid part is the Authorization header, which every request here
+    replaces by the right token (tests/reliability/test_auth.py sends the wrong ones), or a
+    query parameter whose value is null, which the HTTP client does not send at all."""
+    if any(v is None for v in (case.query or {}).values()):
+        return True
+    components = getattr(getattr(case, "meta", None), "components", None) or {}
+    negative = [
+        str(getattr(where, "value", where))
+        for where, info in components.items()
+        if str(getattr(getattr(info, "mode", None), "value", "")) == "negative"
+    ]
+    return bool(negative) and all(where == "header" for where in negative)
 
 
 def _excluded() -> list[Callable[..., Any]]:
