@@ -35,6 +35,7 @@ from app.model_backend import (
 from app.model_cache import MAX_CACHED_STUDIES, ModelCache
 from app.processes import LazyExecutor, spawned_worker, watch_parent
 from app.schemas import Predictions
+from app.settings import DEFAULT_MODEL_PROCESSES
 
 T = TypeVar("T")
 StudyKey = tuple[int, datetime]
@@ -125,9 +126,6 @@ def _recommend(cache: ModelCache, view: StudyView, data: TrialData) -> Recommend
     return cache.recommend(view, data)
 
 
-# Model processes per server process: a study whose settings make each ask cost seconds holds
-# one of them, and the other studies are served by the others.
-DEFAULT_MODEL_PROCESSES = 2
 # How long a stopping server lets a model process finish the call it is running (seconds):
 # then it is killed, since an ask's search may run for up to its study's deadline.
 STOP_GRACE_S = 5.0

@@ -10,6 +10,9 @@ DEFAULT_LEASE_SECONDS = 900.0
 # The longest lease, a server's or a study's (about 3 years): a lease ends at a date, and one of
 # 1e12 seconds lay past the year 9999, which no date can hold (every ask failed).
 MAX_LEASE_SECONDS = 1e8
+# Model processes per server process: a study whose settings make each ask cost seconds holds
+# one of them, and the other studies are served by the others.
+DEFAULT_MODEL_PROCESSES = 2
 
 
 class ServerSettings(BaseSettings):
@@ -42,7 +45,7 @@ class ServerSettings(BaseSettings):
     )
 
     model_processes: int = Field(
-        default=2,
+        default=DEFAULT_MODEL_PROCESSES,
         ge=1,
         le=64,
         description=(

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from app.db import Database
-from app.model_runner import DEFAULT_MODEL_PROCESSES, ModelRunner
+from app.model_runner import ModelRunner
 from app.schemas import (
     AskAnswer,
     Predictions,
@@ -31,6 +31,7 @@ from app.service.store import PointCache, utc_now
 from app.service.studies import Studies
 from app.service.tells import Tell, Tells
 from app.service.trials import Trials
+from app.settings import DEFAULT_MODEL_PROCESSES
 
 __all__ = ["Service", "utc_now"]
 
