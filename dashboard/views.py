@@ -76,7 +76,7 @@ def return_series(study: Study, trials: Sequence[Trial]) -> ReturnSeries:
             numbers.append(number if math.isfinite(number) else float(index))
             rewards.append(reward)
     reward_array = np.asarray(rewards, dtype=float)
-    running = np.minimum if study.get("direction") == "minimize" else np.maximum
+    running = np.minimum if minimizes(study) else np.maximum
     best = running.accumulate(reward_array) if rewards else reward_array
     line = np.full(len(rewards), merit_at_infinity(study))
     return ReturnSeries(np.asarray(numbers, dtype=float), reward_array, best, line)
@@ -127,6 +127,12 @@ def confidence_series(trials: Sequence[Trial]) -> TrialSeries:
     return TrialSeries(np.asarray(numbers, dtype=float), percent, line)
 
 
+def minimizes(study: Study) -> bool:
+    """Give whether the study's rewards are costs (`direction: "minimize"`): its best is its
+    lowest."""
+    return study.get("direction") == "minimize"
+
+
 def best_trial(trials: Sequence[Trial], minimize: bool = False) -> Trial | None:
     """Give the complete trial with the highest reward (`minimize`: the lowest; the earliest on
     a tie), None if none."""
@@ -149,8 +155,7 @@ def with_trials(study: Study, trials: Sequence[Trial]) -> dict[str, Any]:
     for trial in trials:
         state = str(trial.get("state"))
         counts[state] = counts.get(state, 0) + 1
-    minimize = study.get("direction") == "minimize"
-    return {**study, "counts": counts, "best": best_trial(trials, minimize)}
+    return {**study, "counts": counts, "best": best_trial(trials, minimizes(study))}
 
 
 def parameter_names(study: Study) -> list[str]:
@@ -335,13 +340,33 @@ _COLUMNS = ("mean", "std", "merit", "shift")
 
 @dataclass(frozen=True)
 class TrialTable:
-    """One page of the trial table, and the CSV of every trial it selects (all pages)."""
+    """One page of the trial table, and every trial it selects (all pages), whose CSV is made
+    only when asked for (a download), not on every redraw."""
 
     markdown: str
-    csv: str
-    shown: int  # trials selected by the filter
+    names: tuple[str, ...]  # the parameters, the table's columns between return and μ
+    rows: tuple[Trial, ...]  # the trials selected, in the table's order
     pages: int
     page: int  # 1-based, within [1, pages]
+
+    @property
+    def shown(self) -> int:
+        """Gives how many trials the filter selects."""
+        return len(self.rows)
+
+    @property
+    def csv(self) -> str:
+        """Gives every selected trial as CSV: number, state, reward, parameters, μ, σ, merit,
+        shift."""
+        out = io.StringIO()
+        writer = csv.writer(out, lineterminator="\n")
+        writer.writerow(["number", "state", "reward", *self.names, *_COLUMNS])
+        for t in self.rows:
+            params = t.get("params") or {}
+            cells = [t.get("number"), t.get("state"), t.get("reward")]
+            cells += [params.get(n) for n in self.names] + [t.get(c) for c in _COLUMNS]
+            writer.writerow([_table_value(v) for v in cells])
+        return out.getvalue()
 
 
 def _table_value(value: Any) -> str:
@@ -359,41 +384,32 @@ def trial_table(
     page: int = 1,
     page_size: int = TABLE_PAGE_SIZE,
 ) -> TrialTable:
-    """Give every trial of the study in `state` (or all), in `order`, as the page `page`'s
+    """Give every trial of the study in `state` (or all), in `order`, with the page `page`'s
     Markdown table (number, state, return, each parameter in the user's units, μ, σ, merit,
-    shift) and as CSV of all pages. "best first" puts the best return first (the lowest for a
-    cost), trials without a return last."""
+    shift). "best first" puts the best return first (the lowest for a cost), trials without a
+    return last."""
     if state not in TABLE_STATES:
         raise ValueError(f"state must be one of {', '.join(TABLE_STATES)}, got {state!r}")
     if order not in TABLE_ORDERS:
         raise ValueError(f"order must be one of {', '.join(TABLE_ORDERS)}, got {order!r}")
-    names = [str(p["name"]) for p in study.get("parameters", [])]
+    names = tuple(str(p["name"]) for p in study.get("parameters", []))
     rows = [t for t in ordered(trials) if state == "all" or t.get("state") == state]
     if order == "newest first":
         rows = rows[::-1]
     elif order in ("best first", "worst first"):
-        sign = -1.0 if study.get("direction") == "minimize" else 1.0
-        best_first = order == "best first"
+        # Best first sorts the goodness (the reward, or minus a cost) down, worst first up.
+        flip = (-1.0 if minimizes(study) else 1.0) * (-1.0 if order == "best first" else 1.0)
 
         def key(t: Trial) -> tuple[bool, float]:
-            reward = sign * _number(t.get("reward"))
-            missing = math.isnan(reward)
-            return (missing, -reward if best_first else reward) if not missing else (True, 0.0)
+            reward = _number(t.get("reward"))
+            return (True, 0.0) if math.isnan(reward) else (False, flip * reward)
 
         rows = sorted(rows, key=key)
     pages = max(1, math.ceil(len(rows) / page_size))
     page = min(max(1, page), pages)
-    header = ["number", "state", "reward", *names, *_COLUMNS]
-    out = io.StringIO()
-    writer = csv.writer(out, lineterminator="\n")
-    writer.writerow(header)
-    for t in rows:
-        params = t.get("params") or {}
-        cells = [t.get("number"), t.get("state"), t.get("reward"), *(params.get(n) for n in names)]
-        writer.writerow([_table_value(v) for v in [*cells, *(t.get(c) for c in _COLUMNS)]])
     if not rows:
         markdown = "No trials yet." if state == "all" else f"No {state} trials."
-        return TrialTable(markdown, out.getvalue(), 0, 1, 1)
+        return TrialTable(markdown, names, (), 1, 1)
     lines = [
         "| # | state | return | " + " | ".join(names) + " | μ | σ | merit | shift |",
         "|" + "---|" * (len(names) + 7),
@@ -408,4 +424,4 @@ def trial_table(
             *(_fmt(t.get(c), 2 if c == "shift" else 3) for c in _COLUMNS),
         ]
         lines.append("| " + " | ".join(row) + " |")
-    return TrialTable("\n".join(lines), out.getvalue(), len(rows), pages, page)
+    return TrialTable("\n".join(lines), names, tuple(rows), pages, page)
