@@ -6,11 +6,7 @@ tests/dashboard/test_browser.py does the same from Chromium.
 
 from __future__ import annotations
 
-import re
-import signal
 import subprocess
-import sys
-import time
 from collections.abc import Callable, Iterator
 
 import httpx
@@ -21,37 +17,10 @@ from websockets.sync.client import connect as ws_connect
 
 from app.client import MeritClient
 from tests.app.helpers import FAST, PARAMETERS
-from tests.conftest import REPO, free_port
+from tests.dashboard._process import start_dashboard, stop_dashboard
 
 TOKEN = "right-token"
 PROTOCOL = f"viser-v{viser.__version__}"
-
-
-def start_dashboard(server_url: str, *options: str) -> tuple[str, subprocess.Popen[str]]:
-    """Starts `merit dashboard` on the server; gives its URL and process."""
-    port = free_port()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "dashboard", "--server", server_url,
-         "--port", str(port), "--interval", "0.5", *options],
-        cwd=REPO,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-    )  # fmt: skip
-    assert process.stdout is not None
-    seen: list[str] = []
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        line = process.stdout.readline()
-        if not line and process.poll() is not None:
-            break
-        seen.append(line)
-        match = re.search(r"dashboard at (http://\S+)", line)
-        if match:
-            return match.group(1), process
-    process.kill()
-    pytest.fail("merit dashboard printed no URL:\n" + "".join(seen))
 
 
 @pytest.fixture
@@ -67,8 +36,7 @@ def dashboard() -> Iterator[Callable[..., str]]:
 
     yield start
     for process in started:
-        process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=20) == 0, "merit dashboard did not stop cleanly on SIGINT"
+        stop_dashboard(process)
 
 
 def _handshake(url: str, **headers: str) -> int:

@@ -10,10 +10,6 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import signal
-import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -22,7 +18,8 @@ import pytest
 
 from app.client import MeritClient
 from dashboard.page import TITLE_CONFIDENCE, TITLE_RETURN, TITLE_SHIFT, TITLE_SLICE
-from tests.conftest import REPO, free_port
+from tests.conftest import REPO
+from tests.dashboard._process import start_dashboard, stop_dashboard
 from tests.dashboard._seed import seed_grasp_study, tell_one
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -50,32 +47,9 @@ pytestmark = [
 @pytest.fixture
 def dashboard_url(merit_server) -> Iterator[str]:
     """Start `merit dashboard` on the test's server; give its URL; stop it with SIGINT."""
-    port = free_port()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "dashboard", "--server", merit_server.url,
-         "--port", str(port), "--interval", "0.5"],
-        cwd=REPO,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-    )  # fmt: skip
-    assert process.stdout is not None
-    url, seen = None, []
-    deadline = time.monotonic() + 60
-    while url is None and time.monotonic() < deadline:
-        line = process.stdout.readline()
-        if not line and process.poll() is not None:
-            break
-        seen.append(line)
-        match = re.search(r"dashboard at (http://\S+)", line)
-        url = match.group(1) if match else None
-    if url is None:
-        process.kill()
-        pytest.fail("merit dashboard printed no URL:\n" + "".join(seen))
+    url, process = start_dashboard(merit_server.url)
     yield url
-    process.send_signal(signal.SIGINT)
-    assert process.wait(timeout=20) == 0, "merit dashboard did not stop cleanly on SIGINT"
+    stop_dashboard(process)
 
 
 def test_page_shows_the_study_and_follows_a_new_trial(merit_server, dashboard_url, tmp_path):
@@ -140,7 +114,7 @@ def test_each_tab_has_its_own_study_and_a_token_page_first(start_server, sqlite_
     import threading
 
     from tests.app.helpers import FAST, PARAMETERS
-    from tests.dashboard.test_access import TOKEN, start_dashboard
+    from tests.dashboard.test_access import TOKEN
 
     playwright_api = pytest.importorskip("playwright.sync_api")
     server = start_server(sqlite_url, token=TOKEN)
@@ -190,5 +164,4 @@ def test_each_tab_has_its_own_study_and_a_token_page_first(start_server, sqlite_
                 browser.close()
     finally:
         foreign.shutdown()
-        process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=20) == 0
+        stop_dashboard(process)
