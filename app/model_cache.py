@@ -263,6 +263,7 @@ class ModelCache:
             kappa=float(hyper["kappa"]),
             merit_at_infinity=float(hyper["merit_at_infinity"]),
             fitted_trials=None if fitted is None else int(fitted),
+            warped=bool(hyper["warped"]),
             search=cast(SearchState, search),
             search_note=note,
         )

@@ -366,6 +366,13 @@ class Model(BaseModel):
             "so right after a tell this can lag the schedule's refit"
         ),
     )
+    warped: bool = Field(
+        default=False,
+        description=(
+            "the GP models a warp of the rewards, which explained them better (setting "
+            "`warping`); amplitude and noise are then in reward units at the best told trial"
+        ),
+    )
     search: SearchState = Field(
         default="exploring",
         description=(

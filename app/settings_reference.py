@@ -73,6 +73,10 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
         '"worst", "mean"',
         "with standardize: the prior mean at the lowest told reward (pessimistic: untried regions attract only by σ) or at their mean (explores more; for a task whose initial trials all return about the same, see peers)",
     ),
+    "warping": (
+        '"power", "none"',
+        'with standardize: each fit fits the GP both to the rewards and to their Yeo-Johnson warp ψ_λ (λ in [0, 2] of maximum likelihood) and keeps the warp where it raises the evidence p(rewards) by more than 1 nat, so a cost whose range spans orders of magnitude is modelled near its best trials; μ, σ and the merit are reported back in reward units. "none": the GP models the rewards as told (exploration)',
+    ),
     "kernel": (
         '"matern52", "gaussian"',
         "the Matérn 5/2 kernel, or the paper's Gaussian one",

@@ -210,7 +210,7 @@ def compare_starts(n: int, d: int, seed: int, seeds: int = 3) -> dict[str, Any]:
         c = time.process_time()
         best_every = mode_search(model.gp, every / w, 1.0 / w, **options).merit.max()
         cpu_all.append(time.process_time() - c)
-        gaps.append(float((best_every - best_subset) * model.scale))
+        gaps.append(float((best_every - best_subset) * opt._reward_scale(model)))
     return {
         "n": n,
         "d": d,

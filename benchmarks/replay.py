@@ -54,12 +54,9 @@ def _points(text: list[str], dim: int) -> np.ndarray:
 
 def objective(U: np.ndarray, t: np.ndarray, hyper: Any, kernel: str) -> float:
     """Gives the fit's objective (-log marginal likelihood plus priors) at hyperparameters."""
-    from app.optimizer._fit import negative_log_likelihood
+    from app.optimizer._fit import negative_log_posterior
 
-    d = U.shape[1]
-    full = np.log(np.concatenate([hyper.widths, [hyper.amplitude, hyper.noise]]))
-    value, _ = negative_log_likelihood(np.empty(0), U, t, np.zeros(d + 2, dtype=bool), full, kernel)
-    return value
+    return negative_log_posterior(U, t, hyper, kernel)
 
 
 def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | None:
@@ -77,6 +74,12 @@ def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | N
     if options["widths"] is not None:
         return None  # the widths are fixed by the settings: nothing to profile
     fitted = call()
+    if "prior_mean" in options:  # warping: the args are rewards; profile the targets it chose
+        from app.optimizer._warp import fit_warp, make_targets
+
+        r = t
+        chosen = make_targets(r, options.pop("prior_mean"), fit_warp(r) if fitted.warped else None)
+        t = chosen.to_model(r)
     at_fit = objective(U, t, fitted, kernel)
     dims = []
     for k in range(U.shape[1]):

@@ -54,6 +54,8 @@ class Hyperparameters:
     amplitude: float
     noise: float
     widths: NDArray[np.float64]
+    # The GP models the warped rewards (setting ``warping``: the warp won on evidence, _warp.py).
+    warped: bool = False
 
 
 def default_hyperparameters(d: int, scale: float, max_width: float) -> Hyperparameters:
@@ -235,3 +237,15 @@ def fit_hyperparameters(
             _cache.pop(next(iter(_cache)))
         _cache[key] = fitted
     return fitted
+
+
+def negative_log_posterior(
+    U: NDArray[np.float64], t: NDArray[np.float64], hyper: Hyperparameters, kernel: str
+) -> float:
+    """Gives the objective the fit minimises, -log p(t | θ) - log p(θ) up to a constant, at
+    the hyperparameters θ (fixed ones included)."""
+    full = np.log(np.concatenate([hyper.widths, [hyper.amplitude, hyper.noise]]))
+    value, _ = negative_log_likelihood(
+        full[:0], U, t, np.zeros(full.size, dtype=bool), full, kernel
+    )
+    return value

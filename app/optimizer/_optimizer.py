@@ -26,6 +26,7 @@ from ._mode_search import BoundTerms, mode_search
 from ._settings import Settings, default_max_width
 from ._space import Parameter, ParameterSpace
 from ._subset import select_subset
+from ._warp import Targets, fit_choosing_warp, fit_warp, make_targets
 
 # Two unit-box points closer than this (max-norm) are the same point (a pending trial told).
 SAME_POINT = 1e-9
@@ -37,8 +38,6 @@ BELIEVER_NOISE = 0.05
 _DENSE_FIT_UNTIL = 32
 # Told rewards beyond this magnitude are refused: differences of two of them must stay finite.
 MAX_REWARD = 1e300
-# Beyond this |reward| the standardisation rescales before summing (see _targets).
-_HUGE_REWARD = 1e150
 # A batch's pick is climbed again only when the best mode left is worse than an earlier pick by
 # more than this fraction of σa: smaller differences (modes a hair apart) do not matter.
 BATCH_SLACK = 1e-3
@@ -124,8 +123,7 @@ class _Model:
 
     gp: GaussianProcess
     hyper: Hyperparameters
-    offset: float
-    scale: float
+    targets: Targets
     stored: NDArray[np.intp]  # (K,) told trials conditioned on: all, up to max_exact
 
 
@@ -388,8 +386,11 @@ class Optimizer:
         far = np.linalg.norm(recent - recent[-1], axis=1) > 1.0
         # A trial that beat every earlier one by more than the noise σs is progress, not a
         # stall: a noise-free search refining its optimum keeps doing so.
-        _, scale = self._targets(self._r)
-        sigma = self._hyperparameters().noise * scale
+        hyper = self._hyperparameters()
+        targets = self._targets(self._r, warped=hyper.warped)
+        sigma = hyper.noise * float(
+            targets.reward_slope(targets.to_model(np.max(self._r, keepdims=True)))[0]
+        )
         earlier = np.maximum.accumulate(self._r)[-chosen - 1 : -1]  # (chosen,)
         progress = self._r[-chosen:] > earlier + sigma
         hits = np.flatnonzero((far | progress)[::-1])
@@ -406,7 +407,7 @@ class Optimizer:
             return EXPLORING, "too few trials told to tell"
         with _blas_threads(self.settings.blas_threads):
             model = self._model()
-        far = model.offset + self.kappa * model.hyper.amplitude * model.scale
+        far = self._far_merit(model)
         best = float(np.max(self._r))
         shown_far, shown_best = self._sign * far, self._sign * best  # the user's units
         Z = self._U[-EXPLOIT_WINDOW:] / model.hyper.widths  # (w, d) whitened
@@ -435,18 +436,25 @@ class Optimizer:
 
     @property
     def hyperparameters(self) -> dict[str, Any]:
-        """Gives the model's σa, σs (reward units), widths (unit box), m, κ and M at infinity."""
+        """Gives the model's σa, σs (reward units; at the best told reward when the GP models
+        warped rewards, ``warped``), widths (unit box), m, κ and M at infinity."""
         with _blas_threads(self.settings.blas_threads):
             model = self._model()
-        a = model.hyper.amplitude * model.scale
+        scale = self._reward_scale(model)
+        a = model.hyper.amplitude * scale
+        if model.targets.warp is None:
+            far = model.targets.offset + self.kappa * a
+        else:
+            far = self._far_merit(model)
         return {
             "amplitude": a,
-            "noise": model.hyper.noise * model.scale,
+            "noise": model.hyper.noise * scale,
             "widths": [float(w) for w in model.hyper.widths],
             "max_step": self.settings.max_step,
             "kappa": self.kappa,
-            "merit_at_infinity": self._sign * (model.offset + self.kappa * a),
+            "merit_at_infinity": self._sign * far,
             "fitted_trials": self._fit_in_use(),
+            "warped": model.hyper.warped,
         }
 
     # ---- deferred fits (a server's) ------------------------------------------------------
@@ -500,9 +508,7 @@ class Optimizer:
         with _blas_threads(self.settings.blas_threads):
             model = self._model()
             mean, var = model.gp.mean_var(U / model.hyper.widths)
-        result = posterior(
-            model.offset + model.scale * mean, model.scale * np.sqrt(var), self.kappa
-        )
+        result = self._posterior(model, mean, var)
         if self._sign > 0:
             return result
         # Minimised: μ in the user's units, and the merit the lower bound μ - κσ.
@@ -520,10 +526,11 @@ class Optimizer:
             mean, var = model.gp.mean_var(self._U[ok] / model.hyper.widths)
         best = int(np.argmax(mean))
         index = int(ok[best])
+        there = self._posterior(model, mean[best : best + 1], np.maximum(var[best : best + 1], 0.0))
         return Recommendation(
             x=self.space.from_unit(self._U[index][None, :])[0],
-            mean=self._sign * (model.offset + model.scale * float(mean[best])),
-            std=model.scale * math.sqrt(max(0.0, float(var[best]))),
+            mean=self._sign * float(there.mean[0]),
+            std=float(there.std[0]),
             index=index,
             told=self._sign * float(self._told[index]),
         )
@@ -819,19 +826,46 @@ class Optimizer:
         hits = np.flatnonzero(np.max(np.abs(points - u), axis=1) <= SAME_POINT)
         return int(hits[0]) if hits.size else None
 
-    def _targets(self, r: NDArray[np.float64]) -> tuple[float, float]:
-        """Gives (offset, scale) mapping rewards to model units: unchanged, or shifted by the
-        prior mean (the lowest or the mean told reward) and divided by their spread."""
+    def _targets(self, r: NDArray[np.float64], *, warped: bool = False) -> Targets:
+        """Gives the map of rewards to model units: unchanged, or (``standardize``) warped when
+        the fit chose the warp, then shifted by the prior mean (the lowest or the mean told
+        reward) and divided by their spread."""
         if not self.settings.standardize or r.size == 0:
-            return 0.0, 1.0
-        # Rewards near the largest float overflow the sums of mean and std: work in units of
-        # the largest |reward| then (ordinary rewards take the plain, bit-identical path).
-        peak = float(np.max(np.abs(r)))
-        unit = peak if peak > _HUGE_REWARD else 1.0
-        mean = float(np.mean(r / unit)) * unit
-        spread = float(np.std(r / unit)) * unit
-        offset = float(np.min(r)) if self.settings.prior_mean == "worst" else mean
-        return offset, spread if spread > 1e-12 * (1.0 + abs(mean)) else 1.0
+            return Targets(0.0, 1.0)
+        return make_targets(r, self.settings.prior_mean, fit_warp(r) if warped else None)
+
+    def _posterior(
+        self, model: _Model, mean: NDArray[np.float64], var: NDArray[np.float64]
+    ) -> Posterior:
+        """Gives μ, σ and the merit in reward units of the GP's mean and variance (model
+        units). Through a warp, μ is the inverse image of the warped mean (the predictive
+        median), the merit the same quantile of the reward as the warped merit, and σ the
+        merit's distance from μ over κ, so that M = μ + κσ still holds (its local scale where
+        κ = 0)."""
+        targets, std = model.targets, np.sqrt(var)
+        if targets.warp is None:
+            return posterior(targets.offset + targets.scale * mean, targets.scale * std, self.kappa)
+        kappa = self.kappa
+        mu = targets.to_reward(mean)
+        if kappa == 0.0:
+            return Posterior(mean=mu, std=targets.reward_slope(mean) * std, merit=mu)
+        upper = targets.to_reward(mean + kappa * std)
+        return Posterior(mean=mu, std=(upper - mu) / kappa, merit=upper)
+
+    def _far_merit(self, model: _Model) -> float:
+        """Gives the merit far from every trial (reward units): the prior mean plus κσa."""
+        far = self.kappa * model.hyper.amplitude
+        if model.targets.warp is None:
+            return model.targets.offset + far * model.targets.scale
+        return float(model.targets.to_reward(np.array([far]))[0])
+
+    def _reward_scale(self, model: _Model) -> float:
+        """Gives dr/dt at the best told reward: model units to reward units there."""
+        targets = model.targets
+        if targets.warp is None:
+            return targets.scale
+        best = targets.to_model(np.max(self._r, keepdims=True))
+        return float(targets.reward_slope(best)[0])
 
     def _fit_size(self) -> int | None:
         """Gives how many of the first told trials the current fit uses (None: no fit yet)."""
@@ -857,8 +891,7 @@ class Optimizer:
         fixed_widths = self._fixed_widths()
         size = self._fit_size()
         if size is None or not self._fitted_at_all():
-            offset, scale = self._targets(self._r)
-            t = (self._r - offset) / scale
+            t = self._targets(self._r).to_model(self._r)
             rms = float(np.sqrt(np.mean(t**2))) if t.size else 0.0
             guess = default_hyperparameters(d, rms if rms > 0.0 else 1.0, self.max_width)
             return Hyperparameters(
@@ -900,11 +933,27 @@ class Optimizer:
         if size > s.fit_max_points:
             keep = np.sort(rng.choice(size, s.fit_max_points, replace=False))
             U, r = U[keep], r[keep]
-        offset, scale = self._targets(r)
+        if s.warping == "power" and s.standardize:
+            # Two fits, the plain and the warped GP, and the better explanation of r is kept.
+            return functools.partial(
+                fit_choosing_warp,
+                U,
+                r,
+                prior_mean=s.prior_mean,
+                amplitude=s.amplitude,
+                noise=s.noise,
+                widths=fixed_widths,
+                rng=rng,
+                restarts=s.fit_restarts,
+                max_width=self.max_width,
+                kernel=s.kernel,
+                min_noise=s.min_noise,
+                seconds=s.fit_seconds,
+            )
         return functools.partial(
             fit_hyperparameters,
             U,
-            (r - offset) / scale,
+            self._targets(r).to_model(r),
             amplitude=s.amplitude,
             noise=s.noise,
             widths=fixed_widths,
@@ -926,8 +975,8 @@ class Optimizer:
 
     def _build_model(self, hyper: Hyperparameters) -> _Model:
         """Gives a new GP with the hyperparameters on the told trials plus the believers."""
-        offset, scale = self._targets(self._r)
-        t = (self._r - offset) / scale
+        targets = self._targets(self._r, warped=hyper.warped)
+        t = targets.to_model(self._r)
         Y = self._U / hyper.widths  # (N, d) whitened
         stored = np.arange(self.n_told)
         if self.n_told > self.settings.max_exact:
@@ -950,7 +999,7 @@ class Optimizer:
             believed, _ = gp.mean_var(Yp)  # GP-BUCB: a pending point's target is its own mean
             # The told trials' factor grows by the believers' block: O(N² P), not O(N³).
             gp = gp.extend(Yp, believed, np.full(len(Yp), (BELIEVER_NOISE * hyper.noise) ** 2))
-        return _Model(gp=gp, hyper=hyper, offset=offset, scale=scale, stored=stored)
+        return _Model(gp=gp, hyper=hyper, targets=targets, stored=stored)
 
     def _starts(self, model: _Model, rng: np.random.Generator) -> NDArray[np.float64]:
         """Gives the mode-search starts (S, d) in the unit box.
@@ -1015,15 +1064,16 @@ class Optimizer:
             model = self._model()
             widths = model.hyper.widths
             m, v = model.gp.mean_var((u / widths)[None, :])
-            mean = model.offset + model.scale * float(m[0])
-            std = model.scale * math.sqrt(float(v[0]))
-            merit_value = mean + kappa * std
+            post = self._posterior(model, m, v)
+            mean, std, merit_value = float(post.mean[0]), float(post.std[0]), float(post.merit[0])
             # The share of the merit above the prior mean that is confidence (the paper's Fig. 4
             # C, where the prior mean is zero): the prior mean is where an unexplored point's μ
             # sits, the lowest told reward by default, so this stays in [0, 1] unless μ
             # undershoots it.
-            above = merit_value - model.offset
-            share = kappa * std / above if above != 0.0 else math.nan
+            prior = float(model.targets.to_reward(np.zeros(1))[0])
+            above = merit_value - prior
+            excess = kappa * std if model.targets.warp is None else merit_value - mean
+            share = excess / above if above != 0.0 else math.nan
         shift = float(np.linalg.norm((u - self._U[-1]) / widths)) if self.n_told else math.nan
         return Suggestion(
             x=x,

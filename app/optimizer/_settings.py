@@ -9,12 +9,13 @@ from typing import Any
 
 from ._fit import MIN_NOISE
 from ._kernels import KERNELS
+from ._warp import WARPINGS
 
 # The version of the defaults (and presets) that Settings() resolves with. A study stores its
 # settings resolved at creation, with this number, so a change of defaults never changes a study
-# that exists: 1 until the exploration defaults of issue 19 (kappa_growth, face_starts,
-# no_repeats), 2 from them (docs: the history of the defaults).
-SETTINGS_VERSION = 2
+# that exists: 1 until the exploration defaults (kappa_growth, face_starts, no_repeats), 2 from
+# them, 3 from the reward warp (warping "power"); docs: exploration.
+SETTINGS_VERSION = 3
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
 KAPPA_CLOCKS = ("trials", "stagnation")
@@ -43,7 +44,10 @@ class Settings:
     (``no_repeats``). The paper presets turn all three off. ``kappa_clock`` "stagnation" counts
     that growth from the last told trial that raised the best posterior mean, not from the
     design's end. ``kappa_stall`` (off by default) grows κ further while the search stalls on
-    one mode where the box could still be covered.
+    one mode where the box could still be covered. ``warping`` "power" (with ``standardize``)
+    fits the GP both to the rewards and to their Yeo-Johnson warp and keeps the one of higher
+    evidence, so a cost whose range spans orders of magnitude is modelled where it matters
+    (near the best trials); "none" models the rewards as told.
     """
 
     preset: str | None = None
@@ -61,6 +65,7 @@ class Settings:
     initial_design: str = "sobol"
     standardize: bool = True
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
+    warping: str = "power"  # warp the rewards where that explains them better (_warp.py)
     kernel: str = "matern52"  # Matérn 5/2, or the paper's "gaussian" (see _kernels.py)
     max_width: float | None = None  # fitted widths ≤ this (box lengths); None: default_max_width
     min_noise: float = MIN_NOISE  # fitted σs ≥ this × the targets' rms (model units): 1e-5
@@ -217,6 +222,8 @@ def _check(s: Settings) -> None:
         )
     if s.prior_mean not in PRIOR_MEANS:
         raise ValueError(f"setting 'prior_mean' must be one of {PRIOR_MEANS}, got {s.prior_mean!r}")
+    if s.warping not in WARPINGS:
+        raise ValueError(f"setting 'warping' must be one of {WARPINGS}, got {s.warping!r}")
     if s.kernel not in KERNELS:
         raise ValueError(f"setting 'kernel' must be one of {KERNELS}, got {s.kernel!r}")
     _number("max_width", s.max_width, allow_none=True)
@@ -257,6 +264,7 @@ _PAPER_SEARCH: dict[str, Any] = {
     "kappa_stall": 0.0,
     "face_starts": False,
     "no_repeats": False,
+    "warping": "none",
 }
 
 PRESETS: dict[str, Settings] = {

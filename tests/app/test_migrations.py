@@ -120,13 +120,15 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
     pd_preset = {"amplitude": 0.7071067811865476, "standardize": False, "max_width": 20.0}
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
         got = {n: api.get(f"/v1/studies/{n}").json() for n in before}
-        assert got["defaults"]["settings"] == {**version_1, **before["defaults"]}
-        assert got["leased"]["settings"] == {**version_1, **before["leased"]}
+        unwarped = {"warping": "none"}  # revision 0010 (version 3's warp) for old studies
+        assert got["defaults"]["settings"] == {**version_1, **before["defaults"], **unwarped}
+        assert got["leased"]["settings"] == {**version_1, **before["leased"], **unwarped}
         assert got["pd"]["settings"] == {
             **version_1,
             **pd_preset,
             "merge_radius": 0.0,
             **before["pd"],
+            **unwarped,
         }
         assert {s["settings_version"] for s in got.values()} == {1}
         made = api.post(
@@ -159,6 +161,37 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
         "pd": {"preset": "pd", "min_noise": 1e-3},
     }
     assert decoded["new"] == {"kappa": 1.5, "lease_seconds": 60}
+
+
+def test_revision_0010_keeps_old_studies_unwarped_and_new_ones_get_the_warp(db_url: str) -> None:
+    from app.optimizer import Settings
+
+    upgrade_database(db_url, "0009")
+    version_2 = {k: v for k, v in Settings().to_dict().items() if k != "warping"}
+    _insert_studies(db_url, {"old": version_2, "chose": {**version_2, "warping": "power"}})
+    upgrade_database(db_url)
+    with TestClient(create_app(ServerSettings(db=db_url))) as api:
+        assert api.get("/v1/studies/old").json()["settings"]["warping"] == "none"
+        assert api.get("/v1/studies/chose").json()["settings"]["warping"] == "power"
+        made = api.post(
+            "/v1/studies",
+            json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]},
+        )
+        assert made.json()["settings"]["warping"] == "power"
+        assert made.json()["settings_version"] == 3
+        for name in ("old", "new"):
+            assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200
+    config = _alembic_config(db_url)
+    engine = make_engine(db_url)
+    with engine.begin() as connection:
+        config.attributes["connection"] = connection
+        command.downgrade(config, "0009")
+    with engine.connect() as connection:
+        rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
+    engine.dispose()
+    decoded = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
+    assert all("warping" not in settings for settings in decoded.values())  # 0009 refuses it
+    assert decoded["old"] == version_2
 
 
 def test_revision_0007_keeps_old_failures_released_as_they_ran(db_url: str) -> None:

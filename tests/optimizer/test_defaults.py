@@ -21,7 +21,8 @@ def _told(settings: dict[str, object]) -> tuple[Optimizer, np.ndarray]:
 
 @pytest.mark.parametrize(("prior", "expected"), [("worst", np.min), ("mean", np.mean)])
 def test_far_from_the_data_the_mean_returns_to_the_prior_mean(prior, expected) -> None:  # type: ignore[no-untyped-def]
-    opt, rewards = _told({"prior_mean": prior, "widths": 0.05})
+    # Unwarped: σa in reward units is one number (a warp scales it differently everywhere).
+    opt, rewards = _told({"prior_mean": prior, "widths": 0.05, "warping": "none"})
     far = opt.predict([[1.0, 1.0]])
     assert far.mean[0] == pytest.approx(expected(rewards), rel=1e-9)
     h = opt.hyperparameters
@@ -32,7 +33,25 @@ def test_far_from_the_data_the_mean_returns_to_the_prior_mean(prior, expected) -
 def test_the_default_prior_mean_is_the_worst_told_reward() -> None:
     assert Settings().prior_mean == "worst"
     opt, rewards = _told({"widths": 0.05})
-    assert opt.predict([[1.0, 1.0]]).mean[0] == pytest.approx(np.min(rewards), rel=1e-9)
+    far = opt.predict([[1.0, 1.0]])
+    assert far.mean[0] == pytest.approx(np.min(rewards), rel=1e-9)
+    assert far.merit[0] == pytest.approx(opt.hyperparameters["merit_at_infinity"], rel=1e-9)
+
+
+def test_a_warped_gp_returns_to_the_worst_told_reward_far_from_the_data() -> None:
+    rng = np.random.default_rng(0)
+    opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings={"widths": 0.05})
+    rewards = []
+    for x in rng.random((16, 2)) * 0.3:
+        r = -float(np.exp(8.0 * np.sum(x)))  # a cost of long tail: the warp is chosen
+        opt.tell(x, r)
+        rewards.append(r)
+    opt.suggest()
+    assert opt._model().hyper.warped
+    far = opt.predict([[1.0, 1.0]])
+    assert far.mean[0] == pytest.approx(np.min(rewards), rel=1e-9)
+    assert far.merit[0] == pytest.approx(opt.hyperparameters["merit_at_infinity"], rel=1e-9)
+    assert far.merit[0] > far.mean[0]
 
 
 def test_fitted_widths_stop_at_max_width() -> None:

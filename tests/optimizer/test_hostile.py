@@ -17,8 +17,9 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(float(v)) for v in values)
 
 
-def test_rewards_up_to_1e300_give_finite_answers_and_beyond_are_refused() -> None:
-    opt = Optimizer([(0.0, 1.0)], seed=0)
+@pytest.mark.parametrize("warping", ["none", "power"])
+def test_rewards_up_to_1e300_give_finite_answers_and_beyond_are_refused(warping: str) -> None:
+    opt = Optimizer([(0.0, 1.0)], seed=0, settings={"warping": warping})
     for x, r in [(0.1, -1e300), (0.5, 1e300), (0.9, 0.0), (0.3, 1.0), (0.7, -5e299)]:
         opt.tell([x], r)
     for _ in range(3):
