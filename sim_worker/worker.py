@@ -159,7 +159,9 @@ def run_loop(
                 bar.update(1)
                 continue
             try:
-                client.tell(study, trial_id, episode.reward, info=episode.info)
+                # The episode's seed goes with its info, so the dashboard can replay it.
+                info = {**episode.info, "episode_seed": [seed, trial_id]}
+                client.tell(study, trial_id, episode.reward, info=info)
             except KeyboardInterrupt:
                 # The tell may or may not have reached the server: fail unless it is stored.
                 _fail(client, study, trial_id, INTERRUPTED, retry=True)

@@ -16,6 +16,9 @@ from typing import Any
 import numpy as np
 
 Heartbeat = Callable[[], None]
+# Called with the simulation's state (a mujoco.MjData) at an episode's start and after every
+# step: how a replay records the frames of an episode (sim_worker/replay.py).
+Observer = Callable[[Any], None]
 
 
 @dataclass(frozen=True)

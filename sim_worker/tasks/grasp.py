@@ -50,7 +50,7 @@ import mujoco
 import numpy as np
 
 from app.client.tasks import GRASP_R0, grasp_orientation
-from sim_worker.tasks._base import Episode, Heartbeat, Parameter, Task
+from sim_worker.tasks._base import Episode, Heartbeat, Observer, Parameter, Task
 from sim_worker.tasks._render import save_frame
 
 # Paddle (m, kg): a standard table-tennis bat.
@@ -510,8 +510,10 @@ class GraspTask(Task):
         rng: np.random.Generator,
         heartbeat: Heartbeat | None = None,
         data: mujoco.MjData | None = None,
+        observe: Observer | None = None,
     ) -> dict[str, Any]:
-        """Give the measurements of one grasp attempt with the policy vector x."""
+        """Give the measurements of one grasp attempt with the policy vector x; `observe` is
+        called with the state at the start and after every step (a replay's recorder)."""
         m = self.model
         data = mujoco.MjData(m) if data is None else data
         mujoco.mj_resetData(m, data)
@@ -530,6 +532,8 @@ class GraspTask(Task):
         data.ctrl[0::2] = FINGER_OPEN
         data.ctrl[1::2] = 0.0
         mujoco.mj_forward(m, data)
+        if observe is not None:
+            observe(data)
         result: dict[str, Any] = {"success": False, "reason": None}
         environment, touching = self._hand_contacts(data)
         if environment or touching:
@@ -546,6 +550,8 @@ class GraspTask(Task):
                 if update is not None:
                     update((k + 1) / n)
                 mujoco.mj_step(m, data)
+                if observe is not None:
+                    observe(data)
                 step += 1
                 if heartbeat is not None and step % 250 == 0:
                     heartbeat()
@@ -571,6 +577,8 @@ class GraspTask(Task):
         for k in range(n):
             approach((k + 1) / n)
             mujoco.mj_step(m, data)
+            if observe is not None:
+                observe(data)
             step += 1
             environment, _ = self._hand_contacts(data)
             if environment:
@@ -643,10 +651,11 @@ class GraspTask(Task):
         params: Mapping[str, float],
         rng: np.random.Generator,
         heartbeat: Heartbeat | None = None,
+        observe: Observer | None = None,
     ) -> Episode:
         """Give the return of one grasp attempt: 0 on failure, else exp(−motion while lifting)."""
         x = self.vector(params)
-        result = self.simulate(x, rng, heartbeat)
+        result = self.simulate(x, rng, heartbeat, observe=observe)
         reward = 0.0
         if result["success"]:
             reward = math.exp(

@@ -39,7 +39,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sim_worker.tasks._base import Episode, Heartbeat, Parameter, Task
+from sim_worker.tasks._base import Episode, Heartbeat, Observer, Parameter, Task
 from sim_worker.tasks._render import save_frame
 
 # PA-10-like dimensions (m) and masses (kg); the paper's arm is a simulated PA-10.
@@ -277,8 +277,10 @@ class PDTask(Task):
         rng: np.random.Generator,
         heartbeat: Heartbeat | None = None,
         data: mujoco.MjData | None = None,
+        observe: Observer | None = None,
     ) -> Tracking:
-        """Give the tracking errors of one episode run with gains (Kp ×4, Kd ×4)."""
+        """Give the tracking errors of one episode run with gains (Kp ×4, Kd ×4); `observe` is
+        called with the state at the start and after every step (a replay's recorder)."""
         kp, kd = gains[:4], gains[4:]
         model, ref = self.model, self.reference
         data = mujoco.MjData(model) if data is None else data
@@ -286,6 +288,8 @@ class PDTask(Task):
         data.qpos[sq : sq + 4] = ref.shoulder[0]
         data.qpos[eq] = ref.elbow[0]
         mujoco.mj_forward(model, data)
+        if observe is not None:
+            observe(data)
         errors = np.full(self.steps, DIVERGED_ERROR)
         error = np.empty(4)
         rate_error = np.empty(4)
@@ -308,6 +312,8 @@ class PDTask(Task):
             queue.append(torque)
             data.ctrl[:] = queue.popleft()  # the motors clip at their ctrlrange
             mujoco.mj_step(model, data)
+            if observe is not None:
+                observe(data)
             step_error = self._state_error(data, k)
             if not math.isfinite(step_error) or step_error > DIVERGED_ERROR:
                 return Tracking(errors, True, peak)
@@ -343,10 +349,11 @@ class PDTask(Task):
         params: Mapping[str, float],
         rng: np.random.Generator,
         heartbeat: Heartbeat | None = None,
+        observe: Observer | None = None,
     ) -> Episode:
         """Give the return exp(−(tracking cost + gain cost)) of one tracking episode."""
         gains = self.vector(params)
-        tracking = self.simulate(gains, rng, heartbeat)
+        tracking = self.simulate(gains, rng, heartbeat, observe=observe)
         maxima = np.array([p.high for p in PARAMETERS])
         tracking_cost = float(np.mean(tracking.errors)) / ERROR_SCALE
         gain_cost = GAIN_WEIGHT * float(np.mean(gains / maxima))

@@ -64,6 +64,7 @@ def test_worker_creates_the_study_and_tells_its_episodes(merit_server: Any) -> N
     for trial, point in zip(complete, expected, strict=True):
         assert 0.0 <= trial["reward"] <= 1.0
         assert {"tracking_error", "gain_cost"} <= set(trial["info"])
+        assert trial["info"]["episode_seed"] == [7, trial["id"]]  # what the dashboard replays
         assert trial["params"] == pytest.approx(point)  # the initial points come first, in order
         assert trial["worker"] == "w1"
     # The told return is the episode replayed from (seed, trial id): reproducible.
