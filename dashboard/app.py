@@ -30,9 +30,21 @@ import numpy as np
 import viser
 
 from app.client import MeritAPIError, MeritClient, ServerUnreachableError
-from dashboard import views
+from dashboard import geometry, views
 from dashboard.access import Gate, gated, view_of
-from dashboard.page import NO_STUDY, Page, build_page, slice_scales
+from dashboard.page import (
+    EXPLAIN_CONFIDENCE,
+    EXPLAIN_IMPORTANCE,
+    EXPLAIN_RETURN,
+    EXPLAIN_SHIFT,
+    EXPLAIN_SLICE,
+    NO_STUDY,
+    NOTHING_YET,
+    Page,
+    build_page,
+    slice_scales,
+)
+from dashboard.replay import Replay, Replayer, pick_trial, replay_task
 from dashboard.scene import Scene
 from dashboard.source import connect
 
@@ -43,6 +55,9 @@ NO_NUMERIC = "(no numeric parameter)"  # the slice's selector on a study of choi
 LIST_EVERY_S = 5.0  # the study list, for the selectors
 HISTORY = 1000  # timings kept, for `merit`'s benchmark of the page
 MODEL_EVERY_S = 3.0  # the study's model and the slice; counts and best come from the trials
+PLAY_FPS = 20.0  # frames a playing replay is redrawn per second of wall time
+PLAY_SPEED = 0.5  # simulated seconds per wall second: a 1.5 s episode plays in 3 s
+PLAY_HOLD_S = 1.0  # a replay rests this long (simulated) on its last frame before it loops
 
 
 @dataclass
@@ -100,6 +115,12 @@ class Viewer:
     signature: str | None = None  # of what its page shows now
     table: views.TrialTable | None = None  # the trial table as last drawn, for its download
     table_study: str | None = None
+    # The episode replay: which (study, trial id) it shows, and the playhead. The poller loads
+    # a replay, the player thread moves it and a viewer's slider scrubs it: one lock for all.
+    replay_key: tuple[str, int] | None = None
+    playing: bool = True
+    play_time: float = 0.0  # simulated seconds
+    replay_lock: threading.RLock = field(default_factory=threading.RLock)
 
 
 Fetched = tuple[Mapping[str, Any] | None, list[dict[str, Any]], "views.MeritSlice | None"]
@@ -152,6 +173,7 @@ class Dashboard:
         self._model_wake = threading.Event()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
+        self._replayer = Replayer(on_ready=self._wake.set)
         server.gui.set_panel_label("Merit")
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
@@ -161,6 +183,10 @@ class Dashboard:
         headers = _request_headers(self.server, client)
         view = view_of(headers) if headers is not None else None
         page = build_page(client.gui, self.source.server)
+        if view is not None and view.trial is not None:
+            # ?trial=N: that trial's episode, by its number in the study.
+            page.replay_mode.value = "trial number"  # type: ignore[misc]
+            page.replay_number.value = view.trial  # type: ignore[misc]
         scene = Scene(client.scene, lambda: [client.camera])
         self._add(Viewer(client.client_id, page, scene, view.study if view else None))
 
@@ -184,6 +210,29 @@ class Dashboard:
         for control in (page.study, page.slice_parameter, page.table_state, page.table_order):
             control.on_update(lambda _event: self._wake.set())
         page.table_page.on_update(lambda _event: self._wake.set())
+        page.replay_mode.on_update(lambda _event: self._wake.set())
+        page.replay_number.on_update(lambda _event: self._wake.set())
+
+        @page.replay_play.on_click
+        def _play(_event: viser.GuiEvent) -> None:
+            with viewer.replay_lock:
+                viewer.playing = not viewer.playing
+                page.replay_play.label = "Pause" if viewer.playing else "Play"
+
+        @page.replay_time.on_update
+        def _scrub(event: viser.GuiEvent) -> None:
+            # Set by the player thread (no client) or dragged by the viewer, who then holds it.
+            with viewer.replay_lock:
+                replay = viewer.scene.replay
+                if event.client is not None:
+                    viewer.playing = False
+                    page.replay_play.label = "Play"
+                    viewer.play_time = float(page.replay_time.value)
+                if replay is not None:
+                    index = replay.index(float(page.replay_time.value))
+                    if index != viewer.scene.frame:
+                        viewer.scene.show_frame(index)
+                        page.replay_readout.content = replay.readout(index)
 
         @page.download.on_click
         def _download(event: viser.GuiEvent) -> None:
@@ -219,7 +268,11 @@ class Dashboard:
 
     def start(self) -> None:
         """Start the polling thread and the model thread."""
-        for target, name in ((self._loop, "merit-poll"), (self._model_loop, "merit-model")):
+        for target, name in (
+            (self._loop, "merit-poll"),
+            (self._model_loop, "merit-model"),
+            (self._play_loop, "merit-play"),
+        ):
             thread = threading.Thread(target=target, name=name, daemon=True)
             thread.start()
             self._threads.append(thread)
@@ -231,6 +284,26 @@ class Dashboard:
         self._model_wake.set()
         for thread in self._threads:
             thread.join(timeout=10)
+        self._replayer.close()
+
+    def _play_loop(self) -> None:
+        """Move every playing replay on by the wall time passed, PLAY_FPS times a second."""
+        last = time.monotonic()
+        while not self._stop.wait(1.0 / PLAY_FPS):
+            now = time.monotonic()
+            step, last = PLAY_SPEED * (now - last), now
+            for viewer in self.viewers:
+                with viewer.replay_lock:
+                    replay = viewer.scene.replay
+                    if replay is None or not viewer.playing:
+                        continue
+                    viewer.play_time += step
+                    if viewer.play_time > replay.duration + PLAY_HOLD_S:
+                        viewer.play_time = 0.0
+                    shown = min(viewer.play_time, replay.duration)
+                    # The slider's callback (_scrub) draws the frame.
+                    frame = round(shown / replay.frame_s) * replay.frame_s
+                    viewer.page.replay_time.value = frame  # type: ignore[misc]
 
     def _model_loop(self) -> None:
         """Re-read the models the poller saw new trials for, at most every MODEL_EVERY_S."""
@@ -278,6 +351,7 @@ class Dashboard:
         for viewer, (study, trials, merit_slice) in fetched:
             timing.changed |= self._render(viewer, study, trials, merit_slice)
             timing.trials = max(timing.trials, len(trials))
+            self._update_replay(viewer, study, trials)
         timing.render = time.perf_counter() - start
         with self._lock:
             self._shared.history = [*self._shared.history[-(HISTORY - 1) :], timing]
@@ -455,16 +529,34 @@ class Dashboard:
                 viewer.table = None
                 for plot in (page.returns, page.shifts, page.confidence, page.merit_slice):
                     plot.data = tuple(_EMPTY for _ in plot.data)
+                for note, text in _notes(page):
+                    note.content = f"{text}\n\n{NOTHING_YET}"
+                page.importance.content = f"{EXPLAIN_IMPORTANCE}\n\n{NOTHING_YET}"
+                page.legend.content = ""
                 return True
             page.summary.content = views.summary_markdown(study, trials)
-            page.returns.data = views.return_series(study, trials).as_data()
-            page.shifts.data = views.shift_series(trials).as_data()
-            page.confidence.data = views.confidence_series(trials).as_data()
+            returns = views.return_series(study, trials)
+            shifts = views.shift_series(trials)
+            confidence = views.confidence_series(trials)
+            page.returns.data = returns.as_data()
+            page.shifts.data = shifts.as_data()
+            page.confidence.data = confidence.as_data()
             if merit_slice is not None:
                 page.merit_slice.scales = slice_scales(merit_slice.y_range)
                 page.merit_slice.data = merit_slice.as_data()
             else:
                 page.merit_slice.data = tuple(_EMPTY for _ in range(6))
+            # Each plot's sentence, and "nothing yet" while it has nothing to draw.
+            empty = (
+                len(returns.trial) == 0,
+                len(shifts.trial) == 0,
+                len(confidence.trial) == 0,
+                merit_slice is None,
+            )
+            for (note, text), nothing in zip(_notes(page), empty, strict=True):
+                note.content = f"{text}\n\n{NOTHING_YET}" if nothing else text
+            page.importance.content = views.importance_markdown(study, EXPLAIN_IMPORTANCE)
+            page.legend.content = geometry.color_legend(trials, views.minimizes(study))
             table = views.trial_table(
                 study,
                 trials,
@@ -479,6 +571,87 @@ class Dashboard:
             )
             viewer.scene.update(study, trials)
         return True
+
+    def _update_replay(
+        self, viewer: Viewer, study: Mapping[str, Any] | None, trials: Sequence[Mapping[str, Any]]
+    ) -> None:
+        """Show the viewer the episode of the trial it asks for (simulated in the background
+        the first time; the previous replay stays meanwhile), or say why there is none."""
+        page = viewer.page
+        task = replay_task(study) if study is not None else None
+        controls = (page.replay_mode, page.replay_number, page.replay_play, page.replay_time)
+        for control in controls:
+            control.visible = task is not None
+        page.replay_number.visible = task is not None and page.replay_mode.value == "trial number"
+        if study is None or task is None:
+            page.replay_note.content = (
+                "No study yet."
+                if study is None
+                else "No replay for this study: only the worker's own tasks (pd, pd-log, "
+                "grasp) can be re-simulated. The 3-D view shows its trials over three parameters."
+            )
+            self._load_replay(viewer, None, None)
+            return
+        name = str(study.get("name"))
+        mode = str(page.replay_mode.value)
+        trial = pick_trial(study, trials, mode, int(page.replay_number.value))
+        if trial is None or trial.get("state") != "complete":
+            if trial is None and mode == "trial number":
+                note = f"This study has no trial {int(page.replay_number.value)}."
+            elif trial is None:
+                note = "Nothing to replay yet: the first told trial's episode will play here."
+            else:
+                note = (
+                    f"Trial {trial.get('number')} is {trial.get('state')}: only a told "
+                    "(complete) trial's episode is replayed."
+                )
+            page.replay_note.content = note
+            self._load_replay(viewer, None, None)
+            return
+        key = (name, int(trial["id"]))
+        if viewer.replay_key == key:
+            return
+        result = self._replayer.get(task, name, trial)
+        if result is None:
+            page.replay_note.content = (
+                f"Simulating trial {trial.get('number')}'s episode in MuJoCo…"
+            )
+            return
+        if isinstance(result, str):
+            page.replay_note.content = f"No replay of trial {trial.get('number')}: {result}"
+            self._load_replay(viewer, None, key)
+            return
+        page.replay_note.content = result.caption()
+        self._load_replay(viewer, result, key)
+
+    @staticmethod
+    def _load_replay(viewer: Viewer, replay: Replay | None, key: tuple[str, int] | None) -> None:
+        """Put `replay` in the viewer's scene from its first frame (None: the static view)."""
+        with viewer.replay_lock:
+            if replay is None and viewer.scene.replay is None:
+                viewer.replay_key = key
+                return
+            viewer.replay_key = key
+            viewer.play_time = 0.0
+            page = viewer.page
+            viewer.scene.show_replay(replay)
+            if replay is None:
+                page.replay_readout.content = ""
+                return
+            page.replay_time.max = max(replay.duration, replay.frame_s)
+            page.replay_time.step = replay.frame_s
+            page.replay_time.value = 0.0  # type: ignore[misc]
+            page.replay_readout.content = replay.readout(0)
+
+
+def _notes(page: Page) -> list[tuple[viser.GuiMarkdownHandle, str]]:
+    """Gives each plot's explaining note with its sentence."""
+    return [
+        (page.returns_note, EXPLAIN_RETURN),
+        (page.shifts_note, EXPLAIN_SHIFT),
+        (page.confidence_note, EXPLAIN_CONFIDENCE),
+        (page.slice_note, EXPLAIN_SLICE),
+    ]
 
 
 def _raise_interrupt(signum: int, frame: Any) -> None:

@@ -70,14 +70,63 @@ _VIRIDIS = np.round(255 * np.asarray(colormaps["viridis"](np.linspace(0.0, 1.0, 
 _VIRIDIS = _VIRIDIS.astype(np.uint8)  # (256, 3)
 
 
-def reward_colors(rewards: np.ndarray) -> np.ndarray:
-    """Give (n, 3) uint8 viridis colours for rewards in [0, 1]: dark is low, yellow is high."""
-    values = np.clip(np.nan_to_num(np.asarray(rewards, dtype=float), nan=0.0), 0.0, 1.0)
-    return _VIRIDIS[np.round(255 * values).astype(int)].reshape(-1, 3)
+def reward_colors(
+    rewards: np.ndarray, scale: tuple[float, float] = (0.0, 1.0), minimize: bool = False
+) -> np.ndarray:
+    """Give (n, 3) uint8 viridis colours for rewards on `scale` (low, high): dark is the worst,
+    yellow the best (for a cost, `minimize`, the lowest is the best); outside it, clipped."""
+    low, high = scale
+    values = np.nan_to_num(np.asarray(rewards, dtype=float), nan=low)
+    unit = np.full(values.shape, 0.5) if high <= low else (values - low) / (high - low)
+    unit = np.clip(1.0 - unit if minimize else unit, 0.0, 1.0)
+    return _VIRIDIS[np.round(255 * unit).astype(int)].reshape(-1, 3)
 
 
-def _state_colors(trials: Sequence[Trial]) -> np.ndarray:
-    """Give (n, 3) colours: viridis by reward when complete, orange pending, grey otherwise."""
+def reward_scale(trials: Sequence[Trial]) -> tuple[float, float] | None:
+    """Give the (lowest, highest) reward of the complete trials, the colours' scale; None when
+    no trial is complete yet."""
+    rewards = [
+        float(t["reward"])
+        for t in trials
+        if t.get("state") == "complete"
+        and isinstance(t.get("reward"), int | float)
+        and not isinstance(t.get("reward"), bool)
+        and math.isfinite(t["reward"])
+    ]
+    return (min(rewards), max(rewards)) if rewards else None
+
+
+def _hex(color: np.ndarray) -> str:
+    return "#" + "".join(f"{int(c):02x}" for c in color)
+
+
+def color_legend(trials: Sequence[Trial], minimize: bool = False) -> str:
+    """Give the 3-D view's colour legend (HTML): the study's own reward range as a viridis bar,
+    its ends labelled with the lowest and the highest return, and the other states' colours."""
+    scale = reward_scale(trials)
+    if scale is None:
+        return "<p><b>Colours</b>: no complete trial yet (pending ones are orange).</p>"
+    low, high = scale
+    stops = ", ".join(_hex(_VIRIDIS[i]) for i in range(0, 256, 32)) + ", " + _hex(_VIRIDIS[255])
+    left, right = (high, low) if minimize else (low, high)
+    word = "cost" if minimize else "return"
+    bar = (
+        f'<div style="height:10px;border-radius:3px;'
+        f'background:linear-gradient(to right, {stops})"></div>'
+    )
+    ends = (
+        f'<div style="display:flex;justify-content:space-between;font-size:0.85em">'
+        f"<span>{word} {left:.4g} (worst)</span><span>{right:.4g} (best)</span></div>"
+    )
+    return (
+        f"<p><b>Colours</b>: each trial by its {word}, scaled to this study's own range "
+        f"{low:.4g} to {high:.4g}; orange pending, grey failed or expired.</p>{bar}{ends}"
+    )
+
+
+def _state_colors(trials: Sequence[Trial], minimize: bool = False) -> np.ndarray:
+    """Give (n, 3) colours: viridis by reward on the trials' own range when complete, orange
+    pending, grey otherwise."""
     rewards = np.zeros(len(trials))
     colors = np.tile(np.asarray(FAILED_COLOR, dtype=np.uint8), (len(trials), 1))
     complete = np.zeros(len(trials), dtype=bool)
@@ -87,8 +136,32 @@ def _state_colors(trials: Sequence[Trial]) -> np.ndarray:
             complete[i], rewards[i] = True, reward
         elif state == "pending":
             colors[i] = PENDING_COLOR
-    colors[complete] = reward_colors(rewards[complete])
+    scale = reward_scale(trials) or (0.0, 1.0)
+    colors[complete] = reward_colors(rewards[complete], scale, minimize)
     return colors
+
+
+def capsule_mesh(
+    radius: float, half_length: float, segments: int = 16, rings: int = 6
+) -> tuple[np.ndarray, np.ndarray]:
+    """Give (vertices (V, 3), faces (F, 3)) of a capsule along z centred at the origin, MuJoCo's
+    capsule geom of size (radius, half_length): a cylinder with hemispherical ends."""
+    # Rows of latitude from the top pole to the bottom one; the two equator rows bound the side.
+    top = np.linspace(0.0, 0.5 * np.pi, rings + 1)
+    polar = np.concatenate([top, top + 0.5 * np.pi])  # (2 rings + 2,)
+    offset = np.where(np.arange(len(polar)) <= rings, half_length, -half_length)
+    azimuth = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    ring = radius * np.sin(polar)[:, None]  # (P, 1)
+    x, y = ring * np.cos(azimuth)[None, :], ring * np.sin(azimuth)[None, :]  # (P, S)
+    z = np.broadcast_to((radius * np.cos(polar) + offset)[:, None], x.shape)
+    vertices = np.stack([x, y, z], axis=-1).reshape(-1, 3)
+    faces = []
+    for r in range(len(polar) - 1):
+        for k in range(segments):
+            a, b = r * segments + k, r * segments + (k + 1) % segments
+            c, d = a + segments, b + segments
+            faces += [(a, c, b), (b, c, d)]  # counter-clockwise seen from outside
+    return vertices, np.asarray(faces, dtype=np.int32)
 
 
 @dataclass(frozen=True)
@@ -226,7 +299,7 @@ def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
     return HandFrames(
         np.asarray(positions),
         rotation.as_quat(scalar_first=True),  # (n, 4) wxyz
-        _state_colors(kept),
+        _state_colors(kept, study.get("direction") == "minimize"),
         np.asarray(pending, dtype=bool),
         best,
     )
@@ -430,7 +503,8 @@ def trial_cloud(study: Study, trials: Sequence[Trial]) -> TrialCloud:
         for i, spec in enumerate(specs):
             coords[i] = _unit(spec, params.get(spec["name"]))
         points.append(coords)
-    return TrialCloud(np.asarray(points, dtype=float).reshape(-1, 3), _state_colors(trials))
+    colors = _state_colors(trials, study.get("direction") == "minimize")
+    return TrialCloud(np.asarray(points, dtype=float).reshape(-1, 3), colors)
 
 
 def task_of(study: Study) -> str:

@@ -11,6 +11,7 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
+from dashboard.replay import REPLAY_MODES
 from dashboard.views import TABLE_ORDERS, TABLE_STATES
 
 TITLE_RETURN = "A · Return per trial"
@@ -18,6 +19,37 @@ TITLE_SHIFT = "B · Shift between trials (width units)"
 TITLE_CONFIDENCE = "C · Merit share from confidence (%)"
 TITLE_SLICE = "Merit slice through the best trial"
 NO_STUDY = "(no study yet)"
+
+# One line beside each plot and term: what it shows and how to read it.
+EXPLAIN_RETURN = (
+    "Each told trial's return (dots), the best so far (red), and the merit far from every "
+    "trial, κσa (dashed): the **merit** M = μ + κσ is the model's optimistic guess of a "
+    "point's return, and the search tries the point of highest merit next."
+)
+EXPLAIN_SHIFT = (
+    "How far each trial lies from the one before, in kernel widths: a shift below about 1 "
+    "stays on the same hill of the model; 2 widths or more jumps to another region."
+)
+EXPLAIN_CONFIDENCE = (
+    "The **confidence share**: the part of a chosen trial's merit that is κσ (what the model "
+    "does not know) rather than μ (what it expects). Above the 50 % line the search explores, "
+    "below it exploits. Initial trials are left out: the search did not choose them."
+)
+EXPLAIN_SLICE = (
+    "The model along one parameter through the best trial, the others held there: μ (what it "
+    "expects), the μ ± σ band (its uncertainty), the merit (what the search climbs), and the "
+    "complete trials projected onto the line (their other parameters differ)."
+)
+EXPLAIN_IMPORTANCE = (
+    "**Parameter importance** from the model's kernel widths: 1/width, normalised to 100 %. A "
+    "short width means the return changes over a short distance along that parameter, so its "
+    "value matters more (automatic relevance determination, in the unit box)."
+)
+EXPLAIN_REPLAY = (
+    "The episode of one trial re-simulated in MuJoCo from its parameters and seed, played at "
+    "half speed; the slider scrubs through it."
+)
+NOTHING_YET = "*Nothing yet: this plot fills as trials are told.*"
 
 _BLUE, _RED, _GREEN, _GREY = "#1f77b4", "#d62728", "#2ca02c", "#555555"
 _EMPTY = np.zeros(0)
@@ -73,6 +105,20 @@ class Page:
     table_pages: viser.GuiMarkdownHandle
     download: viser.GuiButtonHandle
     recent: viser.GuiMarkdownHandle  # the trial table's page
+    # The 3-D view: the colour legend and the episode replay's controls.
+    legend: viser.GuiHtmlHandle
+    replay_note: viser.GuiMarkdownHandle
+    replay_mode: viser.GuiDropdownHandle[str]
+    replay_number: viser.GuiNumberHandle[int]
+    replay_play: viser.GuiButtonHandle
+    replay_time: viser.GuiSliderHandle[float]
+    replay_readout: viser.GuiMarkdownHandle
+    # Words beside the plots, which say "nothing yet" while a plot has no data.
+    returns_note: viser.GuiMarkdownHandle
+    shifts_note: viser.GuiMarkdownHandle
+    confidence_note: viser.GuiMarkdownHandle
+    slice_note: viser.GuiMarkdownHandle
+    importance: viser.GuiMarkdownHandle
 
 
 def build_page(gui: viser.GuiApi, server_url: str) -> Page:
@@ -82,6 +128,15 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
     gui.set_panel_label("Merit")
     status = gui.add_markdown(f"REST server {server_url}: waiting for the first answer")
     study = gui.add_dropdown("Study", [NO_STUDY], initial_value=NO_STUDY)
+    with gui.add_folder("3-D view: episode replay"):
+        replay_note = gui.add_markdown("No study selected.")
+        replay_mode = gui.add_dropdown("Replay", REPLAY_MODES, initial_value="best")
+        replay_number = gui.add_number("Trial number", initial_value=0, min=0, step=1)
+        replay_play = gui.add_button("Pause")
+        replay_time = gui.add_slider("Time (s)", min=0.0, max=1.5, step=0.02, initial_value=0.0)
+        replay_readout = gui.add_markdown("")
+        gui.add_markdown(EXPLAIN_REPLAY)
+        legend = gui.add_html("")
     with gui.add_folder("Summary"):
         summary = gui.add_markdown("No study selected.")
     trial_axis = uplot.Axis(label="trial")
@@ -103,6 +158,7 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
             legend=_LEGEND,
             aspect=_ASPECT,
         )
+        returns_note = gui.add_markdown(EXPLAIN_RETURN)
         shifts = gui.add_uplot(
             data=(_EMPTY, _EMPTY),
             series=(uplot.Series(label="trial"), _line(_GREEN, "shift", width=1.5, dots=True)),
@@ -112,6 +168,7 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
             legend=_LEGEND,
             aspect=_ASPECT,
         )
+        shifts_note = gui.add_markdown(EXPLAIN_SHIFT)
         confidence = gui.add_uplot(
             data=(_EMPTY, _EMPTY, _EMPTY),
             series=(
@@ -125,6 +182,7 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
             legend=_LEGEND,
             aspect=_ASPECT,
         )
+        confidence_note = gui.add_markdown(EXPLAIN_CONFIDENCE)
     with tabs.add_tab("Merit slice"):
         slice_parameter = gui.add_dropdown("Parameter", [NO_STUDY], initial_value=NO_STUDY)
         merit_slice = gui.add_uplot(
@@ -144,6 +202,9 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
             axes=(uplot.Axis(label="parameter"), uplot.Axis(label="return")),
             aspect=1.6,
         )
+        slice_note = gui.add_markdown(EXPLAIN_SLICE)
+    with tabs.add_tab("Importance"):
+        importance = gui.add_markdown(EXPLAIN_IMPORTANCE)
     with tabs.add_tab("Trials"):
         table_state = gui.add_dropdown("Show", TABLE_STATES, initial_value="all")
         table_order = gui.add_dropdown("Order", TABLE_ORDERS, initial_value="newest first")
@@ -166,4 +227,16 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
         table_pages,
         download,
         recent,
+        legend,
+        replay_note,
+        replay_mode,
+        replay_number,
+        replay_play,
+        replay_time,
+        replay_readout,
+        returns_note,
+        shifts_note,
+        confidence_note,
+        slice_note,
+        importance,
     )

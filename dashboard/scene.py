@@ -2,7 +2,10 @@
 
 Three layers under the scene root, one visible at a time: ``/grasp`` (the paddle and every
 tried hand pose), ``/pd`` (the arm at home, the reference hand path and the best trial's
-tracking) and ``/cloud`` (trials over the first three parameters, in the unit cube).
+tracking) and ``/cloud`` (trials over the first three parameters, in the unit cube). Over the
+grasp and pd layers, ``/replay`` draws one episode's bodies from the MuJoCo model's geoms
+(capsules, cylinders, boxes, spheres) and moves them frame by frame; while it is shown it
+stands in for the static arm or paddle.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import numpy as np
 import viser
 
 from dashboard import geometry
+from dashboard.replay import Replay, Shape
 
 # Where to look from, per layer (position, look-at): the paddle is 0.25 m long, the arm 1.3 m
 # tall, the cloud a unit cube.
@@ -123,7 +127,70 @@ class Scene:
             point_shape="circle",
             visible=False,
         )
+        # An episode's replay: the model's geoms, moved per frame (see show_replay).
+        self.replay_root = scene.add_frame("/replay", show_axes=False, visible=False)
+        self._replay_shapes: list[Any] = []
+        self._replay_key: tuple[Shape, ...] | None = None
+        self.replay: Replay | None = None
+        self.frame = -1  # the replay's frame drawn, -1 for none
         self._task = ""
+
+    def _add_shape(self, index: int, shape: Shape) -> Any:
+        """Add one geom as a viser node under /replay (at the origin; frames place it)."""
+        name = f"/replay/{index}-{shape.name}"
+        r, a, b = shape.size
+        common: dict[str, Any] = {"opacity": shape.opacity if shape.opacity < 1 else None}
+        if shape.kind == "capsule":
+            vertices, faces = geometry.capsule_mesh(r, a)
+            return self._scene.add_mesh_simple(name, vertices, faces, color=shape.color, **common)
+        if shape.kind == "cylinder":
+            return self._scene.add_cylinder(
+                name, radius=r, height=2 * a, color=shape.color, **common
+            )
+        if shape.kind == "box":
+            return self._scene.add_box(
+                name, color=shape.color, dimensions=(2 * r, 2 * a, 2 * b), **common
+            )
+        scale = (1.0, a / r, b / r) if shape.kind == "ellipsoid" and r > 0 else 1.0
+        return self._scene.add_icosphere(name, radius=r, color=shape.color, scale=scale, **common)
+
+    def show_replay(self, replay: Replay | None) -> None:
+        """Show `replay` at its first frame (its geoms built when they differ from the last
+        one's), or, with None, hide the replay and bring back the static view."""
+        self.replay, self.frame = replay, -1
+        if replay is None:
+            self.replay_root.visible = False
+        else:
+            if replay.shapes != self._replay_key:
+                for handle in self._replay_shapes:
+                    handle.remove()
+                self._replay_shapes = [self._add_shape(i, s) for i, s in enumerate(replay.shapes)]
+                self._replay_key = replay.shapes
+            # A grasp is drawn in the paddle's frame: the replay's world is moved so that the
+            # blade starts at the origin, among the tried hand poses.
+            if replay.task == "grasp":
+                blade = next((i for i, s in enumerate(replay.shapes) if s.name == "blade"), None)
+                origin = replay.positions[0, blade] if blade is not None else np.zeros(3)
+                self.replay_root.position = -origin
+            else:
+                self.replay_root.position = np.zeros(3)
+            self.replay_root.visible = True
+            self.show_frame(0, force=True)
+        self._show(self._task or "generic")
+        for part in self._paddle_parts:
+            part.visible = self._task == "grasp" and replay is None
+
+    def show_frame(self, index: int, force: bool = False) -> None:
+        """Move the replay's geoms to frame `index` (the static ones only when `force`)."""
+        replay = self.replay
+        if replay is None or (index == self.frame and not force):
+            return
+        index = min(max(index, 0), replay.frames - 1)
+        for g, (shape, handle) in enumerate(zip(replay.shapes, self._replay_shapes, strict=True)):
+            if shape.moving or force:
+                handle.position = replay.positions[index, g]
+                handle.wxyz = replay.wxyzs[index, g]
+        self.frame = index
 
     def _show(self, task: str) -> None:
         """Make only the layer of ``task`` visible and point the cameras at it."""
@@ -135,8 +202,10 @@ class Scene:
         # The paddle floats in its own frame: a floor under it would only hide the handle.
         self.ground.visible = task != "grasp"
         self.cube.visible = task == "generic"
-        for handle in (self.arm, self.joints, self.reference, self.note):
-            handle.visible = task == "pd"
+        replaying = self.replay is not None and self.replay_root.visible
+        self.reference.visible = self.note.visible = task == "pd"
+        # The replayed arm stands in for the static one.
+        self.arm.visible = self.joints.visible = task == "pd" and not replaying
 
     def update(self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]) -> None:
         """Bring the layer of ``study``'s task up to date with its trials."""
@@ -205,8 +274,9 @@ class Scene:
         self.hand_points.visible = has
         self.pending_points.visible = has and bool(frames is not None and frames.pending.any())
         self.best_hand.visible = has and frames is not None and frames.best is not None
+        replaying = self.replay is not None and self.replay_root.visible
         for part in self._paddle_parts:
-            part.visible = shown
+            part.visible = shown and not replaying
 
     def _update_pd(
         self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]], shown: bool

@@ -425,3 +425,46 @@ def trial_table(
         ]
         lines.append("| " + " | ".join(row) + " |")
     return TrialTable("\n".join(lines), names, tuple(rows), pages, page)
+
+
+def parameter_importance(study: Study) -> list[tuple[str, float, float]]:
+    """Give (parameter, width, importance) for each parameter with a fitted or set kernel
+    width, most important first: the ARD relevance 1/width, normalised to sum to 1. Empty when
+    the study's model has no widths per parameter (no model yet, or one shared width)."""
+    widths = (study.get("model") or {}).get("widths")
+    if not isinstance(widths, Mapping):
+        return []
+    named = [(str(k), _number(v)) for k, v in widths.items()]
+    named = [(k, w) for k, w in named if math.isfinite(w) and w > 0]
+    total = sum(1.0 / w for _, w in named)
+    if not named or total <= 0:
+        return []
+    rows = [(k, w, (1.0 / w) / total) for k, w in named]
+    return sorted(rows, key=lambda row: -row[2])
+
+
+def importance_markdown(study: Study, explanation: str) -> str:
+    """Give the Importance tab: the sentence saying what it means, then a bar per parameter,
+    or what is missing."""
+    rows = parameter_importance(study)
+    if not rows:
+        missing = (
+            "*Nothing yet: the model comes with the first told trial.*"
+            if not study.get("model")
+            else "*This study's model has no width per parameter, so no importance to show.*"
+        )
+        return f"{explanation}\n\n{missing}"
+    lines = [explanation, "", "| parameter | width | importance | |", "|---|---|---|---|"]
+    for name, width, share in rows:
+        bar = "█" * max(1, round(20 * share))
+        lines.append(f"| {name} | {width:.3g} | {100 * share:.1f} % | {bar} |")
+    if (study.get("model") or {}).get("fitted_trials") is None:
+        lines += [
+            "",
+            "These widths are set in the study's settings, not fitted to its trials: the "
+            "importances restate that choice (all equal when every width is the same).",
+        ]
+    else:
+        fitted = study["model"]["fitted_trials"]
+        lines += ["", f"Widths fitted by marginal likelihood on the first {fitted} told trials."]
+    return "\n".join(lines)
