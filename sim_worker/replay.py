@@ -40,6 +40,7 @@ class _Recorder:
 
     def __init__(self, model: mujoco.MjModel, geoms: Sequence[int], every: int) -> None:
         self.model, self.geoms, self.every = model, np.asarray(geoms, dtype=int), every
+        self._scratch = mujoco.MjData(model)
         self.seen = 0
         self.times: list[float] = []
         self.positions: list[np.ndarray] = []  # (G, 3) each
@@ -48,11 +49,19 @@ class _Recorder:
 
     def __call__(self, data: mujoco.MjData) -> None:
         if self.seen % self.every == 0:
+            # After mj_step the poses (xpos) are those of the step's start, one step behind
+            # qpos: the geoms are placed from qpos on a scratch copy, the episode's data
+            # untouched (the task reads it after the step).
+            scratch = self._scratch
+            scratch.qpos[:] = data.qpos
+            scratch.mocap_pos[:] = data.mocap_pos
+            scratch.mocap_quat[:] = data.mocap_quat
+            mujoco.mj_kinematics(self.model, scratch)
             self.times.append(float(data.time))
-            self.positions.append(np.array(data.geom_xpos[self.geoms]))
+            self.positions.append(np.array(scratch.geom_xpos[self.geoms]))
             wxyz = np.empty((len(self.geoms), 4))
             for i, g in enumerate(self.geoms):
-                mujoco.mju_mat2Quat(wxyz[i], data.geom_xmat[g])
+                mujoco.mju_mat2Quat(wxyz[i], scratch.geom_xmat[g])
             self.wxyzs.append(wxyz)
             self.qpos.append(np.array(data.qpos))
         self.seen += 1

@@ -225,3 +225,33 @@ def test_trial_cloud_places_choices_by_their_place_and_log_values_on_their_scale
     trials = [{"params": {"kp": 10.0, "finger": "c", "x": 0.5}, "state": "complete", "reward": 1}]
     cloud = geometry.trial_cloud(study, trials)
     assert np.allclose(cloud.points, [[0.5, 1.0, 0.25]])
+
+
+def test_colours_span_each_studys_own_reward_range_with_a_legend():
+    # Negative returns (a gymnasium task's) all looked the same on a fixed 0-1 scale.
+    trials = [{"state": "complete", "reward": r} for r in (-250.0, -120.0, -3.5)]
+    trials.append({"state": "pending", "reward": None})
+    colors = geometry.trial_cloud({"parameters": []}, trials).colors
+    assert len({tuple(c) for c in colors[:3]}) == 3
+    assert tuple(colors[0]) == tuple(geometry.reward_colors(np.array([0.0]))[0])  # the worst
+    assert tuple(colors[2]) == tuple(geometry.reward_colors(np.array([1.0]))[0])  # the best
+    assert tuple(colors[3]) == geometry.PENDING_COLOR
+    legend = geometry.color_legend(trials)
+    assert "-250 to -3.5" in legend and "return -250 (worst)" in legend
+    assert "-3.5 (best)" in legend and "linear-gradient" in legend
+    # A cost: the lowest is the best, so it is the yellow end.
+    cost = geometry.trial_cloud({"parameters": [], "direction": "minimize"}, trials).colors
+    assert tuple(cost[0]) == tuple(colors[2])
+    assert "cost -3.5 (worst)" in geometry.color_legend(trials, minimize=True)
+    assert "no complete trial yet" in geometry.color_legend([])
+
+
+def test_a_capsule_mesh_is_closed_round_and_as_long_as_mujocos():
+    vertices, faces = geometry.capsule_mesh(0.02, 0.1)
+    assert vertices[:, 2].min() == pytest.approx(-0.12) and vertices[:, 2].max() == pytest.approx(
+        0.12
+    )
+    assert np.hypot(vertices[:, 0], vertices[:, 1]).max() == pytest.approx(0.02)
+    triangles = vertices[faces]  # (F, 3, 3)
+    normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    assert np.all(np.einsum("ij,ij->i", normals, triangles.mean(axis=1)) >= -1e-12)  # outward

@@ -224,3 +224,17 @@ def test_the_best_trial_of_a_cost_is_the_lowest():
     trials = [_trial(1, reward=0.2), _trial(2, reward=0.9), _trial(3, reward=0.5)]
     assert views.with_trials({**STUDY, "direction": "minimize"}, trials)["best"]["id"] == 1
     assert views.with_trials(STUDY, trials)["best"]["id"] == 2
+
+
+def test_importance_is_the_normalised_inverse_width_with_what_it_means():
+    study = {"model": {"widths": {"kp": 0.1, "kd": 0.4}, "fitted_trials": 12}}
+    rows = views.parameter_importance(study)
+    assert [r[0] for r in rows] == ["kp", "kd"]
+    assert [r[2] for r in rows] == pytest.approx([0.8, 0.2])
+    text = views.importance_markdown(study, "WHAT IT MEANS")
+    assert text.startswith("WHAT IT MEANS") and "| kp | 0.1 | 80.0 % |" in text
+    assert "fitted by marginal likelihood on the first 12" in text
+    fixed = views.importance_markdown({"model": {"widths": {"a": 0.2, "b": 0.2}}}, "")
+    assert "50.0 %" in fixed and "set in the study's settings" in fixed
+    assert "Nothing yet" in views.importance_markdown({"model": None}, "")
+    assert views.parameter_importance({"model": {"widths": 0.3}}) == []
