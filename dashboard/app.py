@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import viser
+import viser.uplot as uplot
 
 from app.client import MeritAPIError, MeritClient, ServerUnreachableError
 from dashboard import geometry, views
@@ -293,7 +294,8 @@ class Dashboard:
             now = time.monotonic()
             step, last = PLAY_SPEED * (now - last), now
             for viewer in self.viewers:
-                with viewer.replay_lock:
+                # A tab that closes meanwhile refuses updates to its handles: skip it.
+                with viewer.replay_lock, contextlib.suppress(RuntimeError):
                     replay = viewer.scene.replay
                     if replay is None or not viewer.playing:
                         continue
@@ -351,7 +353,8 @@ class Dashboard:
         for viewer, (study, trials, merit_slice) in fetched:
             timing.changed |= self._render(viewer, study, trials, merit_slice)
             timing.trials = max(timing.trials, len(trials))
-            self._update_replay(viewer, study, trials)
+            with contextlib.suppress(RuntimeError):  # a tab that closed meanwhile
+                self._update_replay(viewer, study, trials)
         timing.render = time.perf_counter() - start
         with self._lock:
             self._shared.history = [*self._shared.history[-(HISTORY - 1) :], timing]
@@ -541,6 +544,10 @@ class Dashboard:
             page.returns.data = returns.as_data()
             page.shifts.data = shifts.as_data()
             page.confidence.data = confidence.as_data()
+            page.merit_slice.axes = (
+                uplot.Axis(label=_axis_label(study, parameter)),
+                uplot.Axis(label="return"),
+            )
             if merit_slice is not None:
                 page.merit_slice.scales = slice_scales(merit_slice.y_range)
                 page.merit_slice.data = merit_slice.as_data()
@@ -642,6 +649,12 @@ class Dashboard:
             page.replay_time.step = replay.frame_s
             page.replay_time.value = 0.0  # type: ignore[misc]
             page.replay_readout.content = replay.readout(0)
+
+
+def _axis_label(study: Mapping[str, Any], name: str) -> str:
+    """Gives the slice's x label: the parameter's name, and its scale when it is not linear."""
+    log = any(p.get("name") == name and p.get("log") for p in study.get("parameters", []))
+    return f"{name} (log scale)" if log else name
 
 
 def _notes(page: Page) -> list[tuple[viser.GuiMarkdownHandle, str]]:

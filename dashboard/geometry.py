@@ -105,7 +105,10 @@ def color_legend(trials: Sequence[Trial], minimize: bool = False) -> str:
     its ends labelled with the lowest and the highest return, and the other states' colours."""
     scale = reward_scale(trials)
     if scale is None:
-        return "<p><b>Colours</b>: no complete trial yet (pending ones are orange).</p>"
+        return (
+            '<div style="font-size:0.875rem"><p><b>Colours</b> of the trials in 3-D: nothing '
+            "yet, no trial is complete (pending ones are orange).</p></div>"
+        )
     low, high = scale
     stops = ", ".join(_hex(_VIRIDIS[i]) for i in range(0, 256, 32)) + ", " + _hex(_VIRIDIS[255])
     left, right = (high, low) if minimize else (low, high)
@@ -119,8 +122,9 @@ def color_legend(trials: Sequence[Trial], minimize: bool = False) -> str:
         f"<span>{word} {left:.4g} (worst)</span><span>{right:.4g} (best)</span></div>"
     )
     return (
-        f"<p><b>Colours</b>: each trial by its {word}, scaled to this study's own range "
-        f"{low:.4g} to {high:.4g}; orange pending, grey failed or expired.</p>{bar}{ends}"
+        f'<div style="font-size:0.875rem"><p><b>Colours</b> of the trials in 3-D: each by its '
+        f"{word}, scaled to this study's own range {low:.4g} to {high:.4g}; orange pending, "
+        f"grey failed or expired.</p>{bar}{ends}</div>"
     )
 
 
@@ -451,16 +455,20 @@ def tracked_path(arm: ArmModel, info: Mapping[str, Any]) -> np.ndarray | None:
     return None
 
 
-def tracking_note(best: Mapping[str, Any] | None, has_path: bool) -> str:
-    """Give the label beside the PD arm: what the paths are and how well the best gains track."""
-    lines = ["arm at home; blue: reference wrist path (one period)"]
+def tracking_note(
+    best: Mapping[str, Any] | None, has_path: bool, replaying: int | None = None
+) -> str:
+    """Give the label beside the PD arm: what the paths are and how well the best gains track;
+    `replaying`: the number of the trial whose episode the arm replays, if it does."""
+    arm = "arm at home" if replaying is None else f"arm: trial {replaying}'s episode (MuJoCo)"
+    lines = [f"{arm}; blue: reference wrist path (one period)"]
     if not best:
         return "\n".join([*lines, "no trial told yet"])
     if has_path:
         lines.append("red: the best trial's tracked wrist path")
     reward = _scalar(best.get("reward"), math.nan)
     error = _scalar((best.get("info") or {}).get("tracking_error"), math.nan)
-    text = f"best trial {best.get('id')}: return {reward:.3g}"
+    text = f"best trial {best.get('number', best.get('id'))}: return {reward:.3g}"
     if math.isfinite(error):
         text += f", mean tracking error {error:.3g} rad"
     return "\n".join([*lines, text])

@@ -133,6 +133,7 @@ class Scene:
         self._replay_key: tuple[Shape, ...] | None = None
         self.replay: Replay | None = None
         self.frame = -1  # the replay's frame drawn, -1 for none
+        self._note_of: tuple[Mapping[str, Any] | None, bool] = (None, False)
         self._task = ""
 
     def _add_shape(self, index: int, shape: Shape) -> Any:
@@ -179,6 +180,7 @@ class Scene:
         self._show(self._task or "generic")
         for part in self._paddle_parts:
             part.visible = self._task == "grasp" and replay is None
+        self._write_note()
 
     def show_frame(self, index: int, force: bool = False) -> None:
         """Move the replay's geoms to frame `index` (the static ones only when `force`)."""
@@ -300,7 +302,14 @@ class Scene:
         self.tracking.visible = path is not None
         # Centred above the arm, so the panel on the right does not cover it.
         self.note.position = np.array([0.0, 0.0, float(points[:, 2].max()) + 0.3])
-        self.note.text = geometry.tracking_note(best, path is not None)
+        self._note_of = (best, path is not None)
+        self._write_note()
+
+    def _write_note(self) -> None:
+        """Write the pd label: what the arm and the paths are, the best trial's tracking."""
+        best, has_path = self._note_of
+        replaying = self.replay.number if self.replay is not None else None
+        self.note.text = geometry.tracking_note(best, has_path, replaying)
 
     def _update_cloud(
         self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]], shown: bool

@@ -48,7 +48,9 @@ class _Recorder:
         self.qpos: list[np.ndarray] = []  # (nq,) each
 
     def __call__(self, data: mujoco.MjData) -> None:
-        if self.seen % self.every == 0:
+        if not np.all(np.isfinite(data.qpos)):
+            self.every = 0  # a diverged simulation: the frames end before it
+        if self.every and self.seen % self.every == 0:
             # After mj_step the poses (xpos) are those of the step's start, one step behind
             # qpos: the geoms are placed from qpos on a scratch copy, the episode's data
             # untouched (the task reads it after the step).

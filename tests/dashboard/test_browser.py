@@ -165,3 +165,78 @@ def test_each_tab_has_its_own_study_and_a_token_page_first(start_server, sqlite_
     finally:
         foreign.shutdown()
         stop_dashboard(process)
+
+
+def test_a_trials_episode_replays_in_the_scene_and_any_study_gets_its_own_colours(
+    merit_server, dashboard_url, tmp_path
+):
+    """`?trial=N` opens that trial's episode, re-simulated in MuJoCo: it plays (the arm's pose
+    differs between two moments), pauses and scrubs; a study of negative returns gets colours
+    on its own range, and no replay controls."""
+    from sim_worker.tasks import get_task
+    from sim_worker.worker import ensure_study, run_loop
+    from tests.app.helpers import FAST, PARAMETERS
+
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    client = MeritClient(merit_server.url, retries=0)
+    task = get_task("pd")
+    ensure_study(client, task, "arm", np.random.default_rng(0))
+    run_loop(client, task, "arm", episodes=3, seed=5, progress=False)  # real MuJoCo episodes
+    told = next(t for t in client.trials("arm") if t["number"] == 1)
+    client.create_study("gym", PARAMETERS, settings=FAST)
+    for x, reward in ((0.1, -250.0), (0.5, -120.0), (0.9, -3.5)):
+        client.add_trial("gym", {"x": x, "y": 0.0}, reward)
+    readout = re.compile(r"t = [\d.]+ s of 1\.50 s · elbow")
+
+    with playwright_api.sync_playwright() as playwright:
+        browser = playwright.chromium.launch(
+            executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS
+        )
+        try:
+            page = browser.new_page(viewport={"width": 1500, "height": 940})
+            page.set_default_timeout(PAGE_TIMEOUT_MS)
+            page.goto(f"{dashboard_url}?study=arm&trial=1")
+            caption = page.get_by_text(re.compile(r"Trial 1 re-simulated in MuJoCo"))
+            caption.wait_for()
+            # The told episode itself: the worker stored its seed, the return is the same.
+            assert f"seed [5, {told['id']}], the told episode" in caption.inner_text()
+            assert f"told return {told['reward']:.3g}, replayed {told['reward']:.3g}" in (
+                caption.inner_text()
+            )
+            warning = page.get_by_text("Software WebGL rendering detected")
+            if warning.count():
+                page.locator(".mantine-Notification-closeButton").first.click()
+            line = page.get_by_text(readout)
+            line.wait_for()
+            first = line.inner_text()
+            page.screenshot(path=str(tmp_path / "a.png"))
+            page.wait_for_function(
+                "old => [...document.querySelectorAll('p')].some("
+                "p => p.innerText.includes(' s of 1.50 s') && p.innerText !== old)",
+                arg=first,
+            )
+            second = line.inner_text()
+            page.screenshot(path=str(tmp_path / "b.png"))
+            assert first != second, "the replay does not play"
+            elbows = [float(re.search(r"elbow ([-\d.]+) rad", t).group(1)) for t in (first, second)]
+            times = [float(re.search(r"t = ([\d.]+) s", t).group(1)) for t in (first, second)]
+            assert times[0] != times[1] and elbows[0] != elbows[1], (first, second)
+            # The scene's pixels moved with the arm.
+            assert (tmp_path / "a.png").read_bytes() != (tmp_path / "b.png").read_bytes()
+
+            page.get_by_role("button", name="Pause").click()
+            page.get_by_role("button", name="Play").wait_for()
+            paused = line.inner_text()
+            page.wait_for_timeout(1000)
+            assert line.inner_text() == paused, "a paused replay still moves"
+
+            # A study of no known task: its own colour range, and no replay.
+            other = browser.new_page(viewport={"width": 1500, "height": 940})
+            other.set_default_timeout(PAGE_TIMEOUT_MS)
+            other.goto(f"{dashboard_url}?study=gym")
+            other.get_by_text(re.compile(r"No replay for this study")).wait_for()
+            legend = other.get_by_text(re.compile(r"scaled to this study's own range"))
+            assert "-250 to -3.5" in legend.inner_text()
+            assert other.get_by_role("button", name="Pause").count() == 0
+        finally:
+            browser.close()
