@@ -243,7 +243,7 @@ def test_colours_span_each_studys_own_reward_range_with_a_legend():
     cost = geometry.trial_cloud({"parameters": [], "direction": "minimize"}, trials).colors
     assert tuple(cost[0]) == tuple(colors[2])
     assert "cost -3.5 (worst)" in geometry.color_legend(trials, minimize=True)
-    assert "no complete trial yet" in geometry.color_legend([])
+    assert "nothing yet, no trial is complete" in geometry.color_legend([])
 
 
 def test_a_capsule_mesh_is_closed_round_and_as_long_as_mujocos():
