@@ -33,7 +33,7 @@ def _modules_loaded_by(code: str, roots: tuple[str, ...]) -> list[str]:
             "import app.serve, app.main, app.service, app.cli; app.cli.build_parser()",
             ("mujoco", "viser", "sim_worker", "dashboard", "matplotlib"),
         ),
-        ("import dashboard.app", ("sqlalchemy", "mujoco")),
+        ("import dashboard.app", ("sqlalchemy", "mujoco", "sim_worker")),
         (
             "import app.client, app.client.tasks",
             ("sqlalchemy", "fastapi", "pydantic", "numpy", "mujoco", "viser", "sim_worker"),
