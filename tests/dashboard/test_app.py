@@ -104,3 +104,43 @@ def test_a_following_dashboard_switches_to_a_new_study(
     dashboard.refresh()
     assert viewer.page.study.value == ("third" if follow else "first")
     source.close()
+
+
+def test_a_pd_study_says_nothing_yet_then_replays_its_best_episode(merit_server, viser_server):
+    import time
+
+    from dashboard.page import NOTHING_YET
+    from sim_worker.tasks import get_task
+    from sim_worker.worker import ensure_study, run_loop
+
+    client = MeritClient(merit_server.url, retries=0)
+    task = get_task("pd")
+    ensure_study(client, task, "arm", np.random.default_rng(0))
+    source = connect(merit_server.url)
+    dashboard = Dashboard(viser_server, source)
+    viewer = dashboard.add_server_viewer()
+    page, scene = viewer.page, viewer.scene
+    dashboard.refresh()
+    assert "Nothing to replay yet" in page.replay_note.content
+    assert NOTHING_YET in page.returns_note.content and NOTHING_YET in page.confidence_note.content
+    assert "Nothing yet" in page.importance.content and "nothing yet" in page.legend.content
+    assert scene.arm.visible and scene.replay is None  # the static arm, until a replay
+
+    run_loop(client, task, "arm", episodes=2, seed=9, progress=False)
+    deadline = time.monotonic() + 120
+    while scene.replay is None and time.monotonic() < deadline:
+        dashboard.refresh()  # the first refresh asks for the simulation, a later one shows it
+        time.sleep(0.2)
+    replay = scene.replay
+    assert replay is not None, page.replay_note.content
+    best = client.get_study("arm")["best"]
+    assert replay.trial_id == best["id"] and replay.reward == best["reward"]
+    assert "re-simulated in MuJoCo" in page.replay_note.content
+    assert not scene.arm.visible and scene.replay_root.visible  # the replayed arm instead
+    assert NOTHING_YET not in page.returns_note.content
+    assert "| kp_elbow | 0.2 | 12.5 % |" in page.importance.content  # 8 equal set widths
+    assert page.replay_time.max == pytest.approx(1.5) and scene.frame == 0
+    start = page.replay_readout.content
+    page.replay_time.value = 0.5  # type: ignore[misc]  # the slider moves the arm
+    assert scene.frame == 25 and page.replay_readout.content != start
+    source.close()
