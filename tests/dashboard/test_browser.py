@@ -85,6 +85,10 @@ def test_page_shows_the_study_and_follows_a_new_trial(merit_server, dashboard_ur
             warning = page.get_by_text("Software WebGL rendering detected")
             if warning.count():
                 page.locator(".mantine-Notification-closeButton").first.click()
+            # The best trial's grasp, re-simulated in MuJoCo, plays in the scene; the picture
+            # shows its controls and the legend.
+            page.get_by_text(re.compile(r"Trial \d+ re-simulated in MuJoCo")).wait_for()
+            page.get_by_text("3-D view: episode replay").scroll_into_view_if_needed()
             page.wait_for_timeout(1500)  # let the 3D scene draw the frames
             shot = tmp_path / "dashboard.png"
             page.screenshot(path=str(shot))
