@@ -600,6 +600,9 @@ class Dashboard:
             self._load_replay(viewer, None, None)
             return
         name = str(study.get("name"))
+        shown = viewer.scene.replay
+        if shown is not None and shown.study != name:
+            self._load_replay(viewer, None, None)  # another study's episode: not while this loads
         mode = str(page.replay_mode.value)
         trial = pick_trial(study, trials, mode, int(page.replay_number.value))
         if trial is None or trial.get("state") != "complete":
