@@ -230,34 +230,51 @@ def parse_replay(answer: Mapping[str, Any], study: str, trial: Trial, seeded: bo
     )
 
 
-def simulate(task: str, study: str, trial: Trial, command: Sequence[str] | None = None) -> Replay:
+def simulate(
+    task: str,
+    study: str,
+    trial: Trial,
+    command: Sequence[str] | None = None,
+    started: Callable[[subprocess.Popen[str] | None], None] | None = None,
+) -> Replay:
     """Gives the replay of `trial`'s episode, simulated by `python -m sim_worker.replay` in a
-    process of its own (blocks until it is done); RuntimeError with a sentence if it fails."""
+    process of its own (blocks until it is done; `started` is given the process, then None once
+    it ended); RuntimeError with a sentence if it fails."""
     seed, seeded = episode_seed(trial)
     request = json.dumps({"task": task, "params": trial.get("params") or {}, "seed": seed})
     command = list(command or [sys.executable, "-m", "sim_worker.replay"])
     try:
-        done = subprocess.run(
+        process = subprocess.Popen(
             command,
-            input=request,
-            capture_output=True,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
             text=True,
-            timeout=SIMULATE_TIMEOUT_S,
-            check=False,
         )
-    except (OSError, subprocess.TimeoutExpired) as error:
-        raise RuntimeError(f"the replay's simulation did not finish: {error}") from error
+    except OSError as error:
+        raise RuntimeError(f"the replay's simulation did not start: {error}") from error
+    if started is not None:
+        started(process)
     try:
-        answer = json.loads(done.stdout)
+        stdout, stderr = process.communicate(request, timeout=SIMULATE_TIMEOUT_S)
+    except subprocess.TimeoutExpired as error:
+        process.kill()
+        process.communicate()
+        raise RuntimeError(f"the replay's simulation did not finish: {error}") from error
+    finally:
+        if started is not None:
+            started(None)
+    try:
+        answer = json.loads(stdout)
     except json.JSONDecodeError:
         answer = None
-    if done.returncode != 0 or not isinstance(answer, dict) or "error" in answer:
-        if "No module named" in done.stderr:
+    if process.returncode != 0 or not isinstance(answer, dict) or "error" in answer:
+        if "No module named" in stderr:
             raise RuntimeError(
                 "replays need the worker's packages beside the dashboard "
                 "(pip install 'merit[worker]': sim_worker and mujoco)"
             )
-        detail = answer.get("error") if isinstance(answer, dict) else done.stderr.strip()[-300:]
+        detail = answer.get("error") if isinstance(answer, dict) else stderr.strip()[-300:]
         raise RuntimeError(f"the replay's simulation failed: {detail}")
     return parse_replay(answer, study, trial, seeded)
 
@@ -274,6 +291,7 @@ class Replayer:
         self._done: OrderedDict[tuple[str, int], Replay | str] = OrderedDict()
         self._running: set[tuple[str, int]] = set()
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="merit-replay-sim")
+        self._process: subprocess.Popen[str] | None = None  # the simulation running, if any
 
     def get(self, task: str, study: str, trial: Trial) -> Replay | str | None:
         """Gives the trial's replay, or the sentence why there is none, or None while it is
@@ -292,7 +310,7 @@ class Replayer:
     def _run(self, key: tuple[str, int], task: str, study: str, trial: Trial) -> None:
         result: Replay | str
         try:
-            result = simulate(task, study, trial, self._command)
+            result = simulate(task, study, trial, self._command, self._started)
         except Exception as error:  # any failure is shown on the page, not raised
             result = str(error)
         with self._lock:
@@ -302,6 +320,14 @@ class Replayer:
                 self._done.popitem(last=False)
         self._on_ready()
 
+    def _started(self, process: subprocess.Popen[str] | None) -> None:
+        with self._lock:
+            self._process = process
+
     def close(self) -> None:
-        """Stops taking work (a simulation under way finishes in its own process)."""
+        """Stops taking work and ends the simulation under way, so the dashboard exits at once."""
         self._pool.shutdown(wait=False, cancel_futures=True)
+        with self._lock:
+            process = self._process
+        if process is not None and process.poll() is None:
+            process.kill()

@@ -125,3 +125,19 @@ def test_the_replayer_simulates_in_the_background_once_per_trial():
         assert "the replay's simulation failed" in str(replayer.get("pd", "arm", bad))
     finally:
         replayer.close()
+
+
+def test_closing_the_replayer_ends_a_simulation_under_way():
+    import sys
+    import time
+
+    ready = threading.Event()
+    slow = [sys.executable, "-c", "import time; time.sleep(60)"]
+    replayer = Replayer(on_ready=ready.set, command=slow)
+    assert replayer.get("pd", "arm", {"id": 1, "params": GAINS}) is None
+    deadline = time.monotonic() + 30
+    while replayer._process is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    start = time.monotonic()
+    replayer.close()
+    assert ready.wait(10) and time.monotonic() - start < 10  # not the minute it would sleep
