@@ -49,6 +49,11 @@ EXPLAIN_REPLAY = (
     "The episode of one trial re-simulated in MuJoCo from its parameters and seed, played at "
     "half speed; the slider scrubs through it."
 )
+EXPLAIN_TABLE = (
+    "#: the trial's number in the study. μ and σ: the model's expected return at the trial and "
+    "its uncertainty when the trial was asked; merit: μ + κσ then; shift: its distance from "
+    "the trial told before, in kernel widths."
+)
 NOTHING_YET = "*Nothing yet: this plot fills as trials are told.*"
 
 _BLUE, _RED, _GREEN, _GREY = "#1f77b4", "#d62728", "#2ca02c", "#555555"
@@ -211,6 +216,7 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
         table_page = gui.add_number("Page", initial_value=1, min=1, step=1)
         table_pages = gui.add_markdown("")
         download = gui.add_button("Download these trials (CSV)")
+        gui.add_markdown(EXPLAIN_TABLE)
         recent = gui.add_markdown("No trials yet.")
     return Page(
         status,

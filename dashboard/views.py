@@ -21,6 +21,14 @@ import numpy as np
 Trial = Mapping[str, Any]
 Study = Mapping[str, Any]
 
+# The model's terms, in one line under its numbers in the summary.
+MODEL_TERMS = (
+    "*σa: how far returns vary over the box (the kernel's amplitude); σs: the noise of one "
+    "return; κ: the weight of σ in the merit μ + κσ; max step: the longest step of the mode "
+    "search; widths: how far along each parameter (as a share of its range) returns stay "
+    "alike; merit at ∞: κσa, the merit of a point far from every trial.*"
+)
+
 # Fig. 4C's threshold: below half of the merit from the confidence term a choice counts as
 # exploitative rather than exploratory.
 EXPLORATION_LINE = 50.0
@@ -322,7 +330,7 @@ def summary_markdown(study: Study, trials: Sequence[Trial]) -> str:
             f"κ {_fmt(model.get('kappa'))}, max step {_fmt(model.get('max_step'))}, "
             f"merit at ∞ {_fmt(merit_at_infinity(study))}"
         )
-        lines += ["", f"**Widths (unit box):** {width_text}"]
+        lines += ["", f"**Widths (unit box):** {width_text}", "", MODEL_TERMS]
         if model.get("search"):
             # The server's own words, so the page and GET /v1/studies/{name} say the same.
             lines += ["", f"**Search:** {model['search']}: {model.get('search_note') or ''}"]

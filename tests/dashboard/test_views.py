@@ -141,6 +141,7 @@ def test_summary_shows_counts_best_and_hyperparameters():
     assert "a = 1.5, b = -0.25" in text
     assert "σa 0.7" in text and "merit at ∞ 0.7" in text
     assert "a 0.2, b 0.3" in text
+    assert views.MODEL_TERMS in text  # what each of them means
 
 
 def test_summary_says_when_the_search_exploits_one_mode_in_the_servers_words():
