@@ -213,25 +213,30 @@ def test_a_trials_episode_replays_in_the_scene_and_any_study_gets_its_own_colour
             line = page.get_by_text(readout)
             line.wait_for()
             first = line.inner_text()
+            elbow = re.compile(r"elbow ([-\d.]+) rad")
             page.screenshot(path=str(tmp_path / "a.png"))
+            # It plays: a later frame has the arm elsewhere (another elbow angle) ...
             page.wait_for_function(
-                "old => [...document.querySelectorAll('p')].some("
-                "p => p.innerText.includes(' s of 1.50 s') && p.innerText !== old)",
-                arg=first,
+                "old => [...document.querySelectorAll('p')].some(p => {"
+                " const m = p.innerText.match(/ s of 1\\.50 s · elbow ([-\\d.]+) rad/);"
+                " return m !== null && m[1] !== old; })",
+                arg=elbow.search(first).group(1),
             )
             second = line.inner_text()
-            page.screenshot(path=str(tmp_path / "b.png"))
-            assert first != second, "the replay does not play"
-            elbows = [float(re.search(r"elbow ([-\d.]+) rad", t).group(1)) for t in (first, second)]
-            times = [float(re.search(r"t = ([\d.]+) s", t).group(1)) for t in (first, second)]
-            assert times[0] != times[1] and elbows[0] != elbows[1], (first, second)
-            # The scene's pixels moved with the arm.
+            assert elbow.search(first).group(1) != elbow.search(second).group(1), (first, second)
+            # ... and the scene's pixels move with it (software WebGL may lag a frame or two).
+            for _ in range(10):
+                page.screenshot(path=str(tmp_path / "b.png"))
+                if (tmp_path / "a.png").read_bytes() != (tmp_path / "b.png").read_bytes():
+                    break
+                page.wait_for_timeout(500)
             assert (tmp_path / "a.png").read_bytes() != (tmp_path / "b.png").read_bytes()
 
             page.get_by_role("button", name="Pause").click()
             page.get_by_role("button", name="Play").wait_for()
+            page.wait_for_timeout(500)  # a frame sent before the click may still be drawn
             paused = line.inner_text()
-            page.wait_for_timeout(1000)
+            page.wait_for_timeout(1500)
             assert line.inner_text() == paused, "a paused replay still moves"
 
             # A study of no known task: its own colour range, and no replay.
