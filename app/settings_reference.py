@@ -74,8 +74,8 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
         "with standardize: the prior mean at the lowest told reward (pessimistic: untried regions attract only by σ) or at their mean (explores more; for a task whose initial trials all return about the same, see peers)",
     ),
     "warping": (
-        '"power", "none"',
-        'with standardize: each fit fits the GP both to the rewards and to their Yeo-Johnson warp ψ_λ (λ in [0, 2] of maximum likelihood) and keeps the warp where it raises the evidence p(rewards) by more than 1 nat, so a cost whose range spans orders of magnitude is modelled near its best trials; μ, σ and the merit are reported back in reward units. "none": the GP models the rewards as told (exploration)',
+        '"tail", "power", "none"',
+        'with standardize: each fit fits the GP both to the rewards and to a warp of them, and keeps the warp only where it raises the evidence p(rewards) by more than 0.35 nats per trial, so a cost whose range spans orders of magnitude is modelled near its best trials; μ, σ and the merit are reported in reward units. "tail": the Yeo-Johnson transform of the rewards below their mean (λ in [1, 2], from the identity to a logarithm), the good ones as told; "power": of all of them (λ in [0, 2]); "none": the rewards as told (exploration)',
     ),
     "kernel": (
         '"matern52", "gaussian"',

@@ -77,8 +77,9 @@ def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | N
     if "prior_mean" in options:  # warping: the args are rewards; profile the targets it chose
         from app.optimizer._warp import fit_warp, make_targets
 
-        r = t
-        chosen = make_targets(r, options.pop("prior_mean"), fit_warp(r) if fitted.warped else None)
+        r, tail = t, options.pop("tail")
+        warp = fit_warp(r, tail=tail) if fitted.warped else None
+        chosen = make_targets(r, options.pop("prior_mean"), warp)
         t = chosen.to_model(r)
     at_fit = objective(U, t, fitted, kernel)
     dims = []

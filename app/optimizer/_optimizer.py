@@ -832,7 +832,8 @@ class Optimizer:
         reward) and divided by their spread."""
         if not self.settings.standardize or r.size == 0:
             return Targets(0.0, 1.0)
-        return make_targets(r, self.settings.prior_mean, fit_warp(r) if warped else None)
+        warp = fit_warp(r, tail=self.settings.warping == "tail") if warped else None
+        return make_targets(r, self.settings.prior_mean, warp)
 
     def _posterior(
         self, model: _Model, mean: NDArray[np.float64], var: NDArray[np.float64]
@@ -933,13 +934,14 @@ class Optimizer:
         if size > s.fit_max_points:
             keep = np.sort(rng.choice(size, s.fit_max_points, replace=False))
             U, r = U[keep], r[keep]
-        if s.warping == "power" and s.standardize:
+        if s.warping != "none" and s.standardize:
             # Two fits, the plain and the warped GP, and the better explanation of r is kept.
             return functools.partial(
                 fit_choosing_warp,
                 U,
                 r,
                 prior_mean=s.prior_mean,
+                tail=s.warping == "tail",
                 amplitude=s.amplitude,
                 noise=s.noise,
                 widths=fixed_widths,

@@ -14,7 +14,7 @@ from ._warp import WARPINGS
 # The version of the defaults (and presets) that Settings() resolves with. A study stores its
 # settings resolved at creation, with this number, so a change of defaults never changes a study
 # that exists: 1 until the exploration defaults (kappa_growth, face_starts, no_repeats), 2 from
-# them, 3 from the reward warp (warping "power"); docs: exploration.
+# them, 3 from the reward warp (warping "tail"); docs: exploration.
 SETTINGS_VERSION = 3
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
@@ -44,10 +44,11 @@ class Settings:
     (``no_repeats``). The paper presets turn all three off. ``kappa_clock`` "stagnation" counts
     that growth from the last told trial that raised the best posterior mean, not from the
     design's end. ``kappa_stall`` (off by default) grows κ further while the search stalls on
-    one mode where the box could still be covered. ``warping`` "power" (with ``standardize``)
-    fits the GP both to the rewards and to their Yeo-Johnson warp and keeps the one of higher
-    evidence, so a cost whose range spans orders of magnitude is modelled where it matters
-    (near the best trials); "none" models the rewards as told.
+    one mode where the box could still be covered. ``warping`` "tail" (with ``standardize``)
+    fits the GP both to the rewards and to a Yeo-Johnson warp of those below their mean, and
+    keeps the warp where it explains them clearly better, so a cost whose range spans orders
+    of magnitude is modelled where it matters (near the best trials); "power" warps all of
+    them; "none" models the rewards as told.
     """
 
     preset: str | None = None
@@ -65,7 +66,7 @@ class Settings:
     initial_design: str = "sobol"
     standardize: bool = True
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
-    warping: str = "power"  # warp the rewards where that explains them better (_warp.py)
+    warping: str = "tail"  # warp bad rewards where that explains them better (_warp.py)
     kernel: str = "matern52"  # Matérn 5/2, or the paper's "gaussian" (see _kernels.py)
     max_width: float | None = None  # fitted widths ≤ this (box lengths); None: default_max_width
     min_noise: float = MIN_NOISE  # fitted σs ≥ this × the targets' rms (model units): 1e-5

@@ -3,15 +3,18 @@
 A GP with one amplitude and one set of widths fits a reward whose range spans orders of
 magnitude (a cost 10⁶ far from the optimum and 10⁻³ near it) by its large values: the
 differences between the best trials then sit below the fitted noise, and the search cannot
-refine them. The "power" warp w = ψ_λ((r − c) / s), the Yeo-Johnson transform (Yeo & Johnson
-2000) of the standardised rewards with λ of maximum likelihood, evens that spread out; for
-rewards that are already about normal λ ≈ 1 and the warp is about the identity.
+refine them. A warp w = g(r), increasing, evens that spread out. "power" is the Yeo-Johnson
+transform ψ_λ (Yeo & Johnson 2000) of the standardised rewards z = (r − c) / s with λ of maximum
+likelihood; "tail" (the default) applies it below the mean only (z < 0, λ in [1, 2]: from the
+identity to a logarithm) and leaves the good rewards, whose noise the search must judge, as
+told. Each fit fits the plain and the warped GP and keeps the warp only where it raises the
+evidence clearly (`fit_choosing_warp`).
 
-The GP models t = (w − offset) / scale. Since ψ_λ is increasing, the merit μ_t + κσ_t is a
+The GP models t = (w − offset) / scale. Since g is increasing, the merit μ_t + κσ_t is a
 quantile of the warped predictive distribution and its inverse image is the same quantile of
 the reward's: the mode search's ascent and its step bound (Eq. 2) act on the GP unchanged, and
 only the reported values pass through the inverse. μ is reported as the inverse image of μ_t
-(the predictive median), σ as μ's local scale (the slope of the inverse times σ_t).
+(the predictive median), σ as the merit's distance from μ over κ, so that M = μ + κσ holds.
 """
 
 from __future__ import annotations
@@ -27,16 +30,21 @@ from scipy import optimize
 
 from ._fit import Hyperparameters, fit_hyperparameters, negative_log_posterior
 
-WARPINGS = ("none", "power")
+WARPINGS = ("none", "power", "tail")
 
-# The warp has one parameter more than the identity (λ): it must raise the evidence by this many
-# nats to be used (Akaike's penalty for one parameter).
-WARP_PENALTY = 1.0
+# The warp is kept where it raises the evidence by more than this many nats per told trial: a
+# clear gain, not a marginal one. A cost spanning orders of magnitude gains 0.4 to 0.9 (BBOB at
+# 10 to 30 trials); noisy rewards of even spread clustered near their best, such as the paper's
+# splines, gain up to 0.25, and lose by the warp (docs: exploration).
+WARP_GAIN_PER_TRIAL = 0.35
 
 # λ is fitted in [0, 2], where the warp maps the real line onto itself: below 0 it is bounded
 # above (a merit past the bound would have no reward), above 2 bounded below (a mean that
 # undershoots the worst reward would have none). At 2 the bad tail is compressed by a log.
 LAMBDA_RANGE = (0.0, 2.0)
+# The tail warp (of the rewards below their mean only) compresses, from the identity (λ = 1) to
+# a logarithm (λ = 2).
+TAIL_LAMBDA_RANGE = (1.0, 2.0)
 # The fewest told rewards for which λ is fitted (below, the warp is the identity).
 MIN_WARP_POINTS = 4
 # Beyond this |reward| the mean and spread are summed in units of the largest one.
@@ -87,14 +95,18 @@ def yeo_johnson_slope(z: NDArray[np.float64], lam: float) -> NDArray[np.float64]
     return np.where(z >= 0.0, (1.0 + np.abs(z)) ** (lam - 1.0), (1.0 + np.abs(z)) ** (1.0 - lam))
 
 
-def log_likelihood(z: NDArray[np.float64], lam: float) -> float:
+def log_likelihood(z: NDArray[np.float64], lam: float, *, tail: bool = False) -> float:
     """Gives the profile log-likelihood of λ: ψ_λ(z) normal with its own mean and variance,
-    plus the log-Jacobian Σ log ψ'(z) = (λ − 1) Σ sign(z) log(1 + |z|)."""
+    plus the log-Jacobian Σ log ψ'(z) = (λ − 1) Σ sign(z) log(1 + |z|); with ``tail`` the warp
+    of z < 0 only (the identity above), whose Jacobian sums over z < 0."""
     w = yeo_johnson(z, lam)
+    if tail:
+        w = np.where(z >= 0.0, z, w)
     var = float(np.var(w))
     if not var > 0.0:
         return -math.inf
-    jacobian = (lam - 1.0) * float(np.sum(np.sign(z) * np.log1p(np.abs(z))))
+    logs = np.sign(z) * np.log1p(np.abs(z))
+    jacobian = (lam - 1.0) * float(np.sum(logs[z < 0.0] if tail else logs))
     return -0.5 * z.size * math.log(var) + jacobian
 
 
@@ -105,20 +117,28 @@ class Warp:
     center: float
     spread: float
     lam: float
+    tail: bool = False  # warp the rewards below the center only (the identity above)
 
     def __call__(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
-        return yeo_johnson((np.asarray(r, dtype=float) - self.center) / self.spread, self.lam)
+        z = (np.asarray(r, dtype=float) - self.center) / self.spread
+        w = yeo_johnson(z, self.lam)
+        return np.where(z >= 0.0, z, w) if self.tail else w
 
     def inverse(self, w: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self.center + self.spread * yeo_johnson_inverse(w, self.lam)
+        w = np.asarray(w, dtype=float)
+        z = yeo_johnson_inverse(w, self.lam)
+        if self.tail:
+            z = np.where(w >= 0.0, w, z)
+        return self.center + self.spread * z
 
     def slope(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
         """Gives dw/dr at rewards r."""
         z = (np.asarray(r, dtype=float) - self.center) / self.spread
-        return yeo_johnson_slope(z, self.lam) / self.spread
+        slope = yeo_johnson_slope(z, self.lam)
+        return (np.where(z >= 0.0, 1.0, slope) if self.tail else slope) / self.spread
 
 
-def fit_warp(r: NDArray[np.float64]) -> Warp | None:
+def fit_warp(r: NDArray[np.float64], *, tail: bool = False) -> Warp | None:
     """Gives the Yeo-Johnson warp of maximum likelihood for the standardised rewards r; None
     (the identity) below MIN_WARP_POINTS rewards or when they are all equal."""
     r = np.asarray(r, dtype=float)
@@ -134,12 +154,12 @@ def fit_warp(r: NDArray[np.float64]) -> Warp | None:
         return None
     z = (r - center) / spread
     result = optimize.minimize_scalar(
-        lambda lam: -log_likelihood(z, lam),
-        bounds=LAMBDA_RANGE,
+        lambda lam: -log_likelihood(z, lam, tail=tail),
+        bounds=TAIL_LAMBDA_RANGE if tail else LAMBDA_RANGE,
         method="bounded",
         options={"xatol": 1e-3},
     )
-    return Warp(center=center, spread=spread, lam=float(result.x))
+    return Warp(center=center, spread=spread, lam=float(result.x), tail=tail)
 
 
 @dataclass(frozen=True)
@@ -191,20 +211,21 @@ def fit_choosing_warp(
     *,
     prior_mean: str,
     kernel: str,
+    tail: bool = False,
     seconds: float | None = None,
     **fit: Any,
 ) -> Hyperparameters:
     """Gives the fitted hyperparameters of the GP on the plain or on the warped rewards,
     whichever explains the rewards r better: the larger p(r | θ) p(θ) in reward units, the
-    warped one's with the log-Jacobian of the warp, and by at least WARP_PENALTY nats (the
-    warped GP of Snelson et al. 2004, its warp chosen between two candidates). A cost of huge
-    range is explained far better warped; noisy rewards of even spread are not, and keep the
-    plain GP (docs: exploration)."""
+    warped one's with the log-Jacobian of the warp, and by more than WARP_GAIN_PER_TRIAL nats
+    per trial (the warped GP of Snelson et al. 2004, its warp chosen between two candidates).
+    A cost of huge range is explained far better warped; noisy rewards of even spread are not,
+    and keep the plain GP (docs: exploration)."""
     started = time.monotonic()
     plain = make_targets(r, prior_mean)
     t = plain.to_model(r)
     hyper = fit_hyperparameters(U, t, kernel=kernel, seconds=seconds, **fit)
-    warp = fit_warp(r)
+    warp = fit_warp(r, tail=tail)
     if warp is None:
         return hyper
     warped = make_targets(r, prior_mean, warp)
@@ -222,6 +243,6 @@ def fit_choosing_warp(
         + n * math.log(warped.scale)
         - float(np.sum(np.log(slopes)))
     )
-    if cost_warped + WARP_PENALTY < cost_plain:
+    if cost_plain - cost_warped > WARP_GAIN_PER_TRIAL * n:
         return replace(hyper_w, warped=True)
     return hyper

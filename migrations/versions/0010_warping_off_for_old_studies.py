@@ -1,6 +1,7 @@
 """Studies made before the reward warp (setting ``warping``, settings version 3) keep the GP
 they ran with: their resolved settings get ``"warping": "none"``. New studies get the current
-default, "power" (a warp of the rewards where it explains them better: docs/exploration.md).
+default, "tail" (a warp of the bad rewards where it explains them clearly better:
+docs/exploration.md).
 
 Without this, upgrading the server would change the model of every running study between one
 ask and the next, since a stored study's missing key takes today's default.

@@ -177,7 +177,7 @@ def test_revision_0010_keeps_old_studies_unwarped_and_new_ones_get_the_warp(db_u
             "/v1/studies",
             json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]},
         )
-        assert made.json()["settings"]["warping"] == "power"
+        assert made.json()["settings"]["warping"] == "tail"
         assert made.json()["settings_version"] == 3
         for name in ("old", "new"):
             assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200

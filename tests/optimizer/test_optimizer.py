@@ -247,7 +247,9 @@ def test_hyperparameters_report_the_model() -> None:
         "kappa",
         "merit_at_infinity",
         "fitted_trials",
+        "warped",
     }
+    assert h["warped"] is False  # a linear reward: no warp explains it better
     # κ in use: 1 grown by the default kappa_growth of 2 over 8 trials on a design of 6.
     assert len(h["widths"]) == 2
     assert h["kappa"] == pytest.approx(math.sqrt(1.0 + 2.0 * math.log(8 / 6)), rel=1e-12)

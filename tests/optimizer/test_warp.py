@@ -141,9 +141,14 @@ def test_a_warped_minimisation_reports_the_users_values() -> None:
     assert post.mean[0] < post.mean[1]
 
 
+def _steep(x: np.ndarray) -> float:
+    """A cost of huge range: e^(3 ‖x − 0.3‖₁), 1 at its optimum and e^21 at a corner of [−2, 2]²."""
+    return float(np.exp(3.0 * np.sum(np.abs(np.asarray(x) - 0.3))))
+
+
 def test_warping_lowers_the_noise_a_cost_of_huge_range_is_fitted_with() -> None:
-    """The cause the warp is for: on an ellipsoid of conditioning 10⁶ the unwarped GP fits the
-    large costs with a noise level that buries the differences between the best trials."""
+    """The cause the warp is for: the unwarped GP fits the large costs with a noise level that
+    buries the differences between the best trials."""
     from scipy.stats import qmc
 
     X = qmc.Sobol(2, seed=0).random(32) * 4.0 - 2.0
@@ -151,41 +156,63 @@ def test_warping_lowers_the_noise_a_cost_of_huge_range_is_fitted_with() -> None:
     for warping in ("none", "power"):
         opt = Optimizer([(-2.0, 2.0)] * 2, seed=0, settings={"warping": warping})
         for x in X:
-            opt.tell(x, -_ellipsoid(x))
+            opt.tell(x, -_steep(x))
+        assert opt.hyperparameters["warped"] is (warping == "power")
         noise[warping] = opt.hyperparameters["noise"]  # σs in reward units at the best trial
-    gap = np.diff(np.sort(-np.array([_ellipsoid(x) for x in X]))[-2:])[0]
+    gap = np.diff(np.sort(-np.array([_steep(x) for x in X]))[-2:])[0]
     assert noise["none"] > gap  # the two best trials are within the unwarped noise
     assert noise["power"] < 0.5 * noise["none"], noise
 
 
-def test_the_warp_is_used_where_it_explains_the_rewards_better() -> None:
+OPTIONS = {
+    "prior_mean": "worst",
+    "kernel": "matern52",
+    "amplitude": None,
+    "noise": None,
+    "widths": None,
+    "restarts": 2,
+    "max_width": 1.0,
+}
+
+
+def test_the_warp_is_used_where_it_explains_the_rewards_clearly_better() -> None:
     from scipy.stats import qmc
 
     from app.optimizer._warp import fit_choosing_warp
 
     X = qmc.Sobol(2, seed=0).random(32)
-    options = {
-        "prior_mean": "worst",
-        "kernel": "matern52",
-        "amplitude": None,
-        "noise": None,
-        "widths": None,
-        "restarts": 2,
-        "max_width": 1.0,
-    }
-    huge = -np.array([_ellipsoid(x * 4.0 - 2.0) for x in X])
-    assert fit_choosing_warp(X, huge, rng=np.random.default_rng(0), **options).warped
+    steep = -np.array([_steep(x * 4.0 - 2.0) for x in X])
+    assert fit_choosing_warp(X, steep, rng=np.random.default_rng(0), **OPTIONS).warped
     rng = np.random.default_rng(1)
     even = np.sin(6.0 * X[:, 0]) + X[:, 1] + rng.uniform(-0.05, 0.05, 32)  # noisy, even spread
-    assert not fit_choosing_warp(X, even, rng=np.random.default_rng(0), **options).warped
-    assert not fit_choosing_warp(X[:3], huge[:3], rng=np.random.default_rng(0), **options).warped
+    for tail in (False, True):
+        chosen = fit_choosing_warp(X, even, rng=np.random.default_rng(0), tail=tail, **OPTIONS)
+        assert not chosen.warped
+    assert not fit_choosing_warp(X[:3], steep[:3], rng=np.random.default_rng(0), **OPTIONS).warped
+
+
+def test_a_default_study_on_a_steep_cost_ends_warped_and_one_on_noisy_splines_does_not() -> None:
+    from benchmarks.splines import make_functions
+
+    opt = Optimizer([(-2.0, 2.0)] * 2, seed=0)
+    for _ in range(30):
+        x = opt.ask()
+        opt.tell(x, -_steep(x))
+    assert opt.hyperparameters["warped"]
+    f = make_functions(1, 0)[0]
+    rng = np.random.default_rng(0)
+    opt = Optimizer([(0.0, 1.0)], seed=0)
+    for _ in range(40):
+        x = opt.ask()
+        opt.tell(x, f.sample(x, rng))
+    assert not opt.hyperparameters["warped"]
 
 
 def test_the_setting_is_checked() -> None:
     assert Settings.from_dict({"warping": "power"}).warping == "power"
     with pytest.raises(ValueError, match="'warping' must be one of"):
         Settings.from_dict({"warping": "log"})
-    assert Settings().warping in ("none", "power")
+    assert Settings().warping == "tail"
     for preset in ("paper-1d", "pd", "grasp"):
         assert Settings.from_dict({"preset": preset}).warping == "none"
 
@@ -195,3 +222,32 @@ def test_warp_of_rewards_up_to_1e300_is_finite() -> None:
     assert warp is not None and math.isfinite(warp.center) and math.isfinite(warp.spread)
     assert np.all(np.isfinite(warp(np.array([-1e300, 1e300]))))
     assert isinstance(warp, Warp)
+
+
+@pytest.mark.parametrize("tail", [False, True])
+@pytest.mark.parametrize("lam", [0.4, 1.0, 1.6, 2.0])
+def test_the_likelihood_is_the_normal_one_of_the_warp_with_its_jacobian(
+    tail: bool, lam: float
+) -> None:
+    z = np.random.default_rng(2).standard_normal(25) * 1.5
+    warp = Warp(center=0.0, spread=1.0, lam=lam, tail=tail)
+    w = warp(z)
+    log_slopes = np.log(warp.slope(z))
+    h = 1e-6
+    numeric = np.log((warp(z + h) - warp(z - h)) / (2 * h))
+    np.testing.assert_allclose(log_slopes, numeric, atol=1e-6)
+    expected = -0.5 * z.size * math.log(float(np.var(w))) + float(np.sum(log_slopes))
+    assert log_likelihood(z, lam, tail=tail) == pytest.approx(expected, rel=1e-10)
+
+
+def test_the_tail_warp_is_the_identity_above_the_mean_and_compresses_below() -> None:
+    r = -np.exp(np.random.default_rng(3).normal(0.0, 1.5, 40))
+    warp = fit_warp(r, tail=True)
+    assert warp is not None and warp.tail and 1.0 <= warp.lam <= 2.0 and warp.lam > 1.5
+    above = r[r >= warp.center]
+    np.testing.assert_allclose(warp(above), (above - warp.center) / warp.spread, rtol=1e-12)
+    below = np.sort(r[r < warp.center])
+    assert np.all(np.diff(warp(below)) > 0.0)
+    assert np.all(np.abs(warp(below)) <= np.abs((below - warp.center) / warp.spread))
+    w = np.linspace(-300.0, 10.0, 50)  # past about -700 the log tail overflows a float
+    np.testing.assert_allclose(warp(warp.inverse(w)), w, rtol=1e-9, atol=1e-9)
