@@ -476,3 +476,180 @@ def importance_markdown(study: Study, explanation: str) -> str:
         fitted = study["model"]["fitted_trials"]
         lines += ["", f"Widths fitted by marginal likelihood on the first {fitted} told trials."]
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One axis of a plot over a parameter, in the user's units: linear, log or categories."""
+
+    name: str
+    scale: str  # "linear", "log" or "choice"
+    low: float  # the range (a log axis's in the user's units); a choice axis: 0, len − 1
+    high: float
+    choices: tuple[Any, ...] = ()  # a choice axis's categories, at 0, 1, …
+
+    @property
+    def label(self) -> str:
+        """Give the axis's title: the name, and its scale when it is not linear."""
+        return f"{self.name} (log)" if self.scale == "log" else self.name
+
+    def position(self, values: Sequence[Any]) -> np.ndarray:
+        """Give each value's place on the axis: the number itself (a log axis draws it on a
+        log scale), a choice its index; NaN for a missing or unknown value."""
+        out = np.full(len(values), math.nan)
+        for i, value in enumerate(values):
+            if self.scale == "choice":
+                if value in self.choices:
+                    out[i] = self.choices.index(value)
+            else:
+                out[i] = _number(value)
+        return out
+
+    def unit(self, values: Sequence[Any]) -> np.ndarray:
+        """Give each value's place as a share of the axis, 0 at low and 1 at high (log axes
+        on their log scale)."""
+        x = self.position(values)
+        if self.scale == "log":
+            with np.errstate(invalid="ignore", divide="ignore"):
+                x, low, high = np.log(x), math.log(self.low), math.log(self.high)
+        else:
+            low, high = self.low, self.high
+        return (x - low) / (high - low) if high > low else np.full(len(x), 0.5)
+
+
+def axis_of(spec: Mapping[str, Any]) -> Axis:
+    """Give the axis of one of the study's parameters (its `choices`, `log`, `low`, `high`)."""
+    name = str(spec["name"])
+    if spec.get("choices") is not None:
+        choices = tuple(spec["choices"])
+        return Axis(name, "choice", 0.0, float(max(len(choices) - 1, 1)), choices)
+    scale = "log" if spec.get("log") else "linear"
+    return Axis(name, scale, float(spec["low"]), float(spec["high"]))
+
+
+@dataclass(frozen=True)
+class ParallelCoordinates:
+    """The complete trials over one vertical axis per parameter, coloured by their return."""
+
+    axes: tuple[Axis, ...]
+    values: np.ndarray  # (c, d) each trial's value on each axis (user units; choice: index)
+    unit: np.ndarray  # (c, d) the same as shares of each axis, for drawing on one frame
+    reward: np.ndarray  # (c,)
+    number: np.ndarray  # (c,) trial numbers
+    scale: tuple[float, float] | None  # the colours' range, the study's lowest to highest
+
+
+def parallel_coordinates(study: Study, trials: Sequence[Trial]) -> ParallelCoordinates:
+    """Give the parallel-coordinates view: every complete trial with a return, one axis per
+    parameter in its declared order; the colours' scale is the study's own reward range."""
+    axes = tuple(axis_of(p) for p in study.get("parameters", []))
+    rows = [
+        t
+        for t in ordered(trials)
+        if t.get("state") == "complete" and math.isfinite(_number(t.get("reward")))
+    ]
+    columns = [a.position([(t.get("params") or {}).get(a.name) for t in rows]) for a in axes]
+    values = np.stack(columns, axis=1) if axes else np.zeros((len(rows), 0))
+    unit_columns = [a.unit([(t.get("params") or {}).get(a.name) for t in rows]) for a in axes]
+    unit = np.stack(unit_columns, axis=1) if axes else np.zeros((len(rows), 0))
+    reward = np.asarray([_number(t.get("reward")) for t in rows], dtype=float)
+    numbers = np.asarray([_number(t.get("number", i)) for i, t in enumerate(rows)], dtype=float)
+    scale = (float(reward.min()), float(reward.max())) if len(reward) else None
+    return ParallelCoordinates(axes, values, unit, reward, numbers, scale)
+
+
+# The contour's grid: CONTOUR_SIZE values along each of its two parameters, one request.
+CONTOUR_SIZE = 30
+
+
+def _grid(spec: Mapping[str, Any], count: int) -> np.ndarray:
+    """Give up to `count` values across a numeric parameter's range, on its scale (whole
+    numbers for an integer)."""
+    low, high = float(spec["low"]), float(spec["high"])
+    grid = np.geomspace(low, high, count) if spec.get("log") else np.linspace(low, high, count)
+    return np.unique(np.rint(grid)) if spec.get("type") == "int" else grid
+
+
+def _spec(study: Study, name: str) -> Mapping[str, Any]:
+    spec = next((p for p in study.get("parameters", []) if p["name"] == name), None)
+    if spec is None or spec.get("choices") is not None:
+        raise ValueError(f"study {study.get('name')!r} has no numeric parameter {name!r}")
+    return spec
+
+
+def contour_points(
+    study: Study, x: str, y: str, size: int = CONTOUR_SIZE
+) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
+    """Give the contour's grid over numeric parameters `x` and `y` (each on its scale), the
+    others at the incumbent (the best trial): (x values (gx,), y values (gy,), the gy·gx
+    points to predict at, row by row: y outer, x inner)."""
+    if x == y:
+        raise ValueError(f"a contour needs two different parameters, got {x!r} twice")
+    x_spec, y_spec = _spec(study, x), _spec(study, y)
+    xs, ys = _grid(x_spec, size), _grid(y_spec, size)
+    base = incumbent(study)
+
+    def cast(spec: Mapping[str, Any], v: float) -> float | int:
+        return int(v) if spec.get("type") == "int" else float(v)
+
+    points = [{**base, x: cast(x_spec, vx), y: cast(y_spec, vy)} for vy in ys for vx in xs]
+    return xs, ys, points
+
+
+@dataclass(frozen=True)
+class Contour:
+    """μ and the merit over two parameters, the others at the best trial, with the trials."""
+
+    x_axis: Axis
+    y_axis: Axis
+    x: np.ndarray  # (gx,)
+    y: np.ndarray  # (gy,)
+    mean: np.ndarray  # (gy, gx)
+    merit: np.ndarray  # (gy, gx)
+    tried: np.ndarray  # (c, 2) the complete trials' values of the two parameters
+    best: tuple[float, float] | None  # the incumbent's values of the two parameters
+
+
+def contour(
+    study: Study,
+    x: np.ndarray,
+    y: np.ndarray,
+    x_name: str,
+    y_name: str,
+    predictions: Sequence[Mapping[str, Any]],
+    trials: Sequence[Trial],
+) -> Contour:
+    """Give the contour view from its grid (see contour_points) and the server's predictions
+    there, in the grid's order, with the complete trials projected onto the plane."""
+    if len(predictions) != len(x) * len(y):
+        raise ValueError(f"a {len(y)}×{len(x)} contour grid but {len(predictions)} predictions")
+    shape = (len(y), len(x))
+    mean = np.asarray([_number(p.get("mean")) for p in predictions]).reshape(shape)
+    merit = np.asarray([_number(p.get("merit")) for p in predictions]).reshape(shape)
+    tried = [
+        (_number((t.get("params") or {}).get(x_name)), _number((t.get("params") or {}).get(y_name)))
+        for t in trials
+        if t.get("state") == "complete"
+    ]
+    tried_array = np.asarray([p for p in tried if all(map(math.isfinite, p))], dtype=float)
+    base = incumbent(study)
+    best = (float(base[x_name]), float(base[y_name])) if study.get("best") is not None else None
+    return Contour(
+        axis_of(_spec(study, x_name)),
+        axis_of(_spec(study, y_name)),
+        np.asarray(x, dtype=float),
+        np.asarray(y, dtype=float),
+        mean,
+        merit,
+        tried_array.reshape(-1, 2),
+        best,
+    )
+
+
+def most_important(study: Study, count: int = 3) -> list[str]:
+    """Give the names of up to `count` parameters, the most important first (by the model's
+    widths, see parameter_importance), then the others in their declared order."""
+    names = [str(p["name"]) for p in study.get("parameters", [])]
+    ranked = [name for name, _, _ in parameter_importance(study) if name in names]
+    rest = [n for n in names if n not in ranked]
+    return (ranked + rest)[:count]
