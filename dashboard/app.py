@@ -22,7 +22,7 @@ import math
 import signal
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,11 +31,13 @@ import viser
 import viser.uplot as uplot
 
 from app.client import MeritAPIError, MeritClient, ServerUnreachableError
-from dashboard import geometry, views
+from dashboard import geometry, plots, views
 from dashboard.access import Gate, gated, view_of
 from dashboard.page import (
     EXPLAIN_CONFIDENCE,
+    EXPLAIN_CONTOUR,
     EXPLAIN_IMPORTANCE,
+    EXPLAIN_PARALLEL,
     EXPLAIN_RETURN,
     EXPLAIN_SHIFT,
     EXPLAIN_SLICE,
@@ -51,6 +53,7 @@ from dashboard.source import connect
 
 _EMPTY = np.zeros(0)
 NO_NUMERIC = "(no numeric parameter)"  # the slice's selector on a study of choices only
+NO_PAIR = "(fewer than two numeric parameters)"  # the contour's selectors then
 # With many trials every model answer costs the server a refit (about a second at 1000 trials),
 # so what only changes slowly is asked for less often than the once-a-second poll.
 LIST_EVERY_S = 5.0  # the study list, for the selectors
@@ -82,6 +85,17 @@ class _SlicePrediction:
 
 
 @dataclass(frozen=True)
+class _ContourPrediction:
+    """The server's predictions on a contour's grid (views.contour_points), row by row."""
+
+    study: dict[str, Any]  # as read with its model: the incumbent the others are held at
+    x: np.ndarray  # (gx,)
+    y: np.ndarray  # (gy,)
+    predictions: list[dict[str, Any]]  # gy·gx
+    made_at: float  # time.monotonic()
+
+
+@dataclass(frozen=True)
 class _StudyRead:
     """A study as last read with its model, and how many complete trials it had then."""
 
@@ -99,6 +113,14 @@ class _Shared:
     studies: dict[str, _StudyRead] = field(default_factory=dict)  # the viewed ones, with model
     slices: dict[tuple[str, str], _SlicePrediction] = field(default_factory=dict)
     wanted: set[tuple[str, str, int]] = field(default_factory=set)  # (study, parameter, complete)
+    # The contours' predictions by (study, x, y), and those the model thread is to make.
+    contours: dict[tuple[str, str, str], _ContourPrediction] = field(default_factory=dict)
+    wanted_contours: set[tuple[str, str, str]] = field(default_factory=set)
+    # Images drawn by the plot thread, by ("parallel", study) or ("contour", study, x, y): what
+    # they were drawn from (a digest) and the pixels (None when drawing failed); and the ones
+    # to draw, the newest ask per image.
+    images: dict[tuple[str, ...], tuple[str, np.ndarray | None]] = field(default_factory=dict)
+    jobs: dict[tuple[str, ...], tuple[str, Callable[[], np.ndarray]]] = field(default_factory=dict)
     history: list[Timing] = field(default_factory=list)
     model_reads: list[float] = field(default_factory=list)  # seconds per model read
 
@@ -122,6 +144,7 @@ class Viewer:
     playing: bool = True
     play_time: float = 0.0  # simulated seconds
     replay_lock: threading.RLock = field(default_factory=threading.RLock)
+    shown: dict[str, int] = field(default_factory=dict)  # id() of the image each handle shows
 
 
 Fetched = tuple[Mapping[str, Any] | None, list[dict[str, Any]], "views.MeritSlice | None"]
@@ -172,6 +195,7 @@ class Dashboard:
         self._shared = _Shared()
         self._wake = threading.Event()
         self._model_wake = threading.Event()
+        self._plot_wake = threading.Event()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._replayer = Replayer(on_ready=self._wake.set)
@@ -208,7 +232,8 @@ class Dashboard:
 
     def _add(self, viewer: Viewer) -> Viewer:
         page = viewer.page
-        for control in (page.study, page.slice_parameter, page.table_state, page.table_order):
+        controls = (page.study, page.slice_parameter, page.table_state, page.table_order)
+        for control in (*controls, page.contour_x, page.contour_y):
             control.on_update(lambda _event: self._wake.set())
         page.table_page.on_update(lambda _event: self._wake.set())
         page.replay_mode.on_update(lambda _event: self._wake.set())
@@ -273,6 +298,7 @@ class Dashboard:
             (self._loop, "merit-poll"),
             (self._model_loop, "merit-model"),
             (self._play_loop, "merit-play"),
+            (self._plot_loop, "merit-plot"),
         ):
             thread = threading.Thread(target=target, name=name, daemon=True)
             thread.start()
@@ -283,6 +309,7 @@ class Dashboard:
         self._stop.set()
         self._wake.set()
         self._model_wake.set()
+        self._plot_wake.set()
         for thread in self._threads:
             thread.join(timeout=10)
         self._replayer.close()
@@ -314,14 +341,52 @@ class Dashboard:
             self._model_wake.clear()
             with self._lock:
                 wanted, self._shared.wanted = self._shared.wanted, set()
-            if not wanted:
+                contours, self._shared.wanted_contours = self._shared.wanted_contours, set()
+            if not wanted and not contours:
                 continue
             for name, parameter, complete in sorted(wanted):
                 # A failure is the poller's to show; the next new trial asks again.
                 with contextlib.suppress(ServerUnreachableError, MeritAPIError):
                     self._read_model(name, parameter, complete)
+            for name, x, y in sorted(contours):
+                with contextlib.suppress(ServerUnreachableError, MeritAPIError, ValueError):
+                    self._read_contour(name, x, y)
             self._wake.set()
             self._stop.wait(MODEL_EVERY_S)
+
+    def _read_contour(self, name: str, x: str, y: str) -> None:
+        """Predict the contour of (x, y) on its grid, in one request, through the best trial of
+        the study as last read with its model."""
+        with self._lock:
+            read = self._shared.studies.get(name)
+        if read is None or not read.study.get("model"):
+            return
+        xs, ys, points = views.contour_points(read.study, x, y)
+        predictions = self.source.predict(name, points)
+        made = _ContourPrediction(read.study, xs, ys, predictions, time.monotonic())
+        with self._lock:
+            self._shared.contours[(name, x, y)] = made
+
+    def _plot_loop(self) -> None:
+        """Draw the images asked for (matplotlib takes up to a second or two for thousands of
+        trials), newest ask first, so the poller never waits for one."""
+        while not self._stop.is_set():
+            self._plot_wake.wait()
+            self._plot_wake.clear()
+            while not self._stop.is_set():
+                with self._lock:
+                    if not self._shared.jobs:
+                        break
+                    key, (source, draw) = self._shared.jobs.popitem()
+                image: np.ndarray | None
+                try:
+                    image = draw()
+                except Exception as error:  # a plot must not stop the page
+                    print(f"dashboard: could not draw {key}: {error!r}", flush=True)
+                    image = None
+                with self._lock:
+                    self._shared.images[key] = (source, image)
+                self._wake.set()
 
     def _loop(self) -> None:
         """Refresh, then sleep until the interval passes or a control changes."""
@@ -353,6 +418,8 @@ class Dashboard:
         for viewer, (study, trials, merit_slice) in fetched:
             timing.changed |= self._render(viewer, study, trials, merit_slice)
             timing.trials = max(timing.trials, len(trials))
+            with contextlib.suppress(RuntimeError):  # a tab that closed meanwhile
+                self._update_plots(viewer, study, trials)
             with contextlib.suppress(RuntimeError):  # a tab that closed meanwhile
                 self._update_replay(viewer, study, trials)
         timing.render = time.perf_counter() - start
@@ -427,6 +494,8 @@ class Dashboard:
             shared = self._shared
             shared.studies = {n: r for n, r in shared.studies.items() if n in trials_of}
             shared.slices = {k: p for k, p in shared.slices.items() if k[0] in trials_of}
+            shared.contours = {k: p for k, p in shared.contours.items() if k[0] in trials_of}
+            shared.images = {k: i for k, i in shared.images.items() if k[1] in trials_of}
         return fetched
 
     @staticmethod
@@ -578,6 +647,101 @@ class Dashboard:
             )
             viewer.scene.update(study, trials)
         return True
+
+    def _image(self, key: tuple[str, ...], source: str, draw: Callable[[], np.ndarray]) -> Any:
+        """Give the image `key` as last drawn (None when there is none yet), and ask the plot
+        thread to draw it again when it was drawn from anything but `source`."""
+        with self._lock:
+            drawn = self._shared.images.get(key)
+            if drawn is None or drawn[0] != source:
+                self._shared.jobs[key] = (source, draw)
+                self._plot_wake.set()
+        return drawn
+
+    @staticmethod
+    def _show_image(viewer: Viewer, name: str, handle: Any, image: np.ndarray | None) -> None:
+        """Put `image` in the handle (sent to the browser only when it is another one)."""
+        if image is None:
+            handle.visible = False
+            return
+        handle.visible = True
+        if viewer.shown.get(name) != id(image):
+            handle.image = image
+            viewer.shown[name] = id(image)
+
+    @staticmethod
+    def _contour_pair(viewer: Viewer, study: Mapping[str, Any]) -> tuple[str, str] | None:
+        """Give the viewer's two contour parameters (the first two numeric ones until it picks
+        others), after offering the study's numeric parameters; None without two of them."""
+        names = views.parameter_names(study)
+        page = viewer.page
+        options = tuple(names) if len(names) >= 2 else (NO_PAIR,)
+        for index, selector in enumerate((page.contour_x, page.contour_y)):
+            if tuple(selector.options) != options:
+                selector.options = options
+                selector.value = options[min(index, len(options) - 1)]  # type: ignore[misc]
+        if len(names) < 2:
+            return None
+        return str(page.contour_x.value), str(page.contour_y.value)
+
+    def _update_plots(
+        self, viewer: Viewer, study: Mapping[str, Any] | None, trials: Sequence[Mapping[str, Any]]
+    ) -> None:
+        """Show the viewer the parallel-coordinates plot and its contour, drawn by the plot
+        thread (the last drawn meanwhile), or say what is missing."""
+        page = viewer.page
+        if study is None:
+            for handle in (page.parallel, page.contour):
+                handle.visible = False
+            page.parallel_note.content = f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}"
+            page.contour_note.content = f"{EXPLAIN_CONTOUR}\n\n{NOTHING_YET}"
+            return
+        name = str(study.get("name"))
+        minimize = views.minimizes(study)
+        # Drawn from the parameters, the direction and the trials' states and rewards only.
+        told = _signature(
+            {"parameters": study.get("parameters"), "direction": study.get("direction")}, trials
+        )
+        complete = any(t.get("state") == "complete" for t in trials)
+        snapshot = list(trials)
+        parallel = self._image(
+            ("parallel", name),
+            told,
+            lambda: plots.parallel_image(views.parallel_coordinates(study, snapshot), minimize),
+        )
+        self._show_image(viewer, "parallel", page.parallel, parallel[1] if parallel else None)
+        page.parallel_note.content = (
+            EXPLAIN_PARALLEL if complete else f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}"
+        )
+        pair = self._contour_pair(viewer, study)
+        shown: np.ndarray | None = None
+        if pair is None:
+            note = "*This study has fewer than two numeric parameters: no contour to draw.*"
+        elif pair[0] == pair[1]:
+            note = "*Choose two different parameters.*"
+        elif not study.get("model"):
+            note = NOTHING_YET
+        else:
+            x, y = pair
+            with self._lock:
+                made = self._shared.contours.get((name, x, y))
+                read = self._shared.studies.get(name)
+                if made is None or (read is not None and made.made_at < read.read_at):
+                    self._shared.wanted_contours.add((name, x, y))
+                    self._model_wake.set()
+            note = f"*Predicting μ and the merit on a {views.CONTOUR_SIZE}² grid…*"
+            if made is not None:
+                drawn = self._image(
+                    ("contour", name, x, y),
+                    f"{made.made_at}|{told}",
+                    lambda: plots.contour_image(
+                        views.contour(made.study, made.x, made.y, x, y, made.predictions, snapshot)
+                    ),
+                )
+                if drawn is not None:
+                    shown, note = drawn[1], ""
+        self._show_image(viewer, "contour", page.contour, shown)
+        page.contour_note.content = f"{EXPLAIN_CONTOUR}\n\n{note}" if note else EXPLAIN_CONTOUR
 
     def _update_replay(
         self, viewer: Viewer, study: Mapping[str, Any] | None, trials: Sequence[Mapping[str, Any]]

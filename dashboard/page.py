@@ -54,6 +54,17 @@ EXPLAIN_TABLE = (
     "its uncertainty when the trial was asked; merit: μ + κσ then; shift: its distance from "
     "the trial told before, in kernel widths."
 )
+EXPLAIN_PARALLEL = (
+    "Every complete trial as a line across one vertical axis per parameter, in the study's "
+    "units (a log-scale parameter on a log axis, a choice's categories evenly spaced), coloured "
+    "by its return on this study's own range (yellow the best); the best trial in red. Lines "
+    "that bunch on an axis where the colours are bright show where that parameter is good."
+)
+EXPLAIN_CONTOUR = (
+    "The model over the two parameters chosen, every other parameter held at the best trial "
+    "(red star): left μ, the return it expects, right the merit μ + κσ the search climbs; dots "
+    "are the complete trials projected onto the plane (their other parameters differ)."
+)
 NOTHING_YET = "*Nothing yet: this plot fills as trials are told.*"
 
 _BLUE, _RED, _GREEN, _GREY = "#1f77b4", "#d62728", "#2ca02c", "#555555"
@@ -124,6 +135,16 @@ class Page:
     confidence_note: viser.GuiMarkdownHandle
     slice_note: viser.GuiMarkdownHandle
     importance: viser.GuiMarkdownHandle
+    # Images drawn by matplotlib (dashboard/plots.py): parallel coordinates and the contour.
+    parallel: viser.GuiImageHandle
+    parallel_note: viser.GuiMarkdownHandle
+    contour_x: viser.GuiDropdownHandle[str]
+    contour_y: viser.GuiDropdownHandle[str]
+    contour: viser.GuiImageHandle
+    contour_note: viser.GuiMarkdownHandle
+
+
+_BLANK = np.full((8, 8, 3), 255, dtype=np.uint8)  # an image handle's content before a plot
 
 
 def build_page(gui: viser.GuiApi, server_url: str) -> Page:
@@ -210,6 +231,14 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
         slice_note = gui.add_markdown(EXPLAIN_SLICE)
     with tabs.add_tab("Importance"):
         importance = gui.add_markdown(EXPLAIN_IMPORTANCE)
+    with tabs.add_tab("Parallel coordinates"):
+        parallel_note = gui.add_markdown(f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}")
+        parallel = gui.add_image(_BLANK, label=None, format="png")
+    with tabs.add_tab("Contour"):
+        contour_x = gui.add_dropdown("Across", [NO_STUDY], initial_value=NO_STUDY)
+        contour_y = gui.add_dropdown("Up", [NO_STUDY], initial_value=NO_STUDY)
+        contour_note = gui.add_markdown(f"{EXPLAIN_CONTOUR}\n\n{NOTHING_YET}")
+        contour = gui.add_image(_BLANK, label=None, format="png")
     with tabs.add_tab("Trials"):
         table_state = gui.add_dropdown("Show", TABLE_STATES, initial_value="all")
         table_order = gui.add_dropdown("Order", TABLE_ORDERS, initial_value="newest first")
@@ -245,4 +274,10 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
         confidence_note,
         slice_note,
         importance,
+        parallel,
+        parallel_note,
+        contour_x,
+        contour_y,
+        contour,
+        contour_note,
     )
