@@ -759,7 +759,8 @@ class Dashboard:
                 "No study yet."
                 if study is None
                 else "No replay for this study: only the worker's own tasks (pd, pd-log, "
-                "grasp) can be re-simulated. The 3-D view shows its trials over three parameters."
+                "grasp) can be re-simulated. The 3-D view shows its trials over its three most "
+                "important parameters, coloured by return."
             )
             self._load_replay(viewer, None, None)
             return

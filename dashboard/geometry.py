@@ -20,6 +20,7 @@ from matplotlib import colormaps
 from scipy.spatial.transform import Rotation
 
 from app.client.tasks import GRASP_R0, Matrix3, hand_r0
+from dashboard.views import most_important
 
 Trial = Mapping[str, Any]
 Study = Mapping[str, Any]
@@ -481,10 +482,13 @@ def path_segments(path: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class TrialCloud:
-    """Trials as points over the first three parameters, scaled into the unit cube."""
+    """Trials as points over the three most important parameters, scaled into the unit cube."""
 
     points: np.ndarray  # (n, 3) in [0, 1]; a missing dimension sits at 0.5
     colors: np.ndarray  # (n, 3) uint8
+    # Each axis's parameter (x, y, z; fewer when the study has fewer) and its label.
+    names: tuple[str, ...] = ()
+    labels: tuple[str, ...] = ()
 
 
 def _unit(spec: Mapping[str, Any], value: Any) -> float:
@@ -492,6 +496,8 @@ def _unit(spec: Mapping[str, Any], value: Any) -> float:
     its place among the choices, a log-scale value on its log scale."""
     choices = spec.get("choices")
     if choices is not None:
+        if len(choices) < 2:
+            return 0.5
         return choices.index(value) / (len(choices) - 1) if value in choices else 0.5
     if isinstance(value, bool) or not isinstance(value, int | float):
         return 0.5
@@ -501,9 +507,24 @@ def _unit(spec: Mapping[str, Any], value: Any) -> float:
     return (value - low) / (high - low)
 
 
+def axis_label(spec: Mapping[str, Any]) -> str:
+    """Give a cloud axis's label: the parameter's name and its range in the user's units (a
+    choice's first and last category), with "log" for a log scale."""
+    name = str(spec["name"])
+    choices = spec.get("choices")
+    if choices is not None:
+        return f"{name}: {choices[0]} … {choices[-1]}"
+    scale = ", log" if spec.get("log") else ""
+    return f"{name}: {float(spec['low']):.3g} … {float(spec['high']):.3g}{scale}"
+
+
 def trial_cloud(study: Study, trials: Sequence[Trial]) -> TrialCloud:
-    """Give the point cloud for a study that is neither a grasp nor a PD study."""
-    specs = list(study.get("parameters", []))[:3]
+    """Give the point cloud for a study that is neither a grasp nor a PD study: x, y and z are
+    its three most important parameters (views.most_important: by the model's widths, else in
+    their declared order)."""
+    by_name = {str(p["name"]): p for p in study.get("parameters", [])}
+    names = tuple(most_important(study, 3))
+    specs = [by_name[n] for n in names]
     points = []
     for trial in trials:
         params = trial.get("params") or {}
@@ -512,7 +533,8 @@ def trial_cloud(study: Study, trials: Sequence[Trial]) -> TrialCloud:
             coords[i] = _unit(spec, params.get(spec["name"]))
         points.append(coords)
     colors = _state_colors(trials, study.get("direction") == "minimize")
-    return TrialCloud(np.asarray(points, dtype=float).reshape(-1, 3), colors)
+    labels = tuple(axis_label(spec) for spec in specs)
+    return TrialCloud(np.asarray(points, dtype=float).reshape(-1, 3), colors, names, labels)
 
 
 def task_of(study: Study) -> str:

@@ -57,6 +57,8 @@ def axis_ticks(axis: Axis, count: int = 5) -> tuple[np.ndarray, list[str]]:
         values = 10.0**powers if len(powers) >= 2 else np.geomspace(axis.low, axis.high, 3)
     else:
         values = np.linspace(axis.low, axis.high, count)
+    if axis.integer:
+        values = np.unique(np.rint(values))
     return axis.unit(list(values)), [f"{v:.3g}" for v in values]
 
 

@@ -2,7 +2,8 @@
 
 Three layers under the scene root, one visible at a time: ``/grasp`` (the paddle and every
 tried hand pose), ``/pd`` (the arm at home, the reference hand path and the best trial's
-tracking) and ``/cloud`` (trials over the first three parameters, in the unit cube). Over the
+tracking) and ``/cloud`` (trials over the three most important parameters, in the unit cube,
+each axis labelled with its parameter and range). Over the
 grasp and pd layers, ``/replay`` draws one episode's bodies from the MuJoCo model's geoms
 (capsules, cylinders, boxes, spheres) and moves them frame by frame; while it is shown it
 stands in for the static arm or paddle.
@@ -110,7 +111,7 @@ class Scene:
         self.note = scene.add_label(
             "/pd/note", "", position=(0.0, 0.0, 0.0), anchor="bottom-center", visible=False
         )
-        # Anything else: trials over the first three parameters.
+        # Anything else: trials over the three most important parameters, axes labelled.
         self.cube = scene.add_box(
             "/cloud/box",
             color=(120, 120, 120),
@@ -127,6 +128,17 @@ class Scene:
             point_shape="circle",
             visible=False,
         )
+        # Each label at the middle of its axis's edge of the cube, just outside it.
+        self.cloud_labels = [
+            scene.add_label(
+                f"/cloud/axis-{axis}", "", position=position, anchor="center-center", visible=False
+            )
+            for axis, position in (
+                ("x", (0.5, -0.12, 0.0)),
+                ("y", (-0.12, 0.5, 0.0)),
+                ("z", (-0.12, -0.12, 0.5)),
+            )
+        ]
         # An episode's replay: the model's geoms, moved per frame (see show_replay).
         self.replay_root = scene.add_frame("/replay", show_axes=False, visible=False)
         self._replay_shapes: list[Any] = []
@@ -314,7 +326,8 @@ class Scene:
     def _update_cloud(
         self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]], shown: bool
     ) -> None:
-        """Update the point cloud of trials over the first three parameters."""
+        """Update the point cloud of trials over the three most important parameters and the
+        axes' labels (x, y, z: the most important first)."""
         cloud = geometry.trial_cloud(study, trials) if shown else None
         has = cloud is not None and len(cloud.points) > 0
         if has:
@@ -322,3 +335,9 @@ class Scene:
             self.cloud.points = cloud.points
             self.cloud.colors = cloud.colors
         self.cloud.visible = has
+        labels = cloud.labels if cloud is not None else ()
+        for axis, label in enumerate(self.cloud_labels):
+            text = f"{'xyz'[axis]}: {labels[axis]}" if axis < len(labels) else ""
+            if label.text != text:
+                label.text = text
+            label.visible = bool(text)

@@ -487,6 +487,7 @@ class Axis:
     low: float  # the range (a log axis's in the user's units); a choice axis: 0, len − 1
     high: float
     choices: tuple[Any, ...] = ()  # a choice axis's categories, at 0, 1, …
+    integer: bool = False  # an integer parameter's: ticks at whole numbers
 
     @property
     def label(self) -> str:
@@ -524,7 +525,8 @@ def axis_of(spec: Mapping[str, Any]) -> Axis:
         choices = tuple(spec["choices"])
         return Axis(name, "choice", 0.0, float(max(len(choices) - 1, 1)), choices)
     scale = "log" if spec.get("log") else "linear"
-    return Axis(name, scale, float(spec["low"]), float(spec["high"]))
+    integer = spec.get("type") == "int"
+    return Axis(name, scale, float(spec["low"]), float(spec["high"]), integer=integer)
 
 
 @dataclass(frozen=True)

@@ -255,3 +255,24 @@ def test_a_capsule_mesh_is_closed_round_and_as_long_as_mujocos():
     triangles = vertices[faces]  # (F, 3, 3)
     normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
     assert np.all(np.einsum("ij,ij->i", normals, triangles.mean(axis=1)) >= -1e-12)  # outward
+
+
+def test_trial_cloud_puts_the_three_most_important_parameters_on_labelled_axes():
+    # Widths 0.5, 0.1, 0.25, 1.0: importance order b, c, a, d.
+    study = {
+        "parameters": [
+            {"name": "a", "low": 0.0, "high": 1.0},
+            {"name": "b", "low": 1.0, "high": 100.0, "log": True},
+            {"name": "c", "choices": ["left", "right"]},
+            {"name": "d", "low": -1.0, "high": 1.0},
+        ],
+        "model": {"widths": {"a": 0.5, "b": 0.1, "c": 0.25, "d": 1.0}},
+    }
+    trials = [{"state": "complete", "reward": 1.0,
+               "params": {"a": 0.25, "b": 10.0, "c": "right", "d": 0.0}}]  # fmt: skip
+    cloud = geometry.trial_cloud(study, trials)
+    assert cloud.names == ("b", "c", "a")
+    np.testing.assert_allclose(cloud.points, [[0.5, 1.0, 0.25]])
+    assert cloud.labels == ("b: 1 … 100, log", "c: left … right", "a: 0 … 1")
+    # Without a model (no widths yet): the first three, in their declared order.
+    assert geometry.trial_cloud({**study, "model": None}, trials).names == ("a", "b", "c")

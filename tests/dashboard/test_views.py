@@ -239,3 +239,75 @@ def test_importance_is_the_normalised_inverse_width_with_what_it_means():
     assert "50.0 %" in fixed and "set in the study's settings" in fixed
     assert "Nothing yet" in views.importance_markdown({"model": None}, "")
     assert views.parameter_importance({"model": {"widths": 0.3}}) == []
+
+
+MIXED = {
+    "name": "m",
+    "parameters": [
+        {"name": "kp", "low": 0.1, "high": 100.0, "log": True},
+        {"name": "b", "low": -1.0, "high": 1.0},
+        {"name": "mode", "choices": ["slow", "fast"]},
+        {"name": "n", "type": "int", "low": 1, "high": 4},
+    ],
+    "best": {"id": 2, "number": 1, "reward": -1.0,
+             "params": {"kp": 10.0, "b": 0.5, "mode": "fast", "n": 3}},
+    "model": {"widths": {"kp": 0.2, "b": 0.4, "mode": 0.1, "n": 0.8}},
+}  # fmt: skip
+
+
+def test_parallel_coordinates_keep_the_users_units_and_only_complete_trials():
+    trials = [
+        _trial(1, reward=-5.0, number=0, params={"kp": 1.0, "b": -1.0, "mode": "slow", "n": 1}),
+        _trial(2, reward=-1.0, number=1, params={"kp": 10.0, "b": 0.5, "mode": "fast", "n": 3}),
+        _trial(3, state="pending", number=2, params={"kp": 0.1, "b": 0.0, "mode": "slow", "n": 2}),
+    ]
+    view = views.parallel_coordinates(MIXED, trials)
+    assert [a.label for a in view.axes] == ["kp (log)", "b", "mode", "n"]
+    assert [a.scale for a in view.axes] == ["log", "linear", "choice", "linear"]
+    # Values as the user gave them (a choice as its index); shares on each axis's own scale.
+    np.testing.assert_allclose(view.values, [[1.0, -1.0, 0, 1], [10.0, 0.5, 1, 3]])
+    np.testing.assert_allclose(view.unit, [[1 / 3, 0.0, 0.0, 0.0], [2 / 3, 0.75, 1.0, 2 / 3]])
+    np.testing.assert_array_equal(view.reward, [-5.0, -1.0])
+    np.testing.assert_array_equal(view.number, [0, 1])
+    assert view.scale == (-5.0, -1.0)  # the study's own range, for the colours
+    empty = views.parallel_coordinates(MIXED, [])
+    assert empty.values.shape == (0, 4) and empty.scale is None
+
+
+def test_contour_points_are_one_grid_through_the_best_trial_on_each_scale():
+    xs, ys, points = views.contour_points(MIXED, "kp", "b")
+    assert len(xs) == len(ys) == views.CONTOUR_SIZE == 30
+    assert len(points) == 900  # one predict request
+    np.testing.assert_allclose(xs, np.geomspace(0.1, 100.0, 30))  # log kp: evenly in log
+    np.testing.assert_allclose(ys, np.linspace(-1.0, 1.0, 30))
+    # Row by row: y outer, x inner; the others held at the best trial.
+    assert points[1] == {"kp": xs[1], "b": -1.0, "mode": "fast", "n": 3}
+    assert points[30]["b"] == ys[1] and points[30]["kp"] == xs[0]
+    # An integer axis: its whole numbers only.
+    xs, ys, points = views.contour_points(MIXED, "n", "b", size=10)
+    np.testing.assert_array_equal(xs, [1, 2, 3, 4])
+    assert len(points) == 40 and all(isinstance(p["n"], int) for p in points)
+    with pytest.raises(ValueError, match="two different parameters"):
+        views.contour_points(MIXED, "b", "b")
+    with pytest.raises(ValueError, match="no numeric parameter 'mode'"):
+        views.contour_points(MIXED, "kp", "mode")
+
+
+def test_contour_reshapes_the_predictions_onto_the_grid_with_the_trials_and_the_best():
+    xs, ys, points = views.contour_points(MIXED, "kp", "b", size=3)
+    predictions = [{"mean": p["b"], "std": 0.1, "merit": p["b"] + 0.2} for p in points]
+    trials = [_trial(1, reward=0.1, params={"kp": 1.0, "b": 0.0}), _trial(2, state="pending")]
+    view = views.contour(MIXED, xs, ys, "kp", "b", predictions, trials)
+    assert view.mean.shape == view.merit.shape == (3, 3)
+    np.testing.assert_allclose(view.mean[:, 0], [-1.0, 0.0, 1.0])  # μ varies up, along b
+    np.testing.assert_allclose(view.merit - view.mean, 0.2)
+    np.testing.assert_array_equal(view.tried, [[1.0, 0.0]])
+    assert view.best == (10.0, 0.5) and view.x_axis.scale == "log"
+    with pytest.raises(ValueError, match="a 3×3 contour grid but 2 predictions"):
+        views.contour(MIXED, xs, ys, "kp", "b", predictions[:2], trials)
+
+
+def test_most_important_ranks_by_the_widths_then_the_declared_order():
+    assert views.most_important(MIXED) == ["mode", "kp", "b"]
+    assert views.most_important({**MIXED, "model": None}) == ["kp", "b", "mode"]
+    assert views.most_important({"parameters": [{"name": "x"}]}) == ["x"]
