@@ -144,3 +144,66 @@ def test_a_pd_study_says_nothing_yet_then_replays_its_best_episode(merit_server,
     page.replay_time.value = 0.5  # type: ignore[misc]  # the slider moves the arm
     assert scene.frame == 25 and page.replay_readout.content != start
     source.close()
+
+
+def test_the_parallel_plot_the_contour_and_the_labelled_cloud_of_an_outside_study(
+    merit_server, viser_server
+):
+    """A study of no known task: its parallel-coordinates image, a contour predicted on a
+    30×30 grid in one request (again for another pair of parameters), and the 3-D cloud over
+    its three most important parameters with labelled axes."""
+    import time
+
+    from tests.app.helpers import FAST
+
+    client = MeritClient(merit_server.url, retries=0)
+    parameters = [
+        {"name": "kp", "low": 0.1, "high": 100.0, "log": True},
+        {"name": "kd", "low": 0.0, "high": 1.0},
+        {"name": "gain", "low": -1.0, "high": 1.0},
+    ]
+    client.create_study("gym", parameters, settings={**FAST, "widths": [0.2, 0.5, 0.1]})
+    rng = np.random.default_rng(1)
+    for _ in range(8):
+        params = {"kp": float(10 ** rng.uniform(-1, 2)), "kd": float(rng.uniform()),
+                  "gain": float(rng.uniform(-1, 1))}  # fmt: skip
+        client.add_trial("gym", params, float(-100 * rng.uniform()))
+    source = connect(merit_server.url)
+    asked: list[int] = []
+    predict = source.predict
+
+    def counting(study, points):
+        asked.append(len(points))
+        return predict(study, points)
+
+    source.predict = counting  # type: ignore[method-assign]
+    dashboard = Dashboard(viser_server, source)
+    viewer = dashboard.add_server_viewer()
+    page = viewer.page
+    dashboard.start()
+    try:
+
+        def wait(condition, what):
+            deadline = time.monotonic() + 90
+            while not condition() and time.monotonic() < deadline:
+                time.sleep(0.2)
+            assert condition(), what
+
+        wait(lambda: viewer.shown.get("parallel") and viewer.shown.get("contour"), "no images")
+        assert page.parallel.visible and page.contour.visible
+        assert page.parallel.image.shape[2] == 3 and page.contour.image.shape[1] == 760
+        assert 900 in asked  # the whole contour grid, in one request
+        assert (page.contour_x.value, page.contour_y.value) == ("kp", "kd")
+        assert tuple(page.contour_x.options) == ("kp", "kd", "gain")  # numeric ones only
+        shown = viewer.shown["contour"]
+        asked.clear()
+        page.contour_y.value = "gain"  # type: ignore[misc]
+        wait(lambda: viewer.shown.get("contour") != shown, "no contour for kp and gain")
+        assert asked.count(900) == 1
+        # The 3-D view: x, y, z are gain, kp, kd (widths 0.1, 0.2, 0.5), labelled.
+        labels = [label.text for label in viewer.scene.cloud_labels]
+        assert labels == ["x: gain: -1 … 1", "y: kp: 0.1 … 100, log", "z: kd: 0 … 1"]
+        assert viewer.scene.cloud.visible and len(viewer.scene.cloud.points) == 8
+    finally:
+        dashboard.stop()
+        source.close()
