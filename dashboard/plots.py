@@ -21,7 +21,10 @@ from matplotlib.figure import Figure
 from dashboard.geometry import reward_colors
 from dashboard.views import Axis, Contour, ParallelCoordinates
 
-DPI = 100
+# The panel shows an image about 380 px wide: drawn 4.8 in wide at 160 dpi (768 px), its 7-8
+# pt text is about 8 px high there, and stays sharp on a high-density screen.
+DPI = 160
+WIDTH_IN = 4.8
 _BEST = "#d62728"
 
 
@@ -62,14 +65,12 @@ def axis_ticks(axis: Axis, count: int = 5) -> tuple[np.ndarray, list[str]]:
     return axis.unit(list(values)), [f"{v:.3g}" for v in values]
 
 
-def parallel_image(
-    view: ParallelCoordinates, minimize: bool = False, width_px: int = 760
-) -> np.ndarray:
+def parallel_image(view: ParallelCoordinates, minimize: bool = False) -> np.ndarray:
     """Draw the parallel-coordinates plot: a vertical axis per parameter (ticks in the user's
     units), a line per complete trial coloured by its return on the study's own range, the
     best drawn last (on top)."""
     d = len(view.axes)
-    figure = Figure(figsize=(width_px / DPI, 4.2), dpi=DPI)
+    figure = Figure(figsize=(WIDTH_IN, 3.4), dpi=DPI)
     ax = figure.add_subplot()
     word = "cost" if minimize else "return"
     if d == 0 or len(view.reward) == 0 or view.scale is None:
@@ -104,12 +105,12 @@ def parallel_image(
     return _pixels(figure)
 
 
-def contour_image(view: Contour, width_px: int = 760) -> np.ndarray:
-    """Draw μ (left) and the merit μ + κσ (right) over the two parameters, the trials
+def contour_image(view: Contour) -> np.ndarray:
+    """Draw μ (top) and the merit μ + κσ (below) over the two parameters, the trials
     projected onto the plane as dots and the best trial (where the others are held) as a
     red star."""
-    figure = Figure(figsize=(width_px / DPI, 3.6), dpi=DPI)
-    panels = figure.subplots(1, 2, sharey=True)
+    figure = Figure(figsize=(WIDTH_IN, 6.0), dpi=DPI)
+    panels = figure.subplots(2, 1, sharex=True)
     for ax, values, title in ((panels[0], view.mean, "μ"), (panels[1], view.merit, "merit")):
         finite = values[np.isfinite(values)]
         if finite.size == 0:
@@ -121,7 +122,7 @@ def contour_image(view: Contour, width_px: int = 760) -> np.ndarray:
             filled = ax.contourf(view.x, view.y, values, levels=levels, cmap="viridis")
             figure.colorbar(filled, ax=ax, fraction=0.05, pad=0.02)
         if len(view.tried):
-            ax.scatter(view.tried[:, 0], view.tried[:, 1], s=6, c="white", edgecolors="black",
+            ax.scatter(view.tried[:, 0], view.tried[:, 1], s=4, c="white", edgecolors="black",
                        linewidths=0.4, label="trials")  # fmt: skip
         if view.best is not None:
             ax.scatter([view.best[0]], [view.best[1]], s=90, marker="*", c=_BEST,
@@ -132,9 +133,9 @@ def contour_image(view: Contour, width_px: int = 760) -> np.ndarray:
             ax.set_yscale("log")
         ax.set_xlim(view.x[0], view.x[-1])
         ax.set_ylim(view.y[0], view.y[-1])
-        ax.set_xlabel(view.x_axis.label, fontsize=8)
+        ax.set_ylabel(view.y_axis.label, fontsize=8)
         ax.set_title(title, fontsize=9)
         ax.tick_params(labelsize=7)
-    panels[0].set_ylabel(view.y_axis.label, fontsize=8)
+    panels[1].set_xlabel(view.x_axis.label, fontsize=8)
     figure.tight_layout()
     return _pixels(figure)

@@ -337,7 +337,7 @@ class Scene:
         self.cloud.visible = has
         labels = cloud.labels if cloud is not None else ()
         for axis, label in enumerate(self.cloud_labels):
-            text = f"{'xyz'[axis]}: {labels[axis]}" if axis < len(labels) else ""
+            text = labels[axis] if axis < len(labels) else ""
             if label.text != text:
                 label.text = text
             label.visible = bool(text)

@@ -562,6 +562,8 @@ def parallel_coordinates(study: Study, trials: Sequence[Trial]) -> ParallelCoord
 
 # The contour's grid: CONTOUR_SIZE values along each of its two parameters, one request.
 CONTOUR_SIZE = 30
+# The most trials the contour draws (the best ones): thousands of dots would hide it.
+CONTOUR_TRIALS = 200
 
 
 def _grid(spec: Mapping[str, Any], count: int) -> np.ndarray:
@@ -608,7 +610,7 @@ class Contour:
     y: np.ndarray  # (gy,)
     mean: np.ndarray  # (gy, gx)
     merit: np.ndarray  # (gy, gx)
-    tried: np.ndarray  # (c, 2) the complete trials' values of the two parameters
+    tried: np.ndarray  # (k, 2) the best k ≤ CONTOUR_TRIALS complete trials' two values
     best: tuple[float, float] | None  # the incumbent's values of the two parameters
 
 
@@ -622,18 +624,26 @@ def contour(
     trials: Sequence[Trial],
 ) -> Contour:
     """Give the contour view from its grid (see contour_points) and the server's predictions
-    there, in the grid's order, with the complete trials projected onto the plane."""
+    there, in the grid's order, with the complete trials projected onto the plane (the best
+    CONTOUR_TRIALS of them)."""
     if len(predictions) != len(x) * len(y):
         raise ValueError(f"a {len(y)}×{len(x)} contour grid but {len(predictions)} predictions")
     shape = (len(y), len(x))
     mean = np.asarray([_number(p.get("mean")) for p in predictions]).reshape(shape)
     merit = np.asarray([_number(p.get("merit")) for p in predictions]).reshape(shape)
+    sign = -1.0 if minimizes(study) else 1.0
+    complete = [
+        t
+        for t in trials
+        if t.get("state") == "complete" and math.isfinite(_number(t.get("reward")))
+    ]
+    complete.sort(key=lambda t: -sign * _number(t.get("reward")))
     tried = [
         (_number((t.get("params") or {}).get(x_name)), _number((t.get("params") or {}).get(y_name)))
-        for t in trials
-        if t.get("state") == "complete"
+        for t in complete
     ]
-    tried_array = np.asarray([p for p in tried if all(map(math.isfinite, p))], dtype=float)
+    tried = [p for p in tried if all(map(math.isfinite, p))][:CONTOUR_TRIALS]
+    tried_array = np.asarray(tried, dtype=float)
     base = incumbent(study)
     best = (float(base[x_name]), float(base[y_name])) if study.get("best") is not None else None
     return Contour(

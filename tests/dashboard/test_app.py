@@ -191,7 +191,7 @@ def test_the_parallel_plot_the_contour_and_the_labelled_cloud_of_an_outside_stud
 
         wait(lambda: viewer.shown.get("parallel") and viewer.shown.get("contour"), "no images")
         assert page.parallel.visible and page.contour.visible
-        assert page.parallel.image.shape[2] == 3 and page.contour.image.shape[1] == 760
+        assert page.parallel.image.shape[2] == 3 and page.contour.image.shape[1] == 768
         assert 900 in asked  # the whole contour grid, in one request
         assert (page.contour_x.value, page.contour_y.value) == ("kp", "kd")
         assert tuple(page.contour_x.options) == ("kp", "kd", "gain")  # numeric ones only
@@ -202,7 +202,7 @@ def test_the_parallel_plot_the_contour_and_the_labelled_cloud_of_an_outside_stud
         assert asked.count(900) == 1
         # The 3-D view: x, y, z are gain, kp, kd (widths 0.1, 0.2, 0.5), labelled.
         labels = [label.text for label in viewer.scene.cloud_labels]
-        assert labels == ["x: gain: -1 … 1", "y: kp: 0.1 … 100, log", "z: kd: 0 … 1"]
+        assert labels == ["gain: -1 … 1", "kp: 0.1 … 100, log", "kd: 0 … 1"]
         assert viewer.scene.cloud.visible and len(viewer.scene.cloud.points) == 8
     finally:
         dashboard.stop()

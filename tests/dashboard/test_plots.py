@@ -45,5 +45,5 @@ def test_the_contour_image_draws_both_panels():
     predictions = [{"mean": p["b"], "std": 0.1, "merit": p["b"] + 0.2} for p in points]
     view = views.contour(MIXED, xs, ys, "kp", "b", predictions, _trials([0.1, 0.2]))
     image = plots.contour_image(view)
-    assert image.shape[1] == 760 and image.shape[2] == 3
+    assert image.shape[1] == 768 and image.shape[2] == 3
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50  # filled contours, not blank

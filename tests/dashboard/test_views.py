@@ -311,3 +311,14 @@ def test_most_important_ranks_by_the_widths_then_the_declared_order():
     assert views.most_important(MIXED) == ["mode", "kp", "b"]
     assert views.most_important({**MIXED, "model": None}) == ["kp", "b", "mode"]
     assert views.most_important({"parameters": [{"name": "x"}]}) == ["x"]
+
+
+def test_the_contour_projects_only_the_best_trials_when_there_are_many():
+    xs, ys, _ = views.contour_points(MIXED, "kp", "b", size=2)
+    predictions = [{"mean": 0.0, "std": 0.1, "merit": 0.1}] * 4
+    trials = [_trial(i, reward=float(i), params={"kp": 1.0, "b": i / 1000}) for i in range(500)]
+    view = views.contour(MIXED, xs, ys, "kp", "b", predictions, trials)
+    assert len(view.tried) == views.CONTOUR_TRIALS == 200
+    assert view.tried[:, 1].min() == pytest.approx(0.3)  # trials 300-499, the best returns
+    cost = views.contour({**MIXED, "direction": "minimize"}, xs, ys, "kp", "b", predictions, trials)
+    assert cost.tried[:, 1].max() == pytest.approx(0.199)  # a cost's best are its lowest
