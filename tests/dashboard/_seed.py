@@ -6,6 +6,8 @@ fast): best at a grasp on the blade's edge, as the paper found (Sec. III-C).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from app.client import MeritClient
@@ -44,3 +46,36 @@ def tell_one(client: MeritClient, rng: np.random.Generator) -> None:
     names = [p["name"] for p in get_task("grasp").parameters]
     answer = client.ask(STUDY, worker="test")
     client.tell(STUDY, answer["trial_id"], synthetic_reward(answer["params"], names, rng))
+
+
+def store_told_trials(db_url: str, study: str, rows: list[tuple[dict[str, Any], float]]) -> None:
+    """Store complete trials (params, reward) in the study at once, in one transaction of the
+    server's own store: thousands in a second, where as many `POST …/trials` take minutes on
+    a loaded machine (each its own commit). Numbered in order after the study's last trial."""
+    from app.db import Database
+    from app.models import COMPLETE, Trial
+    from app.service import rules, store
+
+    database = Database(db_url)
+    try:
+        with database.session(write=True) as session:
+            record = store.study_by_name(session, study, lock=True)
+            specs = store.parameters(record)
+            number = store.next_number(session, record.id)
+            now = store.utc_now()
+            for offset, (params, reward) in enumerate(rows):
+                x = rules.point_vector(record, params, "params")
+                session.add(
+                    Trial(
+                        study_id=record.id,
+                        number=number + offset,
+                        state=COMPLETE,
+                        params=store.point_values(specs, x),
+                        reward=reward,
+                        initial=False,
+                        asked_at=now,
+                        told_at=now,
+                    )
+                )
+    finally:
+        database.engine.dispose()

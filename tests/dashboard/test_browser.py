@@ -249,3 +249,88 @@ def test_a_trials_episode_replays_in_the_scene_and_any_study_gets_its_own_colour
             assert other.get_by_role("button", name="Pause").count() == 0
         finally:
             browser.close()
+
+
+@pytest.mark.slow
+def test_the_trial_table_sorts_and_pages_5000_trials_and_the_model_plots_draw(
+    merit_server, dashboard_url, tmp_path
+):
+    """A study of 5,000 told trials: the table opens on its 200 pages, sorts by return (the
+    best first, the worst on the last page) and filters; the parallel-coordinates plot and
+    the contour of μ and the merit draw. MERIT_UPDATE_SCREENSHOT=1 keeps their pictures in
+    docs/ (dashboard-parallel.png, dashboard-contour.png)."""
+    from tests.app.helpers import FAST, PARAMETERS
+    from tests.dashboard._seed import store_told_trials
+
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    client = MeritClient(merit_server.url, retries=0, timeout=120)
+    client.create_study("big", PARAMETERS, settings=FAST)
+    rng = np.random.default_rng(3)
+    count = 5000
+    x, y = rng.uniform(0, 1, count), rng.uniform(-2, 2, count)
+    # A hill at (0.3, 0.5) and a little noise: distinct returns, a contour worth looking at.
+    reward = -((x - 0.3) ** 2) / 0.1 - ((y - 0.5) ** 2) / 2 + rng.normal(0, 0.05, count)
+    rows = [
+        ({"x": float(a), "y": float(b)}, float(r)) for a, b, r in zip(x, y, reward, strict=True)
+    ]
+    store_told_trials(merit_server.db_url, "big", rows)  # seconds, not minutes of POSTs
+    best, worst = int(np.argmax(reward)), int(np.argmin(reward))
+    pages = count // 25
+    first_cell = "document.querySelector('table tr:has(td) td')?.innerText"
+
+    with playwright_api.sync_playwright() as playwright:
+        browser = playwright.chromium.launch(
+            executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS
+        )
+        try:
+            page = browser.new_page(viewport={"width": 1500, "height": 940})
+            page.set_default_timeout(PAGE_TIMEOUT_MS)
+            page.goto(f"{dashboard_url}?study=big")
+            warning = page.get_by_text("Software WebGL rendering detected")
+            page.get_by_role("tab", name="Trials").click()
+            page.get_by_text(f"page 1 of {pages} · {count} trials shown").wait_for()
+            if warning.count():
+                page.locator(".mantine-Notification-closeButton").first.click()
+            rows_shown = page.locator("table tr:has(td)")
+            assert rows_shown.count() == 25
+            assert rows_shown.first.locator("td").first.inner_text() == str(count - 1)  # newest
+
+            page.get_by_role("combobox", name="Order", exact=True).click()
+            page.get_by_role("option", name="best first").click()
+            page.wait_for_function(f"n => {first_cell} === String(n)", arg=best)
+            cells = rows_shown.first.locator("td")
+            assert cells.nth(2).inner_text() == f"{reward[best]:.3g}"
+            page.get_by_label("Page").fill(str(pages))
+            page.get_by_label("Page").press("Enter")
+            page.get_by_text(f"page {pages} of {pages}").wait_for()
+            page.wait_for_function(
+                "n => { const r = document.querySelectorAll('table tr:has(td)');"
+                " return r.length === 25 && r[24].querySelector('td').innerText === String(n); }",
+                arg=worst,
+            )
+            page.get_by_role("combobox", name="Show", exact=True).click()
+            page.get_by_role("option", name="pending").click()
+            page.get_by_text("No pending trials.").wait_for()
+
+            update = os.environ.get("MERIT_UPDATE_SCREENSHOT") == "1"
+            for tab, picture in (
+                ("Parallel coordinates", "dashboard-parallel.png"),
+                ("Contour", "dashboard-contour.png"),
+            ):
+                page.get_by_role("tab", name=tab).click()
+                # viser sends an image as a blob; the tab shown has one, at its full size.
+                image = page.locator("img[src^='blob:']:visible")
+                image.wait_for()
+                page.wait_for_function(
+                    "() => [...document.querySelectorAll(\"img[src^='blob:']\")]"
+                    ".some(i => i.complete && i.naturalWidth > 500 && i.offsetParent !== null)"
+                )
+                image.scroll_into_view_if_needed()
+                shot = tmp_path / picture
+                image.screenshot(path=str(shot))
+                assert shot.stat().st_size > 20_000, f"the {tab} tab looks empty"
+                if update:
+                    shutil.copy(shot, REPO / "docs" / picture)
+            page.get_by_text("every other parameter held at the best trial").wait_for()
+        finally:
+            browser.close()
