@@ -125,7 +125,7 @@ def contour_image(view: Contour) -> np.ndarray:
             ax.scatter(view.tried[:, 0], view.tried[:, 1], s=4, c="white", edgecolors="black",
                        linewidths=0.4, label="trials")  # fmt: skip
         if view.best is not None:
-            ax.scatter([view.best[0]], [view.best[1]], s=90, marker="*", c=_BEST,
+            ax.scatter([view.best[0]], [view.best[1]], s=160, marker="*", c=_BEST, zorder=5,
                        edgecolors="white", linewidths=0.6, label="best")  # fmt: skip
         if view.x_axis.scale == "log":
             ax.set_xscale("log")
