@@ -490,12 +490,22 @@ class Dashboard:
             study = views.with_trials(self._model(name, parameter, trials), trials)
             parameter = self._parameter(viewer, study)
             fetched.append((viewer, (study, trials, self._slice(study, parameter, trials))))
-        with self._lock:  # forget the studies and slices no viewer shows any more
+        # The contours some viewer shows: (study, x, y).
+        pairs = {
+            (name, str(viewer.page.contour_x.value), str(viewer.page.contour_y.value))
+            for viewer, name in chosen
+            if name
+        }
+        with self._lock:  # forget the studies, slices and images no viewer shows any more
             shared = self._shared
             shared.studies = {n: r for n, r in shared.studies.items() if n in trials_of}
             shared.slices = {k: p for k, p in shared.slices.items() if k[0] in trials_of}
-            shared.contours = {k: p for k, p in shared.contours.items() if k[0] in trials_of}
-            shared.images = {k: i for k, i in shared.images.items() if k[1] in trials_of}
+            shared.contours = {k: p for k, p in shared.contours.items() if k in pairs}
+            shared.images = {
+                k: i
+                for k, i in shared.images.items()
+                if (k[0] == "parallel" and k[1] in trials_of) or k[1:] in pairs
+            }
         return fetched
 
     @staticmethod
@@ -661,11 +671,9 @@ class Dashboard:
     @staticmethod
     def _show_image(viewer: Viewer, name: str, handle: Any, image: np.ndarray | None) -> None:
         """Put `image` in the handle (sent to the browser only when it is another one)."""
-        if image is None:
-            handle.visible = False
-            return
-        handle.visible = True
-        if viewer.shown.get(name) != id(image):
+        if handle.visible != (image is not None):
+            handle.visible = image is not None
+        if image is not None and viewer.shown.get(name) != id(image):
             handle.image = image
             viewer.shown[name] = id(image)
 
@@ -691,10 +699,10 @@ class Dashboard:
         thread (the last drawn meanwhile), or say what is missing."""
         page = viewer.page
         if study is None:
-            for handle in (page.parallel, page.contour):
-                handle.visible = False
-            page.parallel_note.content = f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}"
-            page.contour_note.content = f"{EXPLAIN_CONTOUR}\n\n{NOTHING_YET}"
+            self._show_image(viewer, "parallel", page.parallel, None)
+            self._show_image(viewer, "contour", page.contour, None)
+            _write(page.parallel_note, f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}")
+            _write(page.contour_note, f"{EXPLAIN_CONTOUR}\n\n{NOTHING_YET}")
             return
         name = str(study.get("name"))
         minimize = views.minimizes(study)
@@ -710,8 +718,9 @@ class Dashboard:
             lambda: plots.parallel_image(views.parallel_coordinates(study, snapshot), minimize),
         )
         self._show_image(viewer, "parallel", page.parallel, parallel[1] if parallel else None)
-        page.parallel_note.content = (
-            EXPLAIN_PARALLEL if complete else f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}"
+        _write(
+            page.parallel_note,
+            EXPLAIN_PARALLEL if complete else f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}",
         )
         pair = self._contour_pair(viewer, study)
         shown: np.ndarray | None = None
@@ -741,7 +750,7 @@ class Dashboard:
                 if drawn is not None:
                     shown, note = drawn[1], ""
         self._show_image(viewer, "contour", page.contour, shown)
-        page.contour_note.content = f"{EXPLAIN_CONTOUR}\n\n{note}" if note else EXPLAIN_CONTOUR
+        _write(page.contour_note, f"{EXPLAIN_CONTOUR}\n\n{note}" if note else EXPLAIN_CONTOUR)
 
     def _update_replay(
         self, viewer: Viewer, study: Mapping[str, Any] | None, trials: Sequence[Mapping[str, Any]]
@@ -817,6 +826,12 @@ class Dashboard:
             page.replay_time.step = replay.frame_s
             page.replay_time.value = 0.0  # type: ignore[misc]
             page.replay_readout.content = replay.readout(0)
+
+
+def _write(note: viser.GuiMarkdownHandle, text: str) -> None:
+    """Set a note's text, sent to the browser only when it changes (every poll calls it)."""
+    if note.content != text:
+        note.content = text
 
 
 def _axis_label(study: Mapping[str, Any], name: str) -> str:
