@@ -348,7 +348,12 @@ class Dashboard:
                 # A failure is the poller's to show; the next new trial asks again.
                 with contextlib.suppress(ServerUnreachableError, MeritAPIError):
                     self._read_model(name, parameter, complete)
-            for name, x, y in sorted(contours):
+            # Only the contours a viewer still shows: one may have picked another pair since.
+            shown = {
+                (str(v.page.study.value), str(v.page.contour_x.value), str(v.page.contour_y.value))
+                for v in self.viewers
+            }
+            for name, x, y in sorted(contours & shown):
                 with contextlib.suppress(ServerUnreachableError, MeritAPIError, ValueError):
                     self._read_contour(name, x, y)
             self._wake.set()
@@ -359,8 +364,11 @@ class Dashboard:
         the study as last read with its model."""
         with self._lock:
             read = self._shared.studies.get(name)
+            made = self._shared.contours.get((name, x, y))
         if read is None or not read.study.get("model"):
             return
+        if made is not None and made.made_at >= read.read_at:
+            return  # asked again by a poll while it was being predicted: it is fresh
         xs, ys, points = views.contour_points(read.study, x, y)
         predictions = self.source.predict(name, points)
         made = _ContourPrediction(read.study, xs, ys, predictions, time.monotonic())
