@@ -5,11 +5,11 @@ one viewer picks is its own; dashboard/access.py decides who may connect. One po
 owns every update of the pages: it reads the trial list of each study viewed (once, however
 many tabs show it), computes the views (pure functions in views.py and geometry.py) and assigns
 them to each tab's handles, grouped in ``server.atomic()``. What costs the server a model — the
-study with its hyperparameters and the slice's predictions, about a second each at 1000 trials
-— is re-read by a second thread, at most every MODEL_EVERY_S, so the page keeps its one-second
-pace on a big study. GUI callbacks
-run in viser's thread pool and only wake the poller; state shared between threads sits behind
-one lock.
+study with its hyperparameters, the slice's and the contour's predictions, about a second each
+at 1000 trials — is re-read by a second thread, at most every MODEL_EVERY_S, so the page keeps
+its one-second pace on a big study; a third draws the matplotlib images (parallel coordinates,
+contour, dashboard/plots.py) and a fourth moves the replays. GUI callbacks run in viser's
+thread pool and only wake the poller; state shared between threads sits behind one lock.
 """
 
 from __future__ import annotations
