@@ -934,6 +934,17 @@ class Optimizer:
         if size > s.fit_max_points:
             keep = np.sort(rng.choice(size, s.fit_max_points, replace=False))
             U, r = U[keep], r[keep]
+        options: dict[str, Any] = {
+            "amplitude": s.amplitude,
+            "noise": s.noise,
+            "widths": fixed_widths,
+            "rng": rng,
+            "restarts": s.fit_restarts,
+            "max_width": self.max_width,
+            "kernel": s.kernel,
+            "min_noise": s.min_noise,
+            "seconds": s.fit_seconds,
+        }
         if s.warping != "none" and s.standardize:
             # Two fits, the plain and the warped GP, and the better explanation of r is kept.
             return functools.partial(
@@ -942,30 +953,9 @@ class Optimizer:
                 r,
                 prior_mean=s.prior_mean,
                 tail=s.warping == "tail",
-                amplitude=s.amplitude,
-                noise=s.noise,
-                widths=fixed_widths,
-                rng=rng,
-                restarts=s.fit_restarts,
-                max_width=self.max_width,
-                kernel=s.kernel,
-                min_noise=s.min_noise,
-                seconds=s.fit_seconds,
+                **options,
             )
-        return functools.partial(
-            fit_hyperparameters,
-            U,
-            self._targets(r).to_model(r),
-            amplitude=s.amplitude,
-            noise=s.noise,
-            widths=fixed_widths,
-            rng=rng,
-            restarts=s.fit_restarts,
-            max_width=self.max_width,
-            kernel=s.kernel,
-            min_noise=s.min_noise,
-            seconds=s.fit_seconds,
-        )
+        return functools.partial(fit_hyperparameters, U, self._targets(r).to_model(r), **options)
 
     def _model(self) -> _Model:
         """Gives the GP on the told trials plus the pending believers (cached per state)."""

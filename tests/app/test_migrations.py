@@ -71,10 +71,7 @@ def test_revisions_0003_to_0005_pin_the_kernel_width_cap_and_noise_floor_of_old_
     upgrade_database(db_url, "0002")
     _insert_studies(db_url, before)
     upgrade_database(db_url, "0005")
-    engine = make_engine(db_url)
-    with engine.connect() as connection:
-        rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
-    got = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
+    got = _stored_settings(db_url)
     at_0004 = {
         "defaults": {"kernel": "gaussian", "max_width": 1.0},
         "tuned": {"kappa": 2.0, "kernel": "gaussian", "max_width": 1.0},
@@ -82,7 +79,6 @@ def test_revisions_0003_to_0005_pin_the_kernel_width_cap_and_noise_floor_of_old_
         "pd": {"preset": "pd", "kernel": "gaussian"},
     }
     assert got == {name: {**settings, **floor} for name, settings in at_0004.items()}
-    config = _alembic_config(db_url)
     at_0003 = {
         "defaults": {"kernel": "gaussian"},
         "tuned": {"kappa": 2.0, "kernel": "gaussian"},
@@ -90,14 +86,8 @@ def test_revisions_0003_to_0005_pin_the_kernel_width_cap_and_noise_floor_of_old_
         "pd": {"preset": "pd", "kernel": "gaussian"},
     }
     for revision, expected in [("0004", at_0004), ("0003", at_0003), ("0002", before)]:
-        with engine.begin() as connection:
-            config.attributes["connection"] = connection
-            command.downgrade(config, revision)
-        with engine.connect() as connection:
-            rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
-        decoded = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
-        assert decoded == expected, revision
-    engine.dispose()
+        _downgrade(db_url, revision)
+        assert _stored_settings(db_url) == expected, revision
 
 
 def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_defaults(
@@ -146,15 +136,8 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
         }
         assert made.json()["settings_version"] == SETTINGS_VERSION
         assert api.post("/v1/studies/pd/ask", json={}).status_code == 200  # still usable
-    config = _alembic_config(db_url)
-    engine = make_engine(db_url)
-    with engine.begin() as connection:
-        config.attributes["connection"] = connection
-        command.downgrade(config, "0005")
-    with engine.connect() as connection:
-        rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
-    decoded = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
-    engine.dispose()
+    _downgrade(db_url, "0005")
+    decoded = _stored_settings(db_url)
     # The short form drops what the preset sets anyway (pd's Gaussian kernel): the same settings.
     assert {k: decoded[k] for k in before} == {
         **before,
@@ -181,15 +164,8 @@ def test_revision_0010_keeps_old_studies_unwarped_and_new_ones_get_the_warp(db_u
         assert made.json()["settings_version"] == 3
         for name in ("old", "new"):
             assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200
-    config = _alembic_config(db_url)
-    engine = make_engine(db_url)
-    with engine.begin() as connection:
-        config.attributes["connection"] = connection
-        command.downgrade(config, "0009")
-    with engine.connect() as connection:
-        rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
-    engine.dispose()
-    decoded = {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
+    _downgrade(db_url, "0009")
+    decoded = _stored_settings(db_url)
     assert all("warping" not in settings for settings in decoded.values())  # 0009 refuses it
     assert decoded["old"] == version_2
 
@@ -293,6 +269,25 @@ def test_merit_db_upgrade_works_from_another_directory(tmp_path: Path) -> None:
         mode = connection.exec_driver_sql("PRAGMA journal_mode").scalar()
     db.dispose()
     assert mode == "wal"
+
+
+def _downgrade(db_url: str, revision: str) -> None:
+    """Downgrades the database to `revision` in one transaction."""
+    config = _alembic_config(db_url)
+    engine = make_engine(db_url)
+    with engine.begin() as connection:
+        config.attributes["connection"] = connection
+        command.downgrade(config, revision)
+    engine.dispose()
+
+
+def _stored_settings(db_url: str) -> dict[str, dict]:
+    """Gives each study's stored settings by name, decoded (SQLite keeps JSON as text)."""
+    engine = make_engine(db_url)
+    with engine.connect() as connection:
+        rows = dict(connection.execute(text("SELECT name, settings FROM studies")).all())
+    engine.dispose()
+    return {k: v if isinstance(v, dict) else json.loads(v) for k, v in rows.items()}
 
 
 def _insert_studies(db_url: str, studies: dict[str, dict]) -> None:
