@@ -264,6 +264,7 @@ class ModelCache:
             merit_at_infinity=float(hyper["merit_at_infinity"]),
             fitted_trials=None if fitted is None else int(fitted),
             warped=bool(hyper["warped"]),
+            noise_prior=hyper["noise_prior"],
             search=cast(SearchState, search),
             search_note=note,
         )

@@ -373,6 +373,13 @@ class Model(BaseModel):
             "`warping`); amplitude and noise are then in reward units at the best told trial"
         ),
     )
+    noise_prior: Literal["lognormal", "flat"] = Field(
+        default="lognormal",
+        description=(
+            "the prior σs was fitted under: 'flat' where the rewards looked noise-free, which "
+            "explained them better than the log-normal prior (setting `noise_prior`)"
+        ),
+    )
     search: SearchState = Field(
         default="exploring",
         description=(

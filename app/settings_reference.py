@@ -77,6 +77,10 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
         '"tail", "power", "none"',
         'with standardize: each fit fits the GP both to the rewards and to a warp of them, and keeps the warp only where it raises the evidence p(rewards) by more than 0.35 nats per trial, so a cost whose range spans orders of magnitude is modelled near its best trials; μ, σ and the merit are reported in reward units. "tail": the Yeo-Johnson transform of the rewards below their mean (λ in [1, 2], from the identity to a logarithm), the good ones as told; "power": of all of them (λ in [0, 2]); "none": the rewards as told (exploration)',
     ),
+    "noise_prior": (
+        '"adaptive", "lognormal"',
+        'with σs fitted: each fit fits σs under its log-normal prior (log σs² ~ N(−4, 1) relative to the signal: σs about 0.14 of its size, within a factor of 3) and again under a flat one, and keeps the second only where it explains the rewards better by more than 0.2 nats per trial, as a simulator\'s noise-free rewards do; X, and the search cannot refine its best trials. "lognormal": always the first fit ([exploration](exploration.md#a-noise-prior-that-lets-a-simulator-be-exact))',
+    ),
     "kernel": (
         '"matern52", "gaussian"',
         "the Matérn 5/2 kernel, or the paper's Gaussian one",

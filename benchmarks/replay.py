@@ -54,15 +54,16 @@ def _points(text: list[str], dim: int) -> np.ndarray:
 
 def objective(U: np.ndarray, t: np.ndarray, hyper: Any, kernel: str) -> float:
     """Gives the fit's objective (-log marginal likelihood plus priors) at hyperparameters."""
-    from app.optimizer._fit import negative_log_posterior
+    from app.optimizer._fit import FLAT_NOISE_PRIOR, NOISE_PRIOR, negative_log_posterior
 
-    return negative_log_posterior(U, t, hyper, kernel)
+    noise_prior = FLAT_NOISE_PRIOR if getattr(hyper, "flat_noise", False) else NOISE_PRIOR
+    return negative_log_posterior(U, t, hyper, kernel, noise_prior)
 
 
 def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | None:
     """Gives the fit's objective at its own hyperparameters and its profile over each width,
     on the inputs of the fit the model uses; None when nothing is fitted (all fixed)."""
-    from app.optimizer._fit import fit_hyperparameters
+    from app.optimizer._fit import FLAT_NOISE_PRIOR, NOISE_PRIOR, fit_hyperparameters
 
     current = optimizer.current_fit()
     if current is None:
@@ -74,6 +75,10 @@ def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | N
     if options["widths"] is not None:
         return None  # the widths are fixed by the settings: nothing to profile
     fitted = call()
+    options.pop("choose_noise", None)
+    # The profile is of the objective the kept fit minimised: under the flat noise prior where
+    # `noise_prior` "adaptive" chose it.
+    options["noise_prior"] = FLAT_NOISE_PRIOR if fitted.flat_noise else NOISE_PRIOR
     if "prior_mean" in options:  # warping: the args are rewards; profile the targets it chose
         from app.optimizer._warp import fit_warp, make_targets
 

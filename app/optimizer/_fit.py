@@ -15,6 +15,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -41,7 +42,20 @@ LARGEST_NOISE = 2.0
 # relative to the signal, as in BoTorch; the amplitude log σa ~ N(log rms, 1).
 _WIDTH_PRIOR_LOCATION = float(np.sqrt(2.0) - np.log(5.0))
 _WIDTH_PRIOR_VARIANCE = 3.0
-_NOISE_PRIOR = (-4.0, 1.0)
+NOISE_PRIOR = (-4.0, 1.0)
+# The near-flat alternative (setting ``noise_prior`` "adaptive"): the same location, a standard
+# deviation of 10 in log σs², so a noise-free simulator's rewards may be fitted as noise-free.
+FLAT_NOISE_PRIOR = (-4.0, 100.0)
+# With ``noise_prior`` "adaptive", a fit under the flat noise prior replaces the log-normal one
+# when it explains the targets better by more than this many nats per trial (the likelihood and
+# the other priors, the noise prior left out): a noise-free cost gains 0.5-2 nats per trial; the
+# noisy rewards measured gained at most 0.12, and under 0.03 from 25 trials on (docs:
+# exploration).
+NOISELESS_GAIN_PER_TRIAL = 0.2
+# ... and only when its σs is at most this fraction of the log-normal fit's: noise-free rewards
+# drop it 10 to 1000 times; noisy ones, where the flat prior can still gain a little, by at most
+# 2.5 times.
+NOISELESS_DROP = 0.1
 _AMPLITUDE_PRIOR_VARIANCE = 1.0
 _MAX_ITERATIONS = 60
 _CACHE_SIZE = 128
@@ -56,6 +70,8 @@ class Hyperparameters:
     widths: NDArray[np.float64]
     # The GP models the warped rewards (setting ``warping``: the warp won on evidence, _warp.py).
     warped: bool = False
+    # σs was fitted under the flat noise prior (setting ``noise_prior``: it won on evidence).
+    flat_noise: bool = False
 
 
 def default_hyperparameters(d: int, scale: float, max_width: float) -> Hyperparameters:
@@ -83,11 +99,13 @@ def negative_log_likelihood(
     free: NDArray[np.bool_],
     fixed: NDArray[np.float64],
     kernel: str = "gaussian",
+    noise_prior: tuple[float, float] | None = NOISE_PRIOR,
 ) -> tuple[float, NDArray[np.float64]]:
-    """Gives -log p(t | θ) and its gradient with respect to the free log-parameters θ.
+    """Gives -log p(t | θ) - log p(θ) and its gradient with respect to the free log-parameters θ.
 
     ``fixed`` (d + 2,) holds every log-parameter [log ℓ, log σa, log σs]; ``free`` marks those
-    that θ replaces.
+    that θ replaces. ``noise_prior`` (location, variance) is that of log σs² relative to the
+    signal; None leaves the noise prior out (the evidence a choice of that prior compares).
     """
     n, d = U.shape
     full = fixed.copy()
@@ -122,9 +140,11 @@ def negative_log_likelihood(
     log_rms = 0.5 * np.log(mean_square) if mean_square > 0.0 else 0.0
     nll += 0.5 * (full[d] - log_rms) ** 2 / _AMPLITUDE_PRIOR_VARIANCE
     grad[d] += (full[d] - log_rms) / _AMPLITUDE_PRIOR_VARIANCE
-    log_var = 2.0 * full[d + 1] - 2.0 * log_rms  # noise variance relative to the signal's
-    nll += 0.5 * (log_var - _NOISE_PRIOR[0]) ** 2 / _NOISE_PRIOR[1]
-    grad[d + 1] += 2.0 * (log_var - _NOISE_PRIOR[0]) / _NOISE_PRIOR[1]
+    if noise_prior is not None:
+        location, variance = noise_prior
+        log_var = 2.0 * full[d + 1] - 2.0 * log_rms  # noise variance relative to the signal's
+        nll += 0.5 * (log_var - location) ** 2 / variance
+        grad[d + 1] += 2.0 * (log_var - location) / variance
     return float(nll), grad[free]
 
 
@@ -145,6 +165,8 @@ def fit_hyperparameters(
     kernel: str = "gaussian",
     min_noise: float = MIN_NOISE,
     seconds: float | None = None,
+    noise_prior: tuple[float, float] = NOISE_PRIOR,
+    start: Hyperparameters | None = None,
 ) -> Hyperparameters:
     """Gives the maximum-marginal-likelihood hyperparameters; the given ones stay fixed.
 
@@ -153,8 +175,10 @@ def fit_hyperparameters(
     better).
 
     ``widths`` fixes every width, or, where it holds NaN, only the others (a profile of the
-    objective over some widths, as `merit bench replay` draws). Starts from the defaults and
-    from ``restarts`` random perturbations of them (drawn from ``rng``); fitted widths stay in
+    objective over some widths, as `merit bench replay` draws). Starts from the defaults (or
+    ``start``) and from ``restarts`` random perturbations of them (drawn from ``rng``);
+    ``noise_prior`` is the (location, variance) of log σs² relative to the signal; fitted
+    widths stay in
     [SHORTEST_WIDTH, max_width] and the fitted noise in [min_noise, LARGEST_NOISE] times the
     targets' root-mean-square. Results are cached by their inputs, so rebuilding an
     optimizer from the same trials (as a server does) costs no second fit and gives the same
@@ -162,7 +186,8 @@ def fit_hyperparameters(
     """
     d = U.shape[1]
     scale = float(np.sqrt(np.mean(t**2))) or 1.0
-    start = default_hyperparameters(d, scale, max_width)
+    if start is None:
+        start = default_hyperparameters(d, scale, max_width)
     width_free = np.ones(d, dtype=bool) if widths is None else np.isnan(widths)
     fixed = np.log(
         np.concatenate(
@@ -187,6 +212,8 @@ def fit_hyperparameters(
         return assemble(fixed)
     draws = rng.standard_normal((restarts, int(free.sum())))
     parts = [U, t, fixed, free, draws, np.float64(max_width), np.float64(min_noise)]
+    if noise_prior != NOISE_PRIOR:
+        parts.append(np.array(noise_prior, dtype=np.float64))
     key = b"".join(part.tobytes() for part in parts) + kernel.encode()
     with _cache_lock:
         if key in _cache:
@@ -218,7 +245,7 @@ def fit_hyperparameters(
         result = scipy.optimize.minimize(
             negative_log_likelihood,
             x0,
-            args=(U, t, free, fixed, kernel),
+            args=(U, t, free, fixed, kernel, noise_prior),
             jac=True,
             method="L-BFGS-B",
             bounds=list(zip(lower, upper, strict=True)),
@@ -240,12 +267,91 @@ def fit_hyperparameters(
 
 
 def negative_log_posterior(
-    U: NDArray[np.float64], t: NDArray[np.float64], hyper: Hyperparameters, kernel: str
+    U: NDArray[np.float64],
+    t: NDArray[np.float64],
+    hyper: Hyperparameters,
+    kernel: str,
+    noise_prior: tuple[float, float] | None = NOISE_PRIOR,
 ) -> float:
     """Gives the objective the fit minimises, -log p(t | θ) - log p(θ) up to a constant, at
-    the hyperparameters θ (fixed ones included)."""
+    the hyperparameters θ (fixed ones included); ``noise_prior`` None leaves that prior out."""
     full = np.log(np.concatenate([hyper.widths, [hyper.amplitude, hyper.noise]]))
     value, _ = negative_log_likelihood(
-        full[:0], U, t, np.zeros(full.size, dtype=bool), full, kernel
+        full[:0], U, t, np.zeros(full.size, dtype=bool), full, kernel, noise_prior
     )
     return value
+
+
+def choose_noise_prior(
+    U: NDArray[np.float64],
+    t: NDArray[np.float64],
+    hyper: Hyperparameters,
+    *,
+    kernel: str,
+    max_width: float,
+    min_noise: float,
+    widths: NDArray[np.float64] | None,
+    amplitude: float | None,
+    seconds: float | None = None,
+) -> Hyperparameters:
+    """Gives ``hyper`` (fitted under the log-normal noise prior) or the fit under the flat one
+    where the rewards look noise-free: it explains the targets t better by more than
+    NOISELESS_GAIN_PER_TRIAL nats per trial of p(t | θ) p(θ) without the noise prior, its σs is
+    at most NOISELESS_DROP times hyper's, and no two different points share a target exactly
+    (clipped or rounded rewards do, and a run of equal values is explained exactly however
+    noisy the rest).
+
+    The log-normal prior keeps σs within a factor of 3 of 0.14 of the signal: right for a
+    robot's returns, wrong for a simulator whose rewards have no noise, where it blurs every
+    difference below that level and the search cannot refine its best trials. The flat fit
+    starts from ``hyper`` (one L-BFGS-B run, no restarts).
+    """
+    distinct = np.unique(np.column_stack([U, t]), axis=0)  # a point told twice counts once
+    if np.unique(distinct[:, -1]).size < distinct.shape[0]:
+        return hyper
+    flat = fit_hyperparameters(
+        U,
+        t,
+        amplitude=amplitude,
+        noise=None,
+        widths=widths,
+        rng=np.random.default_rng(0),
+        restarts=0,
+        max_width=max_width,
+        kernel=kernel,
+        min_noise=min_noise,
+        seconds=seconds,
+        noise_prior=FLAT_NOISE_PRIOR,
+        start=hyper,
+    )
+    gain = negative_log_posterior(U, t, hyper, kernel, None) - negative_log_posterior(
+        U, t, flat, kernel, None
+    )
+    if gain > NOISELESS_GAIN_PER_TRIAL * t.size and flat.noise <= NOISELESS_DROP * hyper.noise:
+        return Hyperparameters(flat.amplitude, flat.noise, flat.widths, hyper.warped, True)
+    return hyper
+
+
+def fit_choosing_noise(
+    U: NDArray[np.float64], t: NDArray[np.float64], **fit: Any
+) -> Hyperparameters:
+    """Gives `fit_hyperparameters` (U, t, **fit) under the log-normal noise prior, or under the
+    flat one where it explains t clearly better (`choose_noise_prior`; setting ``noise_prior``
+    "adaptive"). With the noise given (``noise`` not None) there is nothing to choose."""
+    started = time.monotonic()
+    hyper = fit_hyperparameters(U, t, **fit)
+    if fit.get("noise") is not None:
+        return hyper
+    seconds = fit.get("seconds")
+    left = None if seconds is None else max(1e-3, seconds - (time.monotonic() - started))
+    return choose_noise_prior(
+        U,
+        t,
+        hyper,
+        kernel=fit.get("kernel", "gaussian"),
+        max_width=fit.get("max_width", 20.0),
+        min_noise=fit.get("min_noise", MIN_NOISE),
+        widths=fit.get("widths"),
+        amplitude=fit.get("amplitude"),
+        seconds=left,
+    )

@@ -19,7 +19,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import qmc
 
-from ._fit import Hyperparameters, default_hyperparameters, fit_hyperparameters
+from ._fit import (
+    Hyperparameters,
+    default_hyperparameters,
+    fit_choosing_noise,
+    fit_hyperparameters,
+)
 from ._gp import GaussianProcess, squared_distances
 from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
@@ -455,6 +460,7 @@ class Optimizer:
             "merit_at_infinity": self._sign * far,
             "fitted_trials": self._fit_in_use(),
             "warped": model.hyper.warped,
+            "noise_prior": "flat" if model.hyper.flat_noise else "lognormal",
         }
 
     # ---- deferred fits (a server's) ------------------------------------------------------
@@ -945,17 +951,21 @@ class Optimizer:
             "min_noise": s.min_noise,
             "seconds": s.fit_seconds,
         }
+        choose_noise = s.noise_prior == "adaptive"
         if s.warping != "none" and s.standardize:
-            # Two fits, the plain and the warped GP, and the better explanation of r is kept.
+            # Two fits, the plain and the warped GP, and the better explanation of r is kept;
+            # then, with noise_prior "adaptive", the better of two noise priors for it.
             return functools.partial(
                 fit_choosing_warp,
                 U,
                 r,
                 prior_mean=s.prior_mean,
                 tail=s.warping == "tail",
+                choose_noise=choose_noise,
                 **options,
             )
-        return functools.partial(fit_hyperparameters, U, self._targets(r).to_model(r), **options)
+        fit = fit_choosing_noise if choose_noise else fit_hyperparameters
+        return functools.partial(fit, U, self._targets(r).to_model(r), **options)
 
     def _model(self) -> _Model:
         """Gives the GP on the told trials plus the pending believers (cached per state)."""

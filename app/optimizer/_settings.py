@@ -14,11 +14,13 @@ from ._warp import WARPINGS
 # The version of the defaults (and presets) that Settings() resolves with. A study stores its
 # settings resolved at creation, with this number, so a change of defaults never changes a study
 # that exists: 1 until the exploration defaults (kappa_growth, face_starts, no_repeats), 2 from
-# them, 3 from the reward warp (warping "tail"); docs: exploration.
-SETTINGS_VERSION = 3
+# them, 3 from the reward warp (warping "tail"), 4 from the noise prior chosen by the evidence
+# (noise_prior "adaptive"); docs: exploration.
+SETTINGS_VERSION = 4
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
 KAPPA_CLOCKS = ("trials", "stagnation")
+NOISE_PRIORS = ("adaptive", "lognormal")
 
 
 @dataclass(frozen=True)
@@ -48,7 +50,9 @@ class Settings:
     fits the GP both to the rewards and to a Yeo-Johnson warp of those below their mean, and
     keeps the warp where it explains them clearly better, so a cost whose range spans orders
     of magnitude is modelled where it matters (near the best trials); "power" warps all of
-    them; "none" models the rewards as told.
+    them; "none" models the rewards as told. ``noise_prior`` "adaptive" fits σs under its
+    log-normal prior and under a flat one, and keeps the flat fit where it explains the
+    rewards clearly better (a simulator without noise); "lognormal" always keeps the first.
     """
 
     preset: str | None = None
@@ -67,6 +71,7 @@ class Settings:
     standardize: bool = True
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
     warping: str = "tail"  # warp bad rewards where that explains them better (_warp.py)
+    noise_prior: str = "adaptive"  # σs's log-normal prior, or a flat one where rewards look exact
     kernel: str = "matern52"  # Matérn 5/2, or the paper's "gaussian" (see _kernels.py)
     max_width: float | None = None  # fitted widths ≤ this (box lengths); None: default_max_width
     min_noise: float = MIN_NOISE  # fitted σs ≥ this × the targets' rms (model units): 1e-5
@@ -225,6 +230,10 @@ def _check(s: Settings) -> None:
         raise ValueError(f"setting 'prior_mean' must be one of {PRIOR_MEANS}, got {s.prior_mean!r}")
     if s.warping not in WARPINGS:
         raise ValueError(f"setting 'warping' must be one of {WARPINGS}, got {s.warping!r}")
+    if s.noise_prior not in NOISE_PRIORS:
+        raise ValueError(
+            f"setting 'noise_prior' must be one of {NOISE_PRIORS}, got {s.noise_prior!r}"
+        )
     if s.kernel not in KERNELS:
         raise ValueError(f"setting 'kernel' must be one of {KERNELS}, got {s.kernel!r}")
     _number("max_width", s.max_width, allow_none=True)
@@ -266,6 +275,7 @@ _PAPER_SEARCH: dict[str, Any] = {
     "face_starts": False,
     "no_repeats": False,
     "warping": "none",
+    "noise_prior": "lognormal",
 }
 
 PRESETS: dict[str, Settings] = {

@@ -28,7 +28,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import optimize
 
-from ._fit import Hyperparameters, fit_hyperparameters, negative_log_posterior
+from ._fit import (
+    MIN_NOISE,
+    Hyperparameters,
+    choose_noise_prior,
+    fit_hyperparameters,
+    negative_log_posterior,
+)
 
 WARPINGS = ("none", "power", "tail")
 
@@ -213,6 +219,7 @@ def fit_choosing_warp(
     kernel: str,
     tail: bool = False,
     seconds: float | None = None,
+    choose_noise: bool = False,
     **fit: Any,
 ) -> Hyperparameters:
     """Gives the fitted hyperparameters of the GP on the plain or on the warped rewards,
@@ -220,14 +227,32 @@ def fit_choosing_warp(
     warped one's with the log-Jacobian of the warp, and by more than WARP_GAIN_PER_TRIAL nats
     per trial (the warped GP of Snelson et al. 2004, its warp chosen between two candidates).
     A cost of huge range is explained far better warped; noisy rewards of even spread are not,
-    and keep the plain GP (docs: exploration)."""
+    and keep the plain GP (docs: exploration). With ``choose_noise``, the noise prior of the
+    GP kept is chosen next (`choose_noise_prior`)."""
     started = time.monotonic()
     plain = make_targets(r, prior_mean)
     t = plain.to_model(r)
     hyper = fit_hyperparameters(U, t, kernel=kernel, seconds=seconds, **fit)
+
+    def noise_chosen(targets: NDArray[np.float64], chosen: Hyperparameters) -> Hyperparameters:
+        if not choose_noise or fit.get("noise") is not None:
+            return chosen
+        left = None if seconds is None else max(1e-3, seconds - (time.monotonic() - started))
+        return choose_noise_prior(
+            U,
+            targets,
+            chosen,
+            kernel=kernel,
+            max_width=fit.get("max_width", 20.0),
+            min_noise=fit.get("min_noise", MIN_NOISE),
+            widths=fit.get("widths"),
+            amplitude=fit.get("amplitude"),
+            seconds=left,
+        )
+
     warp = fit_warp(r, tail=tail)
     if warp is None:
-        return hyper
+        return noise_chosen(t, hyper)
     warped = make_targets(r, prior_mean, warp)
     tw = warped.to_model(r)
     left = None if seconds is None else max(1e-3, seconds - (time.monotonic() - started))
@@ -237,12 +262,12 @@ def fit_choosing_warp(
     cost_plain = negative_log_posterior(U, t, hyper, kernel) + n * math.log(plain.scale)
     slopes = warp.slope(r)
     if not np.all(slopes > 0.0):
-        return hyper
+        return noise_chosen(t, hyper)
     cost_warped = (
         negative_log_posterior(U, tw, hyper_w, kernel)
         + n * math.log(warped.scale)
         - float(np.sum(np.log(slopes)))
     )
     if cost_plain - cost_warped > WARP_GAIN_PER_TRIAL * n:
-        return replace(hyper_w, warped=True)
-    return hyper
+        return noise_chosen(tw, replace(hyper_w, warped=True))
+    return noise_chosen(t, hyper)

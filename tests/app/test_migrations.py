@@ -110,7 +110,8 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
     pd_preset = {"amplitude": 0.7071067811865476, "standardize": False, "max_width": 20.0}
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
         got = {n: api.get(f"/v1/studies/{n}").json() for n in before}
-        unwarped = {"warping": "none"}  # revision 0010 (version 3's warp) for old studies
+        # Revisions 0010 (version 3's warp) and 0011 (version 4's noise prior) for old studies.
+        unwarped = {"warping": "none", "noise_prior": "lognormal"}
         assert got["defaults"]["settings"] == {**version_1, **before["defaults"], **unwarped}
         assert got["leased"]["settings"] == {**version_1, **before["leased"], **unwarped}
         assert got["pd"]["settings"] == {
@@ -147,10 +148,12 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
 
 
 def test_revision_0010_keeps_old_studies_unwarped_and_new_ones_get_the_warp(db_url: str) -> None:
-    from app.optimizer import Settings
+    from app.optimizer import SETTINGS_VERSION, Settings
 
     upgrade_database(db_url, "0009")
-    version_2 = {k: v for k, v in Settings().to_dict().items() if k != "warping"}
+    version_2 = {
+        k: v for k, v in Settings().to_dict().items() if k not in ("warping", "noise_prior")
+    }
     _insert_studies(db_url, {"old": version_2, "chose": {**version_2, "warping": "power"}})
     upgrade_database(db_url)
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
@@ -161,13 +164,37 @@ def test_revision_0010_keeps_old_studies_unwarped_and_new_ones_get_the_warp(db_u
             json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]},
         )
         assert made.json()["settings"]["warping"] == "tail"
-        assert made.json()["settings_version"] == 3
+        assert made.json()["settings_version"] == SETTINGS_VERSION
         for name in ("old", "new"):
             assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200
     _downgrade(db_url, "0009")
     decoded = _stored_settings(db_url)
     assert all("warping" not in settings for settings in decoded.values())  # 0009 refuses it
     assert decoded["old"] == version_2
+
+
+def test_revision_0011_keeps_old_studies_on_the_lognormal_noise_prior(db_url: str) -> None:
+    from app.optimizer import SETTINGS_VERSION, Settings
+
+    upgrade_database(db_url, "0010")
+    version_3 = {k: v for k, v in Settings().to_dict().items() if k != "noise_prior"}
+    _insert_studies(db_url, {"old": version_3, "chose": {**version_3, "noise_prior": "adaptive"}})
+    upgrade_database(db_url)
+    with TestClient(create_app(ServerSettings(db=db_url))) as api:
+        assert api.get("/v1/studies/old").json()["settings"]["noise_prior"] == "lognormal"
+        assert api.get("/v1/studies/chose").json()["settings"]["noise_prior"] == "adaptive"
+        made = api.post(
+            "/v1/studies",
+            json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]},
+        )
+        assert made.json()["settings"]["noise_prior"] == "adaptive"
+        assert made.json()["settings_version"] == SETTINGS_VERSION == 4
+        for name in ("old", "new"):
+            assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200
+    _downgrade(db_url, "0010")
+    decoded = _stored_settings(db_url)
+    assert all("noise_prior" not in settings for settings in decoded.values())  # 0010 refuses it
+    assert decoded["old"] == version_3
 
 
 def test_revision_0007_keeps_old_failures_released_as_they_ran(db_url: str) -> None:

@@ -113,6 +113,8 @@ def test_every_start_climbs_to_its_end_only_in_the_paper_presets() -> None:
         ({"min_noise": -1e-5}, "min_noise"),
         ({"min_noise": 1.5}, "min_noise"),
         ({"min_noise": float("inf")}, "min_noise"),
+        ({"noise_prior": "flat"}, "'noise_prior' must be one of"),
+        ({"noise_prior": None}, "'noise_prior' must be one of"),
     ],
 )
 def test_bad_prior_mean_or_max_width_raise_a_clear_value_error(
@@ -120,3 +122,31 @@ def test_bad_prior_mean_or_max_width_raise_a_clear_value_error(
 ) -> None:
     with pytest.raises(ValueError, match=message):
         Settings.from_dict(settings)
+
+
+def test_the_noise_prior_is_chosen_by_default_and_fixed_in_the_paper_presets() -> None:
+    assert Settings().noise_prior == "adaptive"
+    for name in ("paper-1d", "pd", "grasp", "quick"):
+        assert PRESETS[name].noise_prior == "lognormal"
+
+
+def _bowl_best(settings: dict[str, object]) -> tuple[float, float]:
+    """Runs 40 trials on a noise-free bowl in 2-D and gives the best cost and the fitted σs."""
+    opt = Optimizer([(-5.0, 5.0)] * 2, seed=11, settings=settings)
+    centre = np.array([1.3, -2.2])
+    best = np.inf
+    for _ in range(40):
+        x = np.asarray(opt.ask())
+        cost = float(np.sum((x - centre) ** 2))
+        opt.tell(x, -cost)
+        best = min(best, cost)
+    return best, float(opt.hyperparameters["noise"])
+
+
+def test_a_noise_free_bowl_is_refined_far_below_what_the_lognormal_noise_prior_allows() -> None:
+    """Under the log-normal prior σs stays near an eighth of the rewards' spread, so the search
+    cannot tell its best trials apart below that; "adaptive" fits the bowl as noise-free."""
+    best_adaptive, noise_adaptive = _bowl_best({})
+    best_lognormal, noise_lognormal = _bowl_best({"noise_prior": "lognormal"})
+    assert noise_adaptive < 0.1 * noise_lognormal
+    assert best_adaptive < 1e-5 < best_lognormal

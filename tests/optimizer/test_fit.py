@@ -6,22 +6,120 @@ import numpy as np
 import pytest
 from scipy.optimize import approx_fprime
 
-from app.optimizer._fit import fit_hyperparameters, negative_log_likelihood
+from app.optimizer._fit import (
+    FLAT_NOISE_PRIOR,
+    NOISE_PRIOR,
+    NOISELESS_GAIN_PER_TRIAL,
+    Hyperparameters,
+    fit_choosing_noise,
+    fit_hyperparameters,
+    negative_log_likelihood,
+    negative_log_posterior,
+)
 
 
+@pytest.mark.parametrize("noise_prior", [NOISE_PRIOR, FLAT_NOISE_PRIOR, None])
 @pytest.mark.parametrize("kernel", ["gaussian", "matern52"])
-def test_likelihood_gradient_matches_finite_differences(kernel: str) -> None:
+def test_likelihood_gradient_matches_finite_differences(
+    kernel: str, noise_prior: tuple[float, float] | None
+) -> None:
     rng = np.random.default_rng(0)
     U = rng.random((20, 3))
     t = np.sin(5 * U[:, 0]) + 0.1 * rng.standard_normal(20)
     fixed = np.log(np.array([0.3, 0.5, 0.8, 1.2, 0.1]))
     free = np.ones(5, dtype=bool)
     theta = fixed + 0.1 * rng.standard_normal(5)
-    _, grad = negative_log_likelihood(theta, U, t, free, fixed, kernel)
+    _, grad = negative_log_likelihood(theta, U, t, free, fixed, kernel, noise_prior)
     numeric = approx_fprime(
-        theta, lambda th: negative_log_likelihood(th, U, t, free, fixed, kernel)[0]
+        theta, lambda th: negative_log_likelihood(th, U, t, free, fixed, kernel, noise_prior)[0]
     )
     np.testing.assert_allclose(grad, numeric, rtol=1e-4, atol=1e-4)
+
+
+def _fit(U: np.ndarray, t: np.ndarray, **options: object) -> Hyperparameters:
+    kwargs: dict = {"amplitude": None, "noise": None, "widths": None, "restarts": 2}
+    kwargs.update(options, rng=np.random.default_rng(0), kernel="matern52", max_width=1.0)
+    return fit_hyperparameters(U, t, **kwargs)
+
+
+def test_the_noise_prior_left_out_costs_exactly_its_term() -> None:
+    rng = np.random.default_rng(4)
+    U = rng.random((15, 2))
+    t = np.cos(4 * U[:, 0]) + 0.02 * rng.standard_normal(15)
+    h = _fit(U, t)
+    rms = np.sqrt(np.mean(t**2))
+    log_var = 2 * np.log(h.noise / rms)
+    term = 0.5 * (log_var - NOISE_PRIOR[0]) ** 2 / NOISE_PRIOR[1]
+    with_prior = negative_log_posterior(U, t, h, "matern52")
+    without = negative_log_posterior(U, t, h, "matern52", None)
+    assert with_prior - without == pytest.approx(term, rel=1e-9)
+
+
+def test_a_noise_free_reward_is_fitted_under_the_flat_noise_prior() -> None:
+    """A smooth reward without noise: the log-normal prior holds σs near an eighth of the
+    signal's size; the flat one explains the rewards by far better, with σs ten times lower."""
+    rng = np.random.default_rng(2)
+    U = rng.random((30, 2))
+    t = -np.sum((U - 0.4) ** 2, axis=1) * 10.0
+    t = (t - t.min()) / t.std()
+    lognormal = _fit(U, t)
+    chosen = fit_choosing_noise(U, t, **_options())
+    assert chosen.noise < 0.1 * lognormal.noise
+    gain = negative_log_posterior(U, t, lognormal, "matern52", None) - negative_log_posterior(
+        U, t, chosen, "matern52", None
+    )
+    assert gain > NOISELESS_GAIN_PER_TRIAL * t.size
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_noisy_rewards_keep_the_lognormal_noise_prior_fit_exactly(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    U = rng.random((25, 2))
+    t = np.sin(5 * U[:, 0]) * np.cos(3 * U[:, 1]) + 0.1 * rng.standard_normal(25)
+    t = (t - t.min()) / t.std()
+    lognormal = _fit(U, t)
+    chosen = fit_choosing_noise(U, t, **_options())
+    assert chosen == lognormal  # the same fit, not a refit near it
+
+
+def test_rewards_that_tie_at_different_points_keep_the_lognormal_fit() -> None:
+    """A floor (clipped rewards) gives the same value at many points: a run of equal values is
+    explained exactly whatever the noise elsewhere, so it never counts as noise-free."""
+    rng = np.random.default_rng(5)
+    U = rng.random((30, 2))
+    t = np.maximum(-np.sum((U - 0.4) ** 2, axis=1) * 10.0 + 1.0, 0.0)
+    assert np.sum(t == 0.0) > 2
+    assert fit_choosing_noise(U, t, **_options()) == _fit(U, t)
+    smooth = -np.sum((U - 0.4) ** 2, axis=1) * 10.0 + 1.0  # the same without the floor
+    assert fit_choosing_noise(U, smooth, **_options()).flat_noise
+
+
+def test_a_point_told_twice_with_the_same_reward_is_no_tie() -> None:
+    rng = np.random.default_rng(6)
+    U = rng.random((30, 2))
+    U[-1] = U[0]
+    t = -np.sum((U - 0.4) ** 2, axis=1) * 10.0 + 1.0
+    assert fit_choosing_noise(U, t, **_options()).flat_noise
+
+
+def test_a_given_noise_is_not_chosen_again() -> None:
+    rng = np.random.default_rng(3)
+    U = rng.random((20, 1))
+    t = U[:, 0] ** 2
+    given = fit_choosing_noise(U, t, **{**_options(), "noise": 0.1})
+    assert given.noise == 0.1
+
+
+def _options() -> dict:
+    return {
+        "amplitude": None,
+        "noise": None,
+        "widths": None,
+        "restarts": 2,
+        "rng": np.random.default_rng(0),
+        "kernel": "matern52",
+        "max_width": 1.0,
+    }
 
 
 def test_fit_recovers_an_irrelevant_dimension_and_the_noise() -> None:

@@ -1,0 +1,51 @@
+"""Studies made before the noise prior chosen by the evidence (setting ``noise_prior``,
+settings version 4) keep the fit they ran with: their resolved settings get
+``"noise_prior": "lognormal"``. New studies get the current default, "adaptive" (a flat prior
+on σs where the rewards look noise-free: docs/exploration.md).
+
+Without this, upgrading the server would change the model of every running study between one
+ask and the next, since a stored study's missing key takes today's default.
+
+The downgrade drops the key, which the code of revision 0010 does not know (it refuses unknown
+settings): a study made with version 4 then keeps the log-normal prior.
+
+Revision ID: 0011
+Revises: 0010
+Create Date: 2026-12-17
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from app.migration_tools import rewrite_study_settings
+
+revision: str = "0011"
+down_revision: str | None = "0010"
+branch_labels: str | Sequence[str] | None = None
+depends_on: str | Sequence[str] | None = None
+
+NOISE_PRIOR = "noise_prior"
+
+
+def _pin(settings: dict[str, Any]) -> bool:
+    if NOISE_PRIOR in settings:
+        return False
+    settings[NOISE_PRIOR] = "lognormal"
+    return True
+
+
+def _unpin(settings: dict[str, Any]) -> bool:
+    if NOISE_PRIOR not in settings:
+        return False
+    del settings[NOISE_PRIOR]
+    return True
+
+
+def upgrade() -> None:
+    rewrite_study_settings(_pin)
+
+
+def downgrade() -> None:
+    rewrite_study_settings(_unpin)
