@@ -79,7 +79,7 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
     ),
     "noise_prior": (
         '"adaptive", "lognormal"',
-        'with σs fitted: each fit fits σs under its log-normal prior (log σs² ~ N(−4, 1) relative to the signal: σs about 0.14 of its size, within a factor of 3) and again under a flat one, and keeps the second only where it explains the rewards better by more than 0.2 nats per trial, as a simulator\'s noise-free rewards do; X, and the search cannot refine its best trials. "lognormal": always the first fit ([exploration](exploration.md#a-noise-prior-that-lets-a-simulator-be-exact))',
+        "with σs fitted: each fit fits σs under its log-normal prior (log σs² ~ N(−4, 1) relative to the signal: σs about 0.14 of its size, within a factor of 3) and again under a flat one, and keeps the flat fit where the rewards look noise-free: it explains them better by more than 0.2 nats per trial, its σs is at most a tenth of the other's, and no two points share a reward exactly (clipped rewards do). Otherwise the prior blurs a simulator's differences below a seventh of the rewards' spread, and the search cannot refine its best trials. \"lognormal\": always the first fit (exploration)",
     ),
     "kernel": (
         '"matern52", "gaussian"',
