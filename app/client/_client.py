@@ -286,10 +286,13 @@ class MeritClient:
         )
         return answer
 
-    def trials(self, study: str, state: str | None = None) -> list[dict[str, Any]]:
-        """Gives the study's trials in id order (only those in `state` when given)."""
+    def trials(
+        self, study: str, state: str | None = None, after: int | None = None
+    ) -> list[dict[str, Any]]:
+        """Gives the study's trials in id order (only those in `state` when given; `after`:
+        only those numbered above it, and the pending or expired ones at or below it)."""
         answer: list[dict[str, Any]] = self._request(
-            "GET", f"/v1/studies/{_segment(study)}/trials", state=state
+            "GET", f"/v1/studies/{_segment(study)}/trials", state=state, after=after
         )
         return answer
 

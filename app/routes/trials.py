@@ -74,13 +74,31 @@ def list_trials(
     request: Request,
     format: Annotated[Literal["json", "csv"], Query(description="answer format")] = "json",
     state: Annotated[State | None, Query(description="only trials in this state")] = None,
+    after: Annotated[
+        int | None,
+        Query(
+            ge=-1,
+            le=MAX_INT,
+            description="only the trials numbered above it, and those at or below it that are "
+            "pending or expired (the ones whose state may still change): what a copy read up "
+            "to trial `after` may lack",
+        ),
+    ] = None,
 ) -> list[TrialPublic] | Response:
-    """Lists the study's trials in id order, as JSON or (`?format=csv`) as CSV."""
-    refuse_unknown_query(request, {"format": "json or csv", "state": "a trial state"})
+    """Lists the study's trials in id order, as JSON or (`?format=csv`) as CSV.
+
+    To follow a study, keep its trials and ask `after` = the lowest number you hold pending, less
+    one (else the highest you hold): a complete or failed trial never changes again, and one you
+    hold as expired that the answer lacks was told or failed since (ask again below it).
+    """
+    refuse_unknown_query(
+        request,
+        {"format": "json or csv", "state": "a trial state", "after": "a trial number"},
+    )
     if format == "csv":
         return Response(
-            service.trials_csv(name, state),
+            service.trials_csv(name, state, after),
             media_type="text/csv",
             headers={"Content-Disposition": f'attachment; filename="{name}-trials.csv"'},
         )
-    return service.trials(name, state)
+    return service.trials(name, state, after)

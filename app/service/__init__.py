@@ -110,10 +110,13 @@ class Service:
         """Stores a completed trial run elsewhere (a demonstration, imported history)."""
         return self.records.add(name, params, reward, info, worker)
 
-    def trials(self, name: str, state: str | None = None) -> list[TrialPublic]:
-        """Gives the study's trials in id order, optionally only those in one state."""
-        return self.records.of(name, state)
+    def trials(
+        self, name: str, state: str | None = None, after: int | None = None
+    ) -> list[TrialPublic]:
+        """Gives the study's trials in id order, optionally only those in one state (`after`:
+        numbered above it, or pending or expired)."""
+        return self.records.of(name, state, after)
 
-    def trials_csv(self, name: str, state: str | None = None) -> str:
+    def trials_csv(self, name: str, state: str | None = None, after: int | None = None) -> str:
         """Gives the study's trials as CSV: one column per parameter, then the trial's fields."""
-        return self.records.as_csv(name, state)
+        return self.records.as_csv(name, state, after)

@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel
 from sqlalchemy import delete as sql_delete
-from sqlalchemy import func, select
+from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session, defer
 
 from app.errors import NotFoundError
@@ -364,8 +364,10 @@ def study_settings(session: Session, study_id: int) -> dict[str, Any]:
     return session.scalar(select(Study.settings).where(Study.id == study_id)) or {}
 
 
-def trials_of(session: Session, study: Study) -> list[Trial]:
-    """Gives the study's trials in id order."""
-    return list(
-        session.scalars(select(Trial).where(Trial.study_id == study.id).order_by(Trial.id)).all()
-    )
+def trials_of(session: Session, study: Study, after: int | None = None) -> list[Trial]:
+    """Gives the study's trials in id order (`after`: those numbered above it, and the ones
+    numbered at or below it whose state may still change, stored as pending)."""
+    query = select(Trial).where(Trial.study_id == study.id)
+    if after is not None:
+        query = query.where(or_(Trial.number > after, Trial.state == PENDING))
+    return list(session.scalars(query.order_by(Trial.id)).all())

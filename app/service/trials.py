@@ -107,19 +107,23 @@ class Trials:
             session.flush()
             return store.trial_public(trial, study.name, now)
 
-    def of(self, name: str, state: str | None = None) -> list[TrialPublic]:
-        """Gives the study's trials in id order, optionally only those in one state."""
+    def of(
+        self, name: str, state: str | None = None, after: int | None = None
+    ) -> list[TrialPublic]:
+        """Gives the study's trials in id order, optionally only those in one state (`after`:
+        numbered above it, or pending or expired)."""
         with self.db.session() as session:
             study = store.study_by_name(session, name)
             now = store.utc_now()
             public = [
-                store.trial_public(t, study.name, now) for t in store.trials_of(session, study)
+                store.trial_public(t, study.name, now)
+                for t in store.trials_of(session, study, after)
             ]
         return [t for t in public if state is None or t.state == state]
 
-    def as_csv(self, name: str, state: str | None = None) -> str:
+    def as_csv(self, name: str, state: str | None = None, after: int | None = None) -> str:
         """Gives the study's trials as CSV: one column per parameter, then the trial's fields."""
-        trials = self.of(name, state)
+        trials = self.of(name, state, after)
         with self.db.session() as session:
             names = [p.name for p in store.parameters(store.study_by_name(session, name))]
         out = io.StringIO()

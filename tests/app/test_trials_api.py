@@ -285,6 +285,38 @@ def test_trials_are_listed_as_json_by_state_and_as_csv(api: httpx.Client) -> Non
     assert api.get("/v1/studies/s/trials", params={"format": "xml"}).status_code == 422
 
 
+def test_after_gives_what_a_copy_up_to_that_number_may_lack(api: httpx.Client) -> None:
+    make_study(api, settings={"n_initial": 4, "lease_seconds": 0.5})
+    stale = _ask(api)  # number 0: left to expire
+    time.sleep(0.6)
+    told = ask_tell(api, "s", 2)  # numbers 1 and 2
+    pending = _ask(api)  # number 3, pending
+
+    def after(n: int, **params: Any) -> list[dict[str, Any]]:
+        response = api.get("/v1/studies/s/trials", params={"after": n, **params})
+        assert response.status_code == 200, response.text
+        answer: list[dict[str, Any]] = response.json()
+        return answer
+
+    # The new trials, and the ones numbered at or below that may still change.
+    assert [t["number"] for t in after(1)] == [0, 2, 3]
+    assert [t["state"] for t in after(1)] == ["expired", "complete", "pending"]
+    assert [t["number"] for t in after(3)] == [0, 3]
+    assert [t["number"] for t in after(-1)] == [0, 1, 2, 3]
+    assert [t["number"] for t in after(1, state="complete")] == [2]
+    csv_text = api.get("/v1/studies/s/trials", params={"after": 3, "format": "csv"}).text
+    rows = list(csv.DictReader(io.StringIO(csv_text)))
+    assert [int(r["number"]) for r in rows] == [0, 3]
+    # Once told, the late trial is settled: no longer in an answer below its number.
+    assert _tell(api, stale["trial_id"], 0.5).status_code == 200
+    assert _tell(api, pending["trial_id"], 0.6).status_code == 200
+    assert after(3) == []
+    assert [t["id"] for t in after(0)] == [t["id"] for t in told] + [pending["trial_id"]]
+    for bad in ("-2", "x", str(2**31)):
+        response = api.get("/v1/studies/s/trials", params={"after": bad})
+        assert response.status_code == 422, bad
+
+
 def test_predict_gives_the_models_mean_std_and_merit(api: httpx.Client) -> None:
     from app.optimizer import Optimizer
 
