@@ -16,21 +16,30 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import hashlib
-import json
 import math
 import signal
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from datetime import datetime
 from typing import Any
 
 import numpy as np
 import viser
 import viser.uplot as uplot
+from pydantic import TypeAdapter
 
-from app.client import MeritAPIError, MeritClient, ServerUnreachableError
+from app.client import (
+    MeritAPIError,
+    MeritClient,
+    Prediction,
+    Recommendation,
+    ServerUnreachableError,
+    Study,
+    Trial,
+    Value,
+)
 from dashboard import geometry, plots, views
 from dashboard.access import Gate, gated, view_of
 from dashboard.page import (
@@ -49,7 +58,7 @@ from dashboard.page import (
 )
 from dashboard.replay import Replay, Replayer, pick_trial, replay_task
 from dashboard.scene import Scene
-from dashboard.source import connect
+from dashboard.source import TrialLog, connect
 
 _EMPTY = np.zeros(0)
 NO_NUMERIC = "(no numeric parameter)"  # the slice's selector on a study of choices only
@@ -59,9 +68,17 @@ NO_PAIR = "(fewer than two numeric parameters)"  # the contour's selectors then
 LIST_EVERY_S = 5.0  # the study list, for the selectors
 HISTORY = 1000  # timings kept, for `merit`'s benchmark of the page
 MODEL_EVERY_S = 3.0  # the study's model and the slice; counts and best come from the trials
+# An image is drawn again for new trials no sooner than this, nor than twice its last drawing
+# took (10,000 lines of parallel coordinates take about 3 s), so its process leaves the
+# server and the poller their cores.
+REDRAW_EVERY_S = 1.0
+REDRAW_FACTOR = 2.0
 PLAY_FPS = 20.0  # frames a playing replay is redrawn per second of wall time
 PLAY_SPEED = 0.5  # simulated seconds per wall second: a 1.5 s episode plays in 3 s
 PLAY_HOLD_S = 1.0  # a replay rests this long (simulated) on its last frame before it loops
+_STUDIES = TypeAdapter(list[Study])
+_NO_TRIALS = TrialLog("")  # what a viewer without a study is shown
+_PREDICTIONS = TypeAdapter(list[Prediction])
 
 
 @dataclass
@@ -79,8 +96,8 @@ class _SlicePrediction:
     """The server's predictions along the slice, and for which study state they were made."""
 
     ident: tuple[str, str]  # (study, parameter)
-    points: list[dict[str, float]]
-    predictions: list[dict[str, Any]]
+    points: list[dict[str, Value]]
+    predictions: list[Prediction]
     made_at: float  # time.monotonic()
 
 
@@ -88,20 +105,37 @@ class _SlicePrediction:
 class _ContourPrediction:
     """The server's predictions on a contour's grid (views.contour_points), row by row."""
 
-    study: dict[str, Any]  # as read with its model: the incumbent the others are held at
+    study: Study  # as read with its model: the incumbent the others are held at
     x: np.ndarray  # (gx,)
     y: np.ndarray  # (gy,)
-    predictions: list[dict[str, Any]]  # gy·gx
+    predictions: list[Prediction]  # gy·gx
     made_at: float  # time.monotonic()
 
 
 @dataclass(frozen=True)
 class _StudyRead:
-    """A study as last read with its model, and how many complete trials it had then."""
+    """A study as last read with its model (and the point to deploy), and how many complete
+    trials it had then."""
 
-    study: dict[str, Any]
+    study: Study
+    recommendation: Recommendation | None
     read_at: float  # time.monotonic()
     complete: int
+
+
+@dataclass(frozen=True)
+class _Image:
+    """An image drawn by the plot thread: what it was drawn from (a digest), its pixels (None
+    when drawing failed), when and in how long."""
+
+    source: str
+    pixels: np.ndarray | None
+    drawn_at: float  # time.monotonic()
+    spent: float  # s
+
+    def due(self, now: float) -> bool:
+        """Whether it may be drawn again for newer trials."""
+        return now - self.drawn_at >= max(REDRAW_EVERY_S, REDRAW_FACTOR * self.spent)
 
 
 @dataclass
@@ -109,17 +143,18 @@ class _Shared:
     """State read by the poller and written by callbacks (guarded by Dashboard._lock)."""
 
     names: list[str] | None = None  # the study list, as last read
+    created: dict[str, datetime | None] = field(default_factory=dict)  # by name, from the list
     listed_at: float = -math.inf
+    logs: dict[str, TrialLog] = field(default_factory=dict)  # the viewed studies' trials
     studies: dict[str, _StudyRead] = field(default_factory=dict)  # the viewed ones, with model
     slices: dict[tuple[str, str], _SlicePrediction] = field(default_factory=dict)
     wanted: set[tuple[str, str, int]] = field(default_factory=set)  # (study, parameter, complete)
     # The contours' predictions by (study, x, y), and those the model thread is to make.
     contours: dict[tuple[str, str, str], _ContourPrediction] = field(default_factory=dict)
     wanted_contours: set[tuple[str, str, str]] = field(default_factory=set)
-    # Images drawn by the plot thread, by ("parallel", study) or ("contour", study, x, y): what
-    # they were drawn from (a digest) and the pixels (None when drawing failed); and the ones
-    # to draw, the newest ask per image.
-    images: dict[tuple[str, ...], tuple[str, np.ndarray | None]] = field(default_factory=dict)
+    # Images drawn by the plot thread, by ("parallel", study) or ("contour", study, x, y), and
+    # the ones to draw, the newest ask per image.
+    images: dict[tuple[str, ...], _Image] = field(default_factory=dict)
     jobs: dict[tuple[str, ...], tuple[str, Callable[[], np.ndarray]]] = field(default_factory=dict)
     history: list[Timing] = field(default_factory=list)
     model_reads: list[float] = field(default_factory=list)  # seconds per model read
@@ -147,16 +182,19 @@ class Viewer:
     shown: dict[str, int] = field(default_factory=dict)  # id() of the image each handle shows
 
 
-Fetched = tuple[Mapping[str, Any] | None, list[dict[str, Any]], "views.MeritSlice | None"]
+@dataclass(frozen=True)
+class Fetched:
+    """What one viewer is shown: its study (with counts and best from the trials), the study's
+    trials as last read, and the merit slice; no study yet: None and an empty log."""
 
+    study: Study | None
+    log: TrialLog
+    merit_slice: views.MeritSlice | None
 
-def _signature(study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]) -> str:
-    """Give a digest of everything shown, so an unchanged study is not re-sent to browsers."""
-    digest = hashlib.blake2b(digest_size=16)
-    digest.update(json.dumps(study, sort_keys=True, default=str).encode())
-    for t in trials:
-        digest.update(f"{t.get('id')}|{t.get('state')}|{t.get('reward')}|".encode())
-    return digest.hexdigest()
+    @property
+    def trials(self) -> tuple[Trial, ...]:
+        """Gives the study's trials, in number order."""
+        return self.log.trials
 
 
 def _request_headers(server: viser.ViserServer, client: viser.ClientHandle) -> Any:
@@ -199,6 +237,7 @@ class Dashboard:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._replayer = Replayer(on_ready=self._wake.set)
+        self._painter = plots.Painter()
         server.gui.set_panel_label("Merit")
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
@@ -311,8 +350,9 @@ class Dashboard:
         self._model_wake.set()
         self._plot_wake.set()
         for thread in self._threads:
-            thread.join(timeout=10)
+            thread.join(timeout=30)
         self._replayer.close()
+        self._painter.close()
 
     def _play_loop(self) -> None:
         """Move every playing replay on by the wall time passed, PLAY_FPS times a second."""
@@ -345,6 +385,8 @@ class Dashboard:
             if not wanted and not contours:
                 continue
             for name, parameter, complete in sorted(wanted):
+                if self._stop.is_set():
+                    return
                 # A failure is the poller's to show; the next new trial asks again.
                 with contextlib.suppress(ServerUnreachableError, MeritAPIError):
                     self._read_model(name, parameter, complete)
@@ -354,6 +396,8 @@ class Dashboard:
                 for v in self.viewers
             }
             for name, x, y in sorted(contours & shown):
+                if self._stop.is_set():
+                    return
                 with contextlib.suppress(ServerUnreachableError, MeritAPIError, ValueError):
                     self._read_contour(name, x, y)
             self._wake.set()
@@ -365,19 +409,19 @@ class Dashboard:
         with self._lock:
             read = self._shared.studies.get(name)
             made = self._shared.contours.get((name, x, y))
-        if read is None or not read.study.get("model"):
+        if read is None or read.study.model is None:
             return
         if made is not None and made.made_at >= read.read_at:
             return  # asked again by a poll while it was being predicted: it is fresh
         xs, ys, points = views.contour_points(read.study, x, y)
-        predictions = self.source.predict(name, points)
+        predictions = _PREDICTIONS.validate_python(self.source.predict(name, points))
         made = _ContourPrediction(read.study, xs, ys, predictions, time.monotonic())
         with self._lock:
             self._shared.contours[(name, x, y)] = made
 
     def _plot_loop(self) -> None:
-        """Draw the images asked for (matplotlib takes up to a second or two for thousands of
-        trials), newest ask first, so the poller never waits for one."""
+        """Draw the images asked for (matplotlib takes seconds for thousands of trials, in the
+        painter's process), newest ask first, so the poller never waits for one."""
         while not self._stop.is_set():
             self._plot_wake.wait()
             self._plot_wake.clear()
@@ -387,13 +431,17 @@ class Dashboard:
                         break
                     key, (source, draw) = self._shared.jobs.popitem()
                 image: np.ndarray | None
+                start = time.monotonic()
                 try:
                     image = draw()
                 except Exception as error:  # a plot must not stop the page
+                    if self._stop.is_set():
+                        return
                     print(f"dashboard: could not draw {key}: {error!r}", flush=True)
                     image = None
+                drawn = _Image(source, image, time.monotonic(), time.monotonic() - start)
                 with self._lock:
-                    self._shared.images[key] = (source, image)
+                    self._shared.images[key] = drawn
                 self._wake.set()
 
     def _loop(self) -> None:
@@ -423,13 +471,13 @@ class Dashboard:
             return timing
         timing.fetch = time.perf_counter() - start
         start = time.perf_counter()
-        for viewer, (study, trials, merit_slice) in fetched:
-            timing.changed |= self._render(viewer, study, trials, merit_slice)
-            timing.trials = max(timing.trials, len(trials))
+        for viewer, shown in fetched:
+            timing.changed |= self._render(viewer, shown)
+            timing.trials = max(timing.trials, len(shown.trials))
             with contextlib.suppress(RuntimeError):  # a tab that closed meanwhile
-                self._update_plots(viewer, study, trials)
+                self._update_plots(viewer, shown)
             with contextlib.suppress(RuntimeError):  # a tab that closed meanwhile
-                self._update_replay(viewer, study, trials)
+                self._update_replay(viewer, shown.study, shown.trials)
         timing.render = time.perf_counter() - start
         with self._lock:
             self._shared.history = [*self._shared.history[-(HISTORY - 1) :], timing]
@@ -459,9 +507,11 @@ class Dashboard:
         # A selection not in the list (NO_STUDY included: nothing to show yet) asks again now.
         unknown = names is not None and any(v.page.study.value not in names for v in viewers)
         if names is None or now - listed_at > LIST_EVERY_S or unknown:
-            names = [str(s["name"]) for s in self.source.studies()]
+            studies = _STUDIES.validate_python(self.source.studies())
+            names = [s.name for s in studies]
             with self._lock:
                 self._shared.names, self._shared.listed_at = names, now
+                self._shared.created = {s.name: s.created_at for s in studies}
         return names
 
     def _select(self, viewer: Viewer, names: list[str], new: list[str]) -> str | None:
@@ -478,6 +528,19 @@ class Dashboard:
             study.value = chosen or NO_STUDY  # type: ignore[misc]
         return self._choose_study(viewer, names)
 
+    def _log(self, name: str) -> TrialLog:
+        """Give the study's trials brought up to date: only what changed since the last poll
+        is read (all of them the first time, or when the study was made anew under its name)."""
+        with self._lock:
+            log = self._shared.logs.get(name)
+            created = self._shared.created.get(name)
+        if log is None or log.created_at != created:
+            log = TrialLog(name, created)
+        log.update(self.source)
+        with self._lock:
+            self._shared.logs[name] = log
+        return log
+
     def _fetch(self, viewers: Sequence[Viewer]) -> list[tuple[Viewer, Fetched]]:
         """Give per viewer its study, that study's trials and its merit slice; each study's
         trials are read from the server once, however many viewers show it."""
@@ -485,19 +548,20 @@ class Dashboard:
         new = [n for n in names if self._seen is not None and n not in self._seen]
         self._seen = set(names)
         chosen = [(viewer, self._select(viewer, names, new)) for viewer in viewers]
-        trials_of = {name: self.source.trials(name) for _, name in chosen if name}
+        trials_of = {name: self._log(name) for _, name in chosen if name}
         fetched: list[tuple[Viewer, Fetched]] = []
         for viewer, name in chosen:
             if name is None:
-                fetched.append((viewer, (None, [], None)))
+                fetched.append((viewer, Fetched(None, _NO_TRIALS, None)))
                 continue
-            trials = trials_of[name]
+            log = trials_of[name]
             with self._lock:
                 cached = self._shared.studies.get(name)
             parameter = self._parameter(viewer, cached.study) if cached else ""
-            study = views.with_trials(self._model(name, parameter, trials), trials)
+            study = views.with_trials(self._model(name, parameter, log), log.trials)
             parameter = self._parameter(viewer, study)
-            fetched.append((viewer, (study, trials, self._slice(study, parameter, trials))))
+            merit_slice = self._slice(study, parameter, log.trials)
+            fetched.append((viewer, Fetched(study, log, merit_slice)))
         # The contours some viewer shows: (study, x, y).
         pairs = {
             (name, str(viewer.page.contour_x.value), str(viewer.page.contour_y.value))
@@ -507,6 +571,7 @@ class Dashboard:
         with self._lock:  # forget the studies, slices and images no viewer shows any more
             shared = self._shared
             shared.studies = {n: r for n, r in shared.studies.items() if n in trials_of}
+            shared.logs = {n: log for n, log in shared.logs.items() if n in trials_of}
             shared.slices = {k: p for k, p in shared.slices.items() if k[0] in trials_of}
             shared.contours = {k: p for k, p in shared.contours.items() if k in pairs}
             shared.images = {
@@ -517,7 +582,7 @@ class Dashboard:
         return fetched
 
     @staticmethod
-    def _parameter(viewer: Viewer, study: Mapping[str, Any]) -> str:
+    def _parameter(viewer: Viewer, study: Study) -> str:
         """Give the viewer's slice parameter, after offering the study's parameters in its
         selector."""
         names = views.parameter_names(study) or [NO_NUMERIC]
@@ -527,22 +592,20 @@ class Dashboard:
             selector.value = names[0]  # type: ignore[misc]
         return str(selector.value)
 
-    def _model(
-        self, name: str, parameter: str, trials: Sequence[Mapping[str, Any]]
-    ) -> dict[str, Any]:
+    def _model(self, name: str, parameter: str, log: TrialLog) -> Study:
         """Give the study with its model: read now when there is none to show, else as cached.
 
         New trials only ask the model thread to read it again, so this poll is not held up.
         """
-        complete = sum(1 for t in trials if t.get("state") == "complete")
+        complete = log.complete
         with self._lock:
             cached = self._shared.studies.get(name)
             prediction = self._shared.slices.get((name, parameter))
         if (
             cached is None
             # The first told trial brings the first model: show it without waiting.
-            or (complete > 0 and not cached.study.get("model"))
-            or (bool(cached.study.get("model")) and prediction is None)
+            or (complete > 0 and cached.study.model is None)
+            or (cached.study.model is not None and prediction is None)
         ):
             self._read_model(name, parameter, complete)
         elif cached.complete != complete:
@@ -555,59 +618,61 @@ class Dashboard:
     def _read_model(self, name: str, parameter: str, complete: int) -> None:
         """Read the study (with its model) and the slice's predictions into the shared state."""
         start = time.perf_counter()
-        study = self.source.get_study(name)
-        if (study.get("counts") or {}).get("complete"):
+        study = Study.model_validate(self.source.get_study(name))
+        recommendation = None
+        if study.counts.complete:
             # With noisy returns the best told reward is often a lucky draw: the server's
             # recommendation is the told trial of the best posterior mean.
             with contextlib.suppress(MeritAPIError):
-                study["recommendation"] = self.source.recommendation(name)
+                answer = self.source.recommendation(name)
+                recommendation = Recommendation.model_validate(answer)
         numeric = views.parameter_names(study)
         if parameter not in numeric:
             parameter = numeric[0] if numeric else NO_NUMERIC
         prediction = None
-        if study.get("model") and numeric:
+        if study.model is not None and numeric:
             points = views.slice_points(study, parameter)
-            predictions = self.source.predict(name, points)
+            predictions = _PREDICTIONS.validate_python(self.source.predict(name, points))
             prediction = _SlicePrediction((name, parameter), points, predictions, time.monotonic())
         with self._lock:
-            self._shared.studies[name] = _StudyRead(study, time.monotonic(), complete)
+            read = _StudyRead(study, recommendation, time.monotonic(), complete)
+            self._shared.studies[name] = read
             if prediction is not None:
                 self._shared.slices[prediction.ident] = prediction
             spent = time.perf_counter() - start
             self._shared.model_reads = [*self._shared.model_reads[-(HISTORY - 1) :], spent]
 
     def _slice(
-        self, study: Mapping[str, Any], parameter: str, trials: Sequence[Mapping[str, Any]]
+        self, study: Study, parameter: str, trials: Sequence[Trial]
     ) -> views.MeritSlice | None:
         """Give the merit slice from the last predictions, with the trials as they are now."""
         with self._lock:
-            prediction = self._shared.slices.get((str(study.get("name")), parameter))
-        if not study.get("model") or prediction is None:
+            prediction = self._shared.slices.get((study.name, parameter))
+        if study.model is None or prediction is None:
             return None  # another parameter was just chosen: drawn once the model is read
         return views.merit_slice(parameter, prediction.points, prediction.predictions, trials)
 
-    def _render(
-        self,
-        viewer: Viewer,
-        study: Mapping[str, Any] | None,
-        trials: Sequence[Mapping[str, Any]],
-        merit_slice: views.MeritSlice | None,
-    ) -> bool:
+    def _render(self, viewer: Viewer, shown: Fetched) -> bool:
         """Assign the views to the viewer's handles; give whether anything but the status
         changed."""
         page = viewer.page
+        study, trials, merit_slice = shown.study, shown.trials, shown.merit_slice
         stamp = time.strftime("%H:%M:%S")
         page.status.content = f"REST server {self.source.server}: reachable, updated {stamp}"
-        name = None if study is None else str(study.get("name"))
+        name = None if study is None else study.name
         parameter = str(page.slice_parameter.value)
         with self._lock:
             read = self._shared.studies.get(name) if name else None
             prediction = self._shared.slices.get((name, parameter)) if name else None
-        signature = None if study is None else _signature(study, trials)
+        # What is shown changes only with the trials (the log's version) or a read of the
+        # model, the slice's predictions or the viewer's choices.
         made_at = prediction.made_at if prediction else None
         read_at = read.read_at if read else None
         choice = (page.table_state.value, page.table_order.value, page.table_page.value)
-        key = f"{signature}|{parameter}|{made_at}|{read_at}|{merit_slice is None}|{choice}"
+        key = (
+            f"{name}|{id(shown.log)}|{shown.log.version}|{parameter}|{made_at}|{read_at}|"
+            f"{merit_slice is None}|{choice}"
+        )
         if key == viewer.signature:
             return False
         viewer.signature = key
@@ -624,7 +689,8 @@ class Dashboard:
                 page.importance.content = f"{EXPLAIN_IMPORTANCE}\n\n{NOTHING_YET}"
                 page.legend.content = ""
                 return True
-            page.summary.content = views.summary_markdown(study, trials)
+            recommendation = read.recommendation if read is not None else None
+            page.summary.content = views.summary_markdown(study, trials, recommendation)
             returns = views.return_series(study, trials)
             shifts = views.shift_series(trials)
             confidence = views.confidence_series(trials)
@@ -650,7 +716,7 @@ class Dashboard:
             for (note, text), nothing in zip(_notes(page), empty, strict=True):
                 note.content = f"{text}\n\n{NOTHING_YET}" if nothing else text
             page.importance.content = views.importance_markdown(study, EXPLAIN_IMPORTANCE)
-            page.legend.content = geometry.color_legend(trials, views.minimizes(study))
+            page.legend.content = geometry.color_legend(trials, study.minimize)
             table = views.trial_table(
                 study,
                 trials,
@@ -666,12 +732,15 @@ class Dashboard:
             viewer.scene.update(study, trials)
         return True
 
-    def _image(self, key: tuple[str, ...], source: str, draw: Callable[[], np.ndarray]) -> Any:
+    def _image(
+        self, key: tuple[str, ...], source: str, draw: Callable[[], np.ndarray]
+    ) -> _Image | None:
         """Give the image `key` as last drawn (None when there is none yet), and ask the plot
-        thread to draw it again when it was drawn from anything but `source`."""
+        thread to draw it again when it was drawn from anything but `source` (for newer trials,
+        once it is due)."""
         with self._lock:
             drawn = self._shared.images.get(key)
-            if drawn is None or drawn[0] != source:
+            if drawn is None or (drawn.source != source and drawn.due(time.monotonic())):
                 self._shared.jobs[key] = (source, draw)
                 self._plot_wake.set()
         return drawn
@@ -686,7 +755,7 @@ class Dashboard:
             viewer.shown[name] = id(image)
 
     @staticmethod
-    def _contour_pair(viewer: Viewer, study: Mapping[str, Any]) -> tuple[str, str] | None:
+    def _contour_pair(viewer: Viewer, study: Study) -> tuple[str, str] | None:
         """Give the viewer's two contour parameters (the first two numeric ones until it picks
         others), after offering the study's numeric parameters; None without two of them."""
         names = views.parameter_names(study)
@@ -700,43 +769,42 @@ class Dashboard:
             return None
         return str(page.contour_x.value), str(page.contour_y.value)
 
-    def _update_plots(
-        self, viewer: Viewer, study: Mapping[str, Any] | None, trials: Sequence[Mapping[str, Any]]
-    ) -> None:
+    def _update_plots(self, viewer: Viewer, shown: Fetched) -> None:
         """Show the viewer the parallel-coordinates plot and its contour, drawn by the plot
         thread (the last drawn meanwhile), or say what is missing."""
         page = viewer.page
+        study, trials = shown.study, shown.trials
         if study is None:
             self._show_image(viewer, "parallel", page.parallel, None)
             self._show_image(viewer, "contour", page.contour, None)
             _write(page.parallel_note, f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}")
             _write(page.contour_note, f"{EXPLAIN_CONTOUR}\n\n{NOTHING_YET}")
             return
-        name = str(study.get("name"))
-        minimize = views.minimizes(study)
-        # Drawn from the parameters, the direction and the trials' states and rewards only.
-        told = _signature(
-            {"parameters": study.get("parameters"), "direction": study.get("direction")}, trials
-        )
-        complete = any(t.get("state") == "complete" for t in trials)
-        snapshot = list(trials)
+        name = study.name
+        minimize = study.minimize
+        # Drawn from the complete trials only, which never change once complete: their count
+        # (in this log, made anew with a study of the same name) says which ones they are.
+        told = f"{id(shown.log)}|{shown.log.complete}"
+        paint = self._painter.draw
         parallel = self._image(
             ("parallel", name),
             told,
-            lambda: plots.parallel_image(views.parallel_coordinates(study, snapshot), minimize),
+            lambda: paint(
+                plots.parallel_image, views.parallel_coordinates(study, trials), minimize
+            ),
         )
-        self._show_image(viewer, "parallel", page.parallel, parallel[1] if parallel else None)
+        self._show_image(viewer, "parallel", page.parallel, parallel.pixels if parallel else None)
         _write(
             page.parallel_note,
-            EXPLAIN_PARALLEL if complete else f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}",
+            EXPLAIN_PARALLEL if shown.log.complete else f"{EXPLAIN_PARALLEL}\n\n{NOTHING_YET}",
         )
         pair = self._contour_pair(viewer, study)
-        shown: np.ndarray | None = None
+        image: np.ndarray | None = None
         if pair is None:
             note = "*This study has fewer than two numeric parameters: no contour to draw.*"
         elif pair[0] == pair[1]:
             note = "*Choose two different parameters.*"
-        elif not study.get("model"):
+        elif study.model is None:
             note = NOTHING_YET
         else:
             x, y = pair
@@ -751,18 +819,17 @@ class Dashboard:
                 drawn = self._image(
                     ("contour", name, x, y),
                     f"{made.made_at}|{told}",
-                    lambda: plots.contour_image(
-                        views.contour(made.study, made.x, made.y, x, y, made.predictions, snapshot)
+                    lambda: paint(
+                        plots.contour_image,
+                        views.contour(made.study, made.x, made.y, x, y, made.predictions, trials),
                     ),
                 )
                 if drawn is not None:
-                    shown, note = drawn[1], ""
-        self._show_image(viewer, "contour", page.contour, shown)
+                    image, note = drawn.pixels, ""
+        self._show_image(viewer, "contour", page.contour, image)
         _write(page.contour_note, f"{EXPLAIN_CONTOUR}\n\n{note}" if note else EXPLAIN_CONTOUR)
 
-    def _update_replay(
-        self, viewer: Viewer, study: Mapping[str, Any] | None, trials: Sequence[Mapping[str, Any]]
-    ) -> None:
+    def _update_replay(self, viewer: Viewer, study: Study | None, trials: Sequence[Trial]) -> None:
         """Show the viewer the episode of the trial it asks for (simulated in the background
         the first time; the previous replay stays meanwhile), or say why there is none."""
         page = viewer.page
@@ -781,36 +848,34 @@ class Dashboard:
             )
             self._load_replay(viewer, None, None)
             return
-        name = str(study.get("name"))
+        name = study.name
         shown = viewer.scene.replay
         if shown is not None and shown.study != name:
             self._load_replay(viewer, None, None)  # another study's episode: not while this loads
         mode = str(page.replay_mode.value)
         trial = pick_trial(study, trials, mode, int(page.replay_number.value))
-        if trial is None or trial.get("state") != "complete":
+        if trial is None or trial.state != "complete":
             if trial is None and mode == "trial number":
                 note = f"This study has no trial {int(page.replay_number.value)}."
             elif trial is None:
                 note = "Nothing to replay yet: the first told trial's episode will play here."
             else:
                 note = (
-                    f"Trial {trial.get('number')} is {trial.get('state')}: only a told "
+                    f"Trial {trial.number} is {trial.state}: only a told "
                     "(complete) trial's episode is replayed."
                 )
             page.replay_note.content = note
             self._load_replay(viewer, None, None)
             return
-        key = (name, int(trial["id"]))
+        key = (name, trial.id)
         if viewer.replay_key == key:
             return
         result = self._replayer.get(task, name, trial)
         if result is None:
-            page.replay_note.content = (
-                f"Simulating trial {trial.get('number')}'s episode in MuJoCo…"
-            )
+            page.replay_note.content = f"Simulating trial {trial.number}'s episode in MuJoCo…"
             return
         if isinstance(result, str):
-            page.replay_note.content = f"No replay of trial {trial.get('number')}: {result}"
+            page.replay_note.content = f"No replay of trial {trial.number}: {result}"
             self._load_replay(viewer, None, key)
             return
         page.replay_note.content = result.caption()
@@ -842,9 +907,9 @@ def _write(note: viser.GuiMarkdownHandle, text: str) -> None:
         note.content = text
 
 
-def _axis_label(study: Mapping[str, Any], name: str) -> str:
+def _axis_label(study: Study, name: str) -> str:
     """Gives the slice's x label: the parameter's name, and its scale when it is not linear."""
-    log = any(p.get("name") == name and p.get("log") for p in study.get("parameters", []))
+    log = any(p.name == name and p.log for p in study.parameters)
     return f"{name} (log scale)" if log else name
 
 

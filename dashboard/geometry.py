@@ -19,11 +19,9 @@ import numpy as np
 from matplotlib import colormaps
 from scipy.spatial.transform import Rotation
 
+from app.client import Parameter, Study, Trial
 from app.client.tasks import GRASP_R0, Matrix3, hand_r0
-from dashboard.views import most_important
-
-Trial = Mapping[str, Any]
-Study = Mapping[str, Any]
+from dashboard.views import axis_of, most_important, told
 
 PENDING_COLOR = (255, 140, 0)
 FAILED_COLOR = (150, 150, 150)
@@ -86,14 +84,7 @@ def reward_colors(
 def reward_scale(trials: Sequence[Trial]) -> tuple[float, float] | None:
     """Give the (lowest, highest) reward of the complete trials, the colours' scale; None when
     no trial is complete yet."""
-    rewards = [
-        float(t["reward"])
-        for t in trials
-        if t.get("state") == "complete"
-        and isinstance(t.get("reward"), int | float)
-        and not isinstance(t.get("reward"), bool)
-        and math.isfinite(t["reward"])
-    ]
+    rewards = [t.reward or 0.0 for t in told(trials)]
     return (min(rewards), max(rewards)) if rewards else None
 
 
@@ -132,18 +123,30 @@ def color_legend(trials: Sequence[Trial], minimize: bool = False) -> str:
 def _state_colors(trials: Sequence[Trial], minimize: bool = False) -> np.ndarray:
     """Give (n, 3) colours: viridis by reward on the trials' own range when complete, orange
     pending, grey otherwise."""
-    rewards = np.zeros(len(trials))
-    colors = np.tile(np.asarray(FAILED_COLOR, dtype=np.uint8), (len(trials), 1))
-    complete = np.zeros(len(trials), dtype=bool)
-    for i, trial in enumerate(trials):
-        reward, state = trial.get("reward"), trial.get("state")
-        if state == "complete" and isinstance(reward, int | float):
-            complete[i], rewards[i] = True, reward
-        elif state == "pending":
-            colors[i] = PENDING_COLOR
-    scale = reward_scale(trials) or (0.0, 1.0)
-    colors[complete] = reward_colors(rewards[complete], scale, minimize)
+    n = len(trials)
+    states = [t.state for t in trials]
+    rewards = np.fromiter((_reward(t) for t in trials), dtype=float, count=n)
+    complete = np.fromiter((s == "complete" for s in states), dtype=bool, count=n)
+    complete &= np.isfinite(rewards)
+    colors = np.tile(np.asarray(FAILED_COLOR, dtype=np.uint8), (n, 1))
+    colors[np.fromiter((s == "pending" for s in states), dtype=bool, count=n)] = PENDING_COLOR
+    if complete.any():
+        scale = (float(rewards[complete].min()), float(rewards[complete].max()))
+        colors[complete] = reward_colors(rewards[complete], scale, minimize)
     return colors
+
+
+def _reward(trial: Trial) -> float:
+    """Give a complete trial's reward, NaN for any other."""
+    return trial.reward if trial.state == "complete" and trial.reward is not None else math.nan
+
+
+def _column(trials: Sequence[Trial], spec: Parameter) -> np.ndarray:
+    """Give (n,) the trials' values of a parameter (NaN where a trial lacks it); all NaN for a
+    parameter of choices."""
+    if not spec.numeric:
+        return np.full(len(trials), math.nan)
+    return np.array([t.params.get(spec.name) for t in trials], dtype=float)  # None: NaN
 
 
 def capsule_mesh(
@@ -271,41 +274,29 @@ class HandFrames:
 
 def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
     """Give the hand frames of all trials that carry a full pose (paper Sec. III-C)."""
-    names = [str(p["name"]) for p in study.get("parameters", [])]
-    layout = pose_layout(names, study.get("metadata") or {})
-    positions, rotations, kept = [], [], []
-    if layout is not None:
-        for trial in trials:
-            params = trial.get("params") or {}
-            pos = _floats([params.get(n) for n in layout.position], 3)
-            rot = _floats([params.get(n) for n in layout.rotation], 3)
-            if pos is None or rot is None:
-                continue
-            positions.append(pos)
-            rotations.append(rot)
-            kept.append(trial)
-    pending = [t.get("state") == "pending" for t in kept]
-    rewards = [
-        float(t["reward"])
-        if t.get("state") == "complete" and isinstance(t.get("reward"), int | float)
-        else -math.inf
-        for t in kept
-    ]
-    n = len(positions)
-    if n == 0:
+    metadata = study.metadata or {}
+    layout = pose_layout([p.name for p in study.parameters], metadata)
+    specs = {p.name: p for p in study.parameters}
+    names = (*layout.position, *layout.rotation) if layout is not None else ()
+    pose = (
+        np.stack([_column(trials, specs[n]) for n in names], axis=1) if trials and names else None
+    )
+    full = np.flatnonzero(np.isfinite(pose).all(axis=1)) if pose is not None else np.zeros(0, int)
+    if layout is None or pose is None or not len(full):
         return HandFrames(
             np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 3), np.uint8), np.zeros(0, bool), None
         )
-    assert layout is not None
-    r0 = hand_r0(study.get("metadata") or {})
-    rotation = pose_rotation(layout.kind, np.asarray(rotations), r0)
-    reward_array = np.asarray(rewards)
-    best = int(np.argmax(reward_array)) if np.isfinite(reward_array).any() else None
+    kept = [trials[int(i)] for i in full]
+    pose = pose[full]  # (n, 6) of the trials with a full pose
+    rotation = pose_rotation(layout.kind, pose[:, 3:], hand_r0(metadata))
+    sign = -1.0 if study.minimize else 1.0
+    goodness = np.nan_to_num(sign * np.array([_reward(t) for t in kept]), nan=-math.inf)
+    best = int(np.argmax(goodness)) if np.isfinite(goodness).any() else None
     return HandFrames(
-        np.asarray(positions),
+        pose[:, :3],
         rotation.as_quat(scalar_first=True),  # (n, 4) wxyz
-        _state_colors(kept, study.get("direction") == "minimize"),
-        np.asarray(pending, dtype=bool),
+        _state_colors(kept, study.minimize),
+        np.array([t.state == "pending" for t in kept], dtype=bool),
         best,
     )
 
@@ -456,20 +447,18 @@ def tracked_path(arm: ArmModel, info: Mapping[str, Any]) -> np.ndarray | None:
     return None
 
 
-def tracking_note(
-    best: Mapping[str, Any] | None, has_path: bool, replaying: int | None = None
-) -> str:
+def tracking_note(best: Trial | None, has_path: bool, replaying: int | None = None) -> str:
     """Give the label beside the PD arm: what the paths are and how well the best gains track;
     `replaying`: the number of the trial whose episode the arm replays, if it does."""
     arm = "arm at home" if replaying is None else f"arm: trial {replaying}'s episode (MuJoCo)"
     lines = [f"{arm}; blue: reference wrist path (one period)"]
-    if not best:
+    if best is None:
         return "\n".join([*lines, "no trial told yet"])
     if has_path:
         lines.append("red: the best trial's tracked wrist path")
-    reward = _scalar(best.get("reward"), math.nan)
-    error = _scalar((best.get("info") or {}).get("tracking_error"), math.nan)
-    text = f"best trial {best.get('number', best.get('id'))}: return {reward:.3g}"
+    reward = _scalar(best.reward, math.nan)
+    error = _scalar((best.info or {}).get("tracking_error"), math.nan)
+    text = f"best trial {best.number}: return {reward:.3g}"
     if math.isfinite(error):
         text += f", mean tracking error {error:.3g} rad"
     return "\n".join([*lines, text])
@@ -491,53 +480,33 @@ class TrialCloud:
     labels: tuple[str, ...] = ()
 
 
-def _unit(spec: Mapping[str, Any], value: Any) -> float:
-    """Give a parameter's value as a coordinate in [0, 1] (0.5 when it has none): a choice by
-    its place among the choices, a log-scale value on its log scale."""
-    choices = spec.get("choices")
-    if choices is not None:
-        if len(choices) < 2:
-            return 0.5
-        return choices.index(value) / (len(choices) - 1) if value in choices else 0.5
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return 0.5
-    low, high = float(spec["low"]), float(spec["high"])
-    if spec.get("log") and value > 0:
-        return (math.log(value) - math.log(low)) / (math.log(high) - math.log(low))
-    return (value - low) / (high - low)
-
-
-def axis_label(spec: Mapping[str, Any]) -> str:
+def axis_label(spec: Parameter) -> str:
     """Give a cloud axis's label: the parameter's name and its range in the user's units (a
     choice's first and last category), with "log" for a log scale."""
-    name = str(spec["name"])
-    choices = spec.get("choices")
-    if choices is not None:
-        return f"{name}: {choices[0]} … {choices[-1]}"
-    scale = ", log" if spec.get("log") else ""
-    return f"{name}: {float(spec['low']):.3g} … {float(spec['high']):.3g}{scale}"
+    if spec.choices is not None:
+        return f"{spec.name}: {spec.choices[0]} … {spec.choices[-1]}"
+    scale = ", log" if spec.log else ""
+    return f"{spec.name}: {float(spec.low or 0.0):.3g} … {float(spec.high or 0.0):.3g}{scale}"
 
 
 def trial_cloud(study: Study, trials: Sequence[Trial]) -> TrialCloud:
     """Give the point cloud for a study that is neither a grasp nor a PD study: x, y and z are
     its three most important parameters (views.most_important: by the model's widths, else in
     their declared order)."""
-    by_name = {str(p["name"]): p for p in study.get("parameters", [])}
+    by_name = {p.name: p for p in study.parameters}
     names = tuple(most_important(study, 3))
     specs = [by_name[n] for n in names]
-    points = []
-    for trial in trials:
-        params = trial.get("params") or {}
-        coords = np.full(3, 0.5)
-        for i, spec in enumerate(specs):
-            coords[i] = _unit(spec, params.get(spec["name"]))
-        points.append(coords)
-    colors = _state_colors(trials, study.get("direction") == "minimize")
+    # A value a parameter cannot take (a missing one) sits in the middle of its axis.
+    points = np.full((len(trials), 3), 0.5)
+    for i, spec in enumerate(specs):
+        axis = axis_of(spec)
+        points[:, i] = np.nan_to_num(axis.unit([t.params.get(spec.name) for t in trials]), nan=0.5)
+    colors = _state_colors(trials, study.minimize)
     labels = tuple(axis_label(spec) for spec in specs)
-    return TrialCloud(np.asarray(points, dtype=float).reshape(-1, 3), colors, names, labels)
+    return TrialCloud(points, colors, names, labels)
 
 
 def task_of(study: Study) -> str:
     """Give how to draw a study: "grasp", "pd" or "generic" (from ``metadata["task"]``)."""
-    task = (study.get("metadata") or {}).get("task")
+    task = (study.metadata or {}).get("task")
     return task if task in ("grasp", "pd") else "generic"

@@ -3,12 +3,19 @@
 The parallel-coordinates plot (one vertical axis per parameter, a line per trial) and the
 contours of μ and of the merit over two parameters. Pure functions from the views of views.py
 to (H, W, 3) uint8 arrays; each builds its own `Figure` on the Agg canvas (no pyplot, so no
-global state shared between the poller's and the model's threads).
+global state shared between threads). `Painter` runs them in a process of its own: Agg holds
+the GIL while it draws (about 3 s for 10,000 lines), which would stall the page's thread.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing
+import threading
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -139,3 +146,36 @@ def contour_image(view: Contour) -> np.ndarray:
     panels[1].set_xlabel(view.x_axis.label, fontsize=8)
     figure.tight_layout()
     return _pixels(figure)
+
+
+class Painter:
+    """Draws with the functions above in one process of its own, started at the first drawing
+    (spawned: the dashboard's threads make forking unsafe) and again if it died."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._pool: ProcessPoolExecutor | None = None
+
+    def draw(self, plot: Callable[..., np.ndarray], *args: Any) -> np.ndarray:
+        """Give `plot(*args)`, drawn in the painter's process (the caller waits, without the
+        GIL); raises what the drawing raised."""
+        with self._lock:
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(
+                    max_workers=1, mp_context=multiprocessing.get_context("spawn")
+                )
+            pool = self._pool
+        try:
+            return pool.submit(plot, *args).result()
+        except BrokenProcessPool:
+            with self._lock:
+                if self._pool is pool:
+                    self._pool = None  # the next drawing starts another
+            raise
+
+    def close(self) -> None:
+        """End the painter's process (after the drawing under way)."""
+        with self._lock:
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)

@@ -27,8 +27,7 @@ from typing import Any
 
 import numpy as np
 
-Trial = Mapping[str, Any]
-Study = Mapping[str, Any]
+from app.client import Study, Trial
 
 REPLAY_MODES = ("best", "latest", "trial number")
 DEFAULT_SEED = 0  # `merit worker --seed`'s default
@@ -41,11 +40,10 @@ SHAPES = ("sphere", "capsule", "ellipsoid", "cylinder", "box")
 def replay_task(study: Study) -> str | None:
     """Give the worker task that can replay the study's episodes ("pd", "pd-log", "grasp"),
     None for a study of any other robot (its metadata's task, and the task's parameters)."""
-    task = (study.get("metadata") or {}).get("task")
-    parameters = list(study.get("parameters") or [])
-    names = {str(p.get("name")) for p in parameters}
+    task = (study.metadata or {}).get("task")
+    names = {p.name for p in study.parameters}
     if task == "pd" and len(names) == 8 and all(n.startswith(("kp_", "kd_")) for n in names):
-        return "pd-log" if any(p.get("log") for p in parameters) else "pd"
+        return "pd-log" if any(p.log for p in study.parameters) else "pd"
     if task == "grasp" and names == GRASP_NAMES:
         return "grasp"
     return None
@@ -53,47 +51,39 @@ def replay_task(study: Study) -> str | None:
 
 def _told(trial: Trial) -> float | None:
     """Give a complete trial's reward, None for any other trial."""
-    reward = trial.get("reward")
-    if trial.get("state") != "complete" or isinstance(reward, bool):
+    reward = trial.reward
+    if trial.state != "complete" or reward is None or not math.isfinite(reward):
         return None
-    if not isinstance(reward, int | float) or not math.isfinite(reward):
-        return None
-    return float(reward)
-
-
-def _complete(trial: Trial) -> bool:
-    return _told(trial) is not None
+    return reward
 
 
 def pick_trial(
     study: Study, trials: Sequence[Trial], mode: str, number: int | None = None
 ) -> Trial | None:
-    """Give the trial to replay: the best complete one (`study["best"]`, the lowest for a cost),
+    """Give the trial to replay: the best complete one (`study.best`, the lowest for a cost),
     the latest told, or the one with the per-study `number`; None when there is none (yet)."""
-    complete = [t for t in trials if _complete(t)]
     if mode == "trial number":
-        return next((t for t in trials if t.get("number") == number), None)
+        return next((t for t in trials if t.number == number), None)
     if mode == "latest":
+        complete = [t for t in trials if _told(t) is not None]
         if not complete:
             return None
-        return max(complete, key=lambda t: (str(t.get("told_at") or ""), int(t.get("id", 0))))
-    best = study.get("best")
-    if best and _complete(best):
-        return next((t for t in complete if t.get("id") == best.get("id")), best)
-    return None
+        return max(complete, key=lambda t: (t.told_at is not None, t.told_at or 0, t.id))
+    best = study.best
+    return best if best is not None and _told(best) is not None else None
 
 
 def episode_seed(trial: Trial) -> tuple[list[int], bool]:
     """Give the seed of a trial's episode and whether the worker stored it (else the default
     seed's stream for the trial, `[0, trial id]`)."""
-    stored = (trial.get("info") or {}).get("episode_seed")
+    stored = (trial.info or {}).get("episode_seed")
     if (
         isinstance(stored, list)
         and stored
         and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in stored)
     ):
         return [int(s) for s in stored], True
-    return [DEFAULT_SEED, int(trial.get("id", 0))], False
+    return [DEFAULT_SEED, trial.id], False
 
 
 @dataclass(frozen=True)
@@ -212,8 +202,8 @@ def parse_replay(answer: Mapping[str, Any], study: str, trial: Trial, seeded: bo
     g = len(shapes)
     return Replay(
         study=study,
-        trial_id=int(trial["id"]),
-        number=trial.get("number"),
+        trial_id=trial.id,
+        number=trial.number,
         task=str(answer["task"]),
         told=_told(trial),
         reward=float(answer["reward"]),
@@ -241,7 +231,7 @@ def simulate(
     process of its own (blocks until it is done; `started` is given the process, then None once
     it ended); RuntimeError with a sentence if it fails."""
     seed, seeded = episode_seed(trial)
-    request = json.dumps({"task": task, "params": trial.get("params") or {}, "seed": seed})
+    request = json.dumps({"task": task, "params": trial.params, "seed": seed})
     command = list(command or [sys.executable, "-m", "sim_worker.replay"])
     try:
         process = subprocess.Popen(
@@ -296,7 +286,7 @@ class Replayer:
     def get(self, task: str, study: str, trial: Trial) -> Replay | str | None:
         """Gives the trial's replay, or the sentence why there is none, or None while it is
         being simulated (asked for now if it was not yet)."""
-        key = (study, int(trial["id"]))
+        key = (study, trial.id)
         with self._lock:
             if key in self._done:
                 self._done.move_to_end(key)
@@ -304,7 +294,7 @@ class Replayer:
             if key in self._running:
                 return None
             self._running.add(key)
-        self._pool.submit(self._run, key, task, study, dict(trial))
+        self._pool.submit(self._run, key, task, study, trial)
         return None
 
     def _run(self, key: tuple[str, int], task: str, study: str, trial: Trial) -> None:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import viser
 
+from app.client import Study, Trial
 from dashboard import geometry
 from dashboard.replay import Replay, Shape
 
@@ -145,7 +146,7 @@ class Scene:
         self._replay_key: tuple[Shape, ...] | None = None
         self.replay: Replay | None = None
         self.frame = -1  # the replay's frame drawn, -1 for none
-        self._note_of: tuple[Mapping[str, Any] | None, bool] = (None, False)
+        self._note_of: tuple[Trial | None, bool] = (None, False)
         self._task = ""
 
     def _add_shape(self, index: int, shape: Shape) -> Any:
@@ -221,16 +222,11 @@ class Scene:
         # The replayed arm stands in for the static one.
         self.arm.visible = self.joints.visible = task == "pd" and not replaying
 
-    def update(self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]]) -> None:
+    def update(self, study: Study, trials: Sequence[Trial]) -> None:
         """Bring the layer of ``study``'s task up to date with its trials."""
         task = geometry.task_of(study)
-        if (
-            task == "grasp"
-            and geometry.pose_layout(
-                [p["name"] for p in study.get("parameters", [])], study.get("metadata") or {}
-            )
-            is None
-        ):
+        names = [p.name for p in study.parameters]
+        if task == "grasp" and geometry.pose_layout(names, study.metadata or {}) is None:
             task = "generic"
         self._show(task)
         self._update_grasp(study, trials, task == "grasp")
@@ -264,12 +260,10 @@ class Scene:
         )
         self._paddle_parts = [blade, handle]
 
-    def _update_grasp(
-        self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]], shown: bool
-    ) -> None:
+    def _update_grasp(self, study: Study, trials: Sequence[Trial], shown: bool) -> None:
         """Update the hand frames, their colours by return, the best and the pending ones."""
         if shown:
-            self._paddle(study.get("metadata") or {})
+            self._paddle(study.metadata or {})
         frames = geometry.hand_frames(study, trials) if shown else None
         has = frames is not None and len(frames.positions) > 0
         if has:
@@ -292,23 +286,20 @@ class Scene:
         for part in self._paddle_parts:
             part.visible = shown and not replaying
 
-    def _update_pd(
-        self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]], shown: bool
-    ) -> None:
+    def _update_pd(self, study: Study, trials: Sequence[Trial], shown: bool) -> None:
         """Update the arm at home, the reference hand path and the best trial's tracking."""
         if not shown:
             self.tracking.visible = False
             return
-        arm = geometry.arm_model(study.get("metadata") or {})
+        arm = geometry.arm_model(study.metadata or {})
         points = geometry.home_points(arm)
         # The pedestal from the floor to the shoulder, then the upper arm and the forearm.
         self.arm.points = geometry.path_segments(np.vstack([np.zeros(3), points]))
         self.joints.points = points
         self.joints.colors = _rgb(len(points), (40, 40, 40))
         self.reference.points = geometry.path_segments(geometry.reference_path(arm))
-        best = study.get("best") or {}
-        info = best.get("info") or {}
-        path = geometry.tracked_path(arm, info)
+        best = study.best
+        path = geometry.tracked_path(arm, (best.info if best is not None else None) or {})
         if path is not None:
             self.tracking.points = geometry.path_segments(path)
         self.tracking.visible = path is not None
@@ -323,9 +314,7 @@ class Scene:
         replaying = self.replay.number if self.replay is not None else None
         self.note.text = geometry.tracking_note(best, has_path, replaying)
 
-    def _update_cloud(
-        self, study: Mapping[str, Any], trials: Sequence[Mapping[str, Any]], shown: bool
-    ) -> None:
+    def _update_cloud(self, study: Study, trials: Sequence[Trial], shown: bool) -> None:
         """Update the point cloud of trials over the three most important parameters and the
         axes' labels (x, y, z: the most important first)."""
         cloud = geometry.trial_cloud(study, trials) if shown else None

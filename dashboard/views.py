@@ -1,10 +1,10 @@
-"""Pure transforms from the REST API's JSON (docs/INTERFACES.md) to what the page shows.
+"""Pure transforms from the server's answers (typed by app.client's models) to what the page
+shows.
 
-Nothing here touches the network or viser, so every plot series can be unit-tested from plain
-dicts. Notation: ``n`` trials of a study, ``g`` grid points of the merit slice.
-
-Trial numbers are 1-based ranks of a trial in its study's id order (ids are global across
-studies, so the rank is what a person counts as "the 12th trial").
+Nothing here touches the network or viser, so every plot series can be unit-tested from
+models built by hand. Notation: ``n`` trials of a study, ``g`` grid points of the merit slice.
+Trials come in number order, as the server lists them (and dashboard.source.TrialLog keeps
+them); a trial's number is its place in its study, 0, 1, 2 …, as the table shows it.
 """
 
 from __future__ import annotations
@@ -18,8 +18,7 @@ from typing import Any
 
 import numpy as np
 
-Trial = Mapping[str, Any]
-Study = Mapping[str, Any]
+from app.client import Counts, Parameter, Prediction, Recommendation, Study, Trial, Value
 
 # The model's terms, in one line under its numbers in the summary.
 MODEL_TERMS = (
@@ -35,15 +34,19 @@ EXPLORATION_LINE = 50.0
 
 
 def _number(value: Any) -> float:
-    """Give a JSON value as a float, NaN when it is missing or not a number."""
+    """Give a value as a float, NaN when it is missing or not a number (a choice)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         return math.nan
     return float(value)
 
 
-def ordered(trials: Sequence[Trial]) -> list[Trial]:
-    """Give the trials sorted by id, the order in which they were asked."""
-    return sorted(trials, key=lambda t: int(t.get("id", 0)))
+def told(trials: Sequence[Trial]) -> list[Trial]:
+    """Give the complete trials with a finite reward, in their order."""
+    return [
+        t
+        for t in trials
+        if t.state == "complete" and t.reward is not None and math.isfinite(t.reward)
+    ]
 
 
 @dataclass(frozen=True)
@@ -65,29 +68,25 @@ def merit_at_infinity(study: Study) -> float:
 
     Uses the server's ``model.merit_at_infinity`` when present, else κ·amplitude, else NaN.
     """
-    model = study.get("model") or {}
-    value = _number(model.get("merit_at_infinity"))
-    if math.isnan(value):
-        kappa = _number(model.get("kappa"))
-        value = (1.0 if math.isnan(kappa) else kappa) * _number(model.get("amplitude"))
-    return value
+    model = study.model
+    if model is None:
+        return math.nan
+    if model.merit_at_infinity is not None:
+        return model.merit_at_infinity
+    kappa = 1.0 if model.kappa is None else model.kappa
+    return math.nan if model.amplitude is None else kappa * model.amplitude
 
 
 def return_series(study: Study, trials: Sequence[Trial]) -> ReturnSeries:
-    """Give plot A's series: every complete trial's reward at its number in the study (0, 1, …,
-    as the trial table and the summary count), the best so far (the lowest for a cost)."""
-    numbers, rewards = [], []
-    for index, trial in enumerate(ordered(trials)):
-        reward = _number(trial.get("reward"))
-        if trial.get("state") == "complete" and math.isfinite(reward):
-            number = _number(trial.get("number"))
-            numbers.append(number if math.isfinite(number) else float(index))
-            rewards.append(reward)
-    reward_array = np.asarray(rewards, dtype=float)
-    running = np.minimum if minimizes(study) else np.maximum
-    best = running.accumulate(reward_array) if rewards else reward_array
+    """Give plot A's series: every complete trial's reward at its number, the best so far (the
+    lowest for a cost)."""
+    complete = told(trials)
+    numbers = np.fromiter((t.number for t in complete), dtype=float, count=len(complete))
+    rewards = np.fromiter((t.reward or 0.0 for t in complete), dtype=float, count=len(complete))
+    running = np.minimum if study.minimize else np.maximum
+    best = running.accumulate(rewards) if len(rewards) else rewards
     line = np.full(len(rewards), merit_at_infinity(study))
-    return ReturnSeries(np.asarray(numbers, dtype=float), reward_array, best, line)
+    return ReturnSeries(numbers, rewards, best, line)
 
 
 @dataclass(frozen=True)
@@ -105,23 +104,16 @@ class TrialSeries:
         return (self.trial, self.value, self.line)
 
 
-def _per_trial(trials: Sequence[Trial], key: str, *, chosen_only: bool) -> tuple[list, list]:
-    """Give (trial numbers, values) of the trials whose ``key`` is a finite number."""
-    numbers, values = [], []
-    for number, trial in enumerate(ordered(trials), start=1):
-        if chosen_only and trial.get("initial", False):
-            continue
-        value = _number(trial.get(key))
-        if math.isfinite(value):
-            numbers.append(float(number))
-            values.append(value)
-    return numbers, values
+def _per_trial(values: Sequence[tuple[int, float | None]]) -> tuple[np.ndarray, np.ndarray]:
+    """Give (trial numbers, values) of the (number, value) pairs whose value is finite."""
+    kept = [(n, v) for n, v in values if v is not None and math.isfinite(v)]
+    numbers = np.fromiter((n for n, _ in kept), dtype=float, count=len(kept))
+    return numbers, np.fromiter((v for _, v in kept), dtype=float, count=len(kept))
 
 
 def shift_series(trials: Sequence[Trial]) -> TrialSeries:
     """Give plot B: the shift from the previous told trial, in width units (Fig. 4B)."""
-    numbers, values = _per_trial(trials, "shift", chosen_only=False)
-    return TrialSeries(np.asarray(numbers, dtype=float), np.asarray(values, dtype=float))
+    return TrialSeries(*_per_trial([(t.number, t.shift) for t in trials]))
 
 
 def confidence_series(trials: Sequence[Trial]) -> TrialSeries:
@@ -129,86 +121,95 @@ def confidence_series(trials: Sequence[Trial]) -> TrialSeries:
 
     Initial points were not chosen by the mode search, so they are left out (Fig. 4C).
     """
-    numbers, values = _per_trial(trials, "confidence_share", chosen_only=True)
-    percent = 100.0 * np.clip(np.asarray(values, dtype=float), 0.0, 1.0)
-    line = np.full(len(numbers), EXPLORATION_LINE)
-    return TrialSeries(np.asarray(numbers, dtype=float), percent, line)
-
-
-def minimizes(study: Study) -> bool:
-    """Give whether the study's rewards are costs (`direction: "minimize"`): its best is its
-    lowest."""
-    return study.get("direction") == "minimize"
+    numbers, values = _per_trial([(t.number, t.confidence_share) for t in trials if not t.initial])
+    percent = 100.0 * np.clip(values, 0.0, 1.0)
+    return TrialSeries(numbers, percent, np.full(len(numbers), EXPLORATION_LINE))
 
 
 def best_trial(trials: Sequence[Trial], minimize: bool = False) -> Trial | None:
     """Give the complete trial with the highest reward (`minimize`: the lowest; the earliest on
     a tie), None if none."""
+    complete = told(trials)
+    if not complete:
+        return None
     sign = -1.0 if minimize else 1.0
-    best: Trial | None = None
-    for trial in ordered(trials):
-        reward = sign * _number(trial.get("reward"))
-        complete = trial.get("state") == "complete" and math.isfinite(reward)
-        if complete and (best is None or reward > sign * _number(best.get("reward"))):
-            best = trial
-    return best
+    return max(complete, key=lambda t: sign * (t.reward or 0.0))
 
 
-def with_trials(study: Study, trials: Sequence[Trial]) -> dict[str, Any]:
+def counts(trials: Sequence[Trial]) -> Counts:
+    """Give how many of the trials are in each state."""
+    tally = {"pending": 0, "complete": 0, "failed": 0, "expired": 0}
+    for trial in trials:
+        tally[trial.state] += 1
+    return Counts(**tally)
+
+
+def with_trials(study: Study, trials: Sequence[Trial]) -> Study:
     """Give the study with its counts and best trial recomputed from ``trials``.
 
     Lets the page show a fresh trial list with a study (and its model) read a little earlier.
     """
-    counts = {"pending": 0, "complete": 0, "failed": 0, "expired": 0}
-    for trial in trials:
-        state = str(trial.get("state"))
-        counts[state] = counts.get(state, 0) + 1
-    return {**study, "counts": counts, "best": best_trial(trials, minimizes(study))}
+    return study.model_copy(
+        update={"counts": counts(trials), "best": best_trial(trials, study.minimize)}
+    )
 
 
 def parameter_names(study: Study) -> list[str]:
     """Give the names of the study's numeric parameters (a slice's possible axes; a choice
     parameter is none), in their declared order."""
-    return [str(p["name"]) for p in study.get("parameters", []) if p.get("choices") is None]
+    return [p.name for p in study.parameters if p.numeric]
 
 
-def _middle(spec: Mapping[str, Any]) -> Any:
+def _middle(spec: Parameter) -> Value:
     """Give the middle of a parameter's range: its first choice, the geometric middle on a log
     scale, a whole number for an integer."""
-    if spec.get("choices") is not None:
-        return spec["choices"][0]
-    low, high = float(spec["low"]), float(spec["high"])
-    middle = math.sqrt(low * high) if spec.get("log") else 0.5 * (low + high)
-    return round(middle) if spec.get("type") == "int" else middle
+    if spec.choices is not None:
+        return spec.choices[0]
+    low, high = float(spec.low or 0.0), float(spec.high or 0.0)
+    middle = math.sqrt(low * high) if spec.log else 0.5 * (low + high)
+    return round(middle) if spec.integer else middle
 
 
-def incumbent(study: Study) -> dict[str, Any]:
+def incumbent(study: Study) -> dict[str, Value]:
     """Give the best trial's parameters, or the middle of the box when nothing is told yet."""
-    best = study.get("best") or {}
-    params = best.get("params") or {}
-    point = {}
-    for p in study.get("parameters", []):
-        value = params.get(p["name"])
-        if p.get("choices") is not None:
-            point[p["name"]] = value if value in p["choices"] else _middle(p)
+    params = study.best.params if study.best is not None else {}
+    point: dict[str, Value] = {}
+    for p in study.parameters:
+        value = params.get(p.name)
+        if p.choices is not None:
+            point[p.name] = value if value is not None and value in p.choices else _middle(p)
         else:
-            number = _number(value)
-            point[p["name"]] = value if math.isfinite(number) else _middle(p)
+            point[p.name] = value if math.isfinite(_number(value)) else _middle(p)  # type: ignore[assignment]
     return point
 
 
-def slice_points(study: Study, name: str, count: int = 61) -> list[dict[str, Any]]:
+def _spec(study: Study, name: str) -> Parameter:
+    """Give the study's numeric parameter `name`; ValueError when it has none of that name."""
+    spec = next((p for p in study.parameters if p.name == name), None)
+    if spec is None or not spec.numeric:
+        raise ValueError(f"study {study.name!r} has no numeric parameter {name!r}")
+    return spec
+
+
+def _grid(spec: Parameter, count: int) -> np.ndarray:
+    """Give up to `count` values across a numeric parameter's range, on its scale (whole
+    numbers for an integer)."""
+    low, high = float(spec.low or 0.0), float(spec.high or 0.0)
+    grid = np.geomspace(low, high, count) if spec.log else np.linspace(low, high, count)
+    return np.unique(np.rint(grid)) if spec.integer else grid
+
+
+def _cast(spec: Parameter, value: float) -> float | int:
+    """Give a grid value as the parameter takes it: an int for an integer."""
+    return int(value) if spec.integer else float(value)
+
+
+def slice_points(study: Study, name: str, count: int = 61) -> list[dict[str, Value]]:
     """Give up to ``count`` points along numeric parameter ``name`` from low to high through the
     incumbent: evenly spaced on its scale (log or linear), whole numbers for an integer."""
-    spec = next((p for p in study.get("parameters", []) if p["name"] == name), None)
-    if spec is None or spec.get("choices") is not None:
-        raise ValueError(f"study {study.get('name')!r} has no numeric parameter {name!r}")
+    spec = _spec(study, name)
     base = incumbent(study)
-    low, high = float(spec["low"]), float(spec["high"])
-    grid = np.geomspace(low, high, count) if spec.get("log") else np.linspace(low, high, count)
-    if spec.get("type") == "int":
-        return [{**base, name: int(v)} for v in np.unique(np.rint(grid))]
-    return [{**base, name: float(v)} for v in grid]
+    return [{**base, name: _cast(spec, v)} for v in _grid(spec, count)]
 
 
 @dataclass(frozen=True)
@@ -246,31 +247,26 @@ class MeritSlice:
 
 def merit_slice(
     name: str,
-    points: Sequence[Mapping[str, float]],
-    predictions: Sequence[Mapping[str, Any]],
+    points: Sequence[Mapping[str, Value]],
+    predictions: Sequence[Prediction],
     trials: Sequence[Trial],
 ) -> MeritSlice:
     """Give the slice view from the grid, the server's predictions there and the trials."""
     if len(points) != len(predictions):
         raise ValueError(f"{len(points)} slice points but {len(predictions)} predictions")
-    grid = np.asarray([p[name] for p in points], dtype=float)  # (g,) ascending
-    mean = np.asarray([_number(p.get("mean")) for p in predictions])  # (g,)
-    std = np.asarray([_number(p.get("std")) for p in predictions])  # (g,)
-    merit = np.asarray([_number(p.get("merit")) for p in predictions])  # (g,)
-    tried_x, tried_r = [], []
-    for trial in trials:
-        value = _number((trial.get("params") or {}).get(name))
-        reward = _number(trial.get("reward"))
-        if trial.get("state") == "complete" and math.isfinite(value) and math.isfinite(reward):
-            tried_x.append(value)
-            tried_r.append(reward)
-    tried = np.asarray(tried_x, dtype=float)  # (c,)
+    grid = np.asarray([_number(p[name]) for p in points], dtype=float)  # (g,) ascending
+    mean = np.asarray([p.mean for p in predictions], dtype=float)  # (g,)
+    std = np.asarray([p.std for p in predictions], dtype=float)  # (g,)
+    merit = np.asarray([p.merit for p in predictions], dtype=float)  # (g,)
+    pairs = [(_number(t.params.get(name)), t.reward or 0.0) for t in told(trials)]
+    pairs = [(v, r) for v, r in pairs if math.isfinite(v)]
+    tried = np.asarray([v for v, _ in pairs], dtype=float)  # (c,)
     x = np.concatenate([grid, tried])  # (g + c,)
     curves = [
         np.concatenate([curve, np.interp(tried, grid, curve)])
         for curve in (mean, mean + std, mean - std, merit)
     ]
-    dots = np.concatenate([np.full(len(grid), math.nan), np.asarray(tried_r, dtype=float)])
+    dots = np.concatenate([np.full(len(grid), math.nan), np.asarray([r for _, r in pairs])])
     # uPlot needs x ascending; a stable sort keeps a grid point before a trial at the same value.
     order = np.argsort(x, kind="stable")
     mean_s, upper_s, lower_s, merit_s = (c[order] for c in curves)
@@ -286,54 +282,49 @@ def _fmt(value: Any, digits: int = 3) -> str:
     return "–" if math.isnan(number) else f"{number:.{digits}g}"
 
 
-def summary_markdown(study: Study, trials: Sequence[Trial]) -> str:
-    """Give the summary: trial counts, best return and its parameters, the hyperparameters."""
-    counts = {"complete": 0, "pending": 0, "failed": 0, "expired": 0}
-    for trial in trials:
-        state = str(trial.get("state"))
-        counts[state] = counts.get(state, 0) + 1
-    task = (study.get("metadata") or {}).get("task", "–")
+def _point_text(params: Mapping[str, Value]) -> str:
+    return ", ".join(f"{k} = {_fmt(v)}" for k, v in params.items())
+
+
+def summary_markdown(
+    study: Study, trials: Sequence[Trial], recommendation: Recommendation | None = None
+) -> str:
+    """Give the summary: trial counts, best return and its parameters, the point to deploy
+    (`recommendation`), the hyperparameters."""
+    tally = counts(trials)
+    task = (study.metadata or {}).get("task", "–")
     lines = [
-        f"**Study** `{study.get('name')}` (task {task}), {len(trials)} trials",
+        f"**Study** `{study.name}` (task {task}), {len(trials)} trials",
         "",
-        f"**Trials:** {counts['complete']} complete · {counts['pending']} pending"
-        f" · {counts['failed']} failed · {counts['expired']} expired",
+        f"**Trials:** {tally.complete} complete · {tally.pending} pending"
+        f" · {tally.failed} failed · {tally.expired} expired",
         "",
     ]
-    best = study.get("best")
-    if best:
-        params = ", ".join(f"{k} = {_fmt(v)}" for k, v in (best.get("params") or {}).items())
-        lines.append(
-            f"**Best return:** {_fmt(best.get('reward'))} (trial {best.get('number', '–')})"
-        )
-        lines += ["", f"at {params}", ""]
+    best = study.best
+    if best is not None:
+        lines.append(f"**Best return:** {_fmt(best.reward)} (trial {best.number})")
+        lines += ["", f"at {_point_text(best.params)}", ""]
     else:
         lines += ["**Best return:** none told yet", ""]
-    deploy = study.get("recommendation")
-    if deploy:
-        params = ", ".join(f"{k} = {_fmt(v)}" for k, v in (deploy.get("params") or {}).items())
+    if recommendation is not None:
         lines += [
-            f"**To deploy:** μ {_fmt(deploy.get('mean'))} ± {_fmt(deploy.get('std'))} "
-            f"(the best posterior mean; told {_fmt(deploy.get('reward'))}) at {params}",
+            f"**To deploy:** μ {_fmt(recommendation.mean)} ± {_fmt(recommendation.std)} "
+            f"(the best posterior mean; told {_fmt(recommendation.reward)}) at "
+            f"{_point_text(recommendation.params)}",
             "",
         ]
-    model = study.get("model")
-    if model:
-        widths = model.get("widths") or {}
-        width_text = (
-            ", ".join(f"{k} {_fmt(v, 2)}" for k, v in widths.items())
-            if isinstance(widths, Mapping)
-            else _fmt(widths, 2)
-        )
+    model = study.model
+    if model is not None:
+        width_text = ", ".join(f"{k} {_fmt(v, 2)}" for k, v in model.widths.items())
         lines.append(
-            f"**Model:** σa {_fmt(model.get('amplitude'))}, σs {_fmt(model.get('noise'))}, "
-            f"κ {_fmt(model.get('kappa'))}, max step {_fmt(model.get('max_step'))}, "
+            f"**Model:** σa {_fmt(model.amplitude)}, σs {_fmt(model.noise)}, "
+            f"κ {_fmt(model.kappa)}, max step {_fmt(model.max_step)}, "
             f"merit at ∞ {_fmt(merit_at_infinity(study))}"
         )
         lines += ["", f"**Widths (unit box):** {width_text}", "", MODEL_TERMS]
-        if model.get("search"):
+        if model.search:
             # The server's own words, so the page and GET /v1/studies/{name} say the same.
-            lines += ["", f"**Search:** {model['search']}: {model.get('search_note') or ''}"]
+            lines += ["", f"**Search:** {model.search}: {model.search_note or ''}"]
     else:
         lines.append("**Model:** none yet (no trial told)")
     return "\n".join(lines)
@@ -370,9 +361,8 @@ class TrialTable:
         writer = csv.writer(out, lineterminator="\n")
         writer.writerow(["number", "state", "reward", *self.names, *_COLUMNS])
         for t in self.rows:
-            params = t.get("params") or {}
-            cells = [t.get("number"), t.get("state"), t.get("reward")]
-            cells += [params.get(n) for n in self.names] + [t.get(c) for c in _COLUMNS]
+            cells: list[Any] = [t.number, t.state, t.reward]
+            cells += [t.params.get(n) for n in self.names] + [getattr(t, c) for c in _COLUMNS]
             writer.writerow([_table_value(v) for v in cells])
         return out.getvalue()
 
@@ -400,16 +390,16 @@ def trial_table(
         raise ValueError(f"state must be one of {', '.join(TABLE_STATES)}, got {state!r}")
     if order not in TABLE_ORDERS:
         raise ValueError(f"order must be one of {', '.join(TABLE_ORDERS)}, got {order!r}")
-    names = tuple(str(p["name"]) for p in study.get("parameters", []))
-    rows = [t for t in ordered(trials) if state == "all" or t.get("state") == state]
+    names = tuple(p.name for p in study.parameters)
+    rows = [t for t in trials if state == "all" or t.state == state]
     if order == "newest first":
         rows = rows[::-1]
     elif order in ("best first", "worst first"):
         # Best first sorts the goodness (the reward, or minus a cost) down, worst first up.
-        flip = (-1.0 if minimizes(study) else 1.0) * (-1.0 if order == "best first" else 1.0)
+        flip = (-1.0 if study.minimize else 1.0) * (-1.0 if order == "best first" else 1.0)
 
         def key(t: Trial) -> tuple[bool, float]:
-            reward = _number(t.get("reward"))
+            reward = _number(t.reward)
             return (True, 0.0) if math.isnan(reward) else (False, flip * reward)
 
         rows = sorted(rows, key=key)
@@ -423,13 +413,12 @@ def trial_table(
         "|" + "---|" * (len(names) + 7),
     ]
     for t in rows[(page - 1) * page_size : page * page_size]:
-        params = t.get("params") or {}
         row: list[str] = [
-            str(t.get("number", "–")),
-            str(t.get("state")),
-            _fmt(t.get("reward")),
-            *(_fmt(params.get(n)) for n in names),
-            *(_fmt(t.get(c), 2 if c == "shift" else 3) for c in _COLUMNS),
+            str(t.number),
+            t.state,
+            _fmt(t.reward),
+            *(_fmt(t.params.get(n)) for n in names),
+            *(_fmt(getattr(t, c), 2 if c == "shift" else 3) for c in _COLUMNS),
         ]
         lines.append("| " + " | ".join(row) + " |")
     return TrialTable("\n".join(lines), names, tuple(rows), pages, page)
@@ -438,12 +427,9 @@ def trial_table(
 def parameter_importance(study: Study) -> list[tuple[str, float, float]]:
     """Give (parameter, width, importance) for each parameter with a fitted or set kernel
     width, most important first: the ARD relevance 1/width, normalised to sum to 1. Empty when
-    the study's model has no widths per parameter (no model yet, or one shared width)."""
-    widths = (study.get("model") or {}).get("widths")
-    if not isinstance(widths, Mapping):
-        return []
-    named = [(str(k), _number(v)) for k, v in widths.items()]
-    named = [(k, w) for k, w in named if math.isfinite(w) and w > 0]
+    the study's model has no widths per parameter (no model yet)."""
+    widths = study.model.widths if study.model is not None else {}
+    named = [(k, w) for k, w in widths.items() if math.isfinite(w) and w > 0]
     total = sum(1.0 / w for _, w in named)
     if not named or total <= 0:
         return []
@@ -458,7 +444,7 @@ def importance_markdown(study: Study, explanation: str) -> str:
     if not rows:
         missing = (
             "*Nothing yet: the model comes with the first told trial.*"
-            if not study.get("model")
+            if study.model is None
             else "*This study's model has no width per parameter, so no importance to show.*"
         )
         return f"{explanation}\n\n{missing}"
@@ -466,14 +452,14 @@ def importance_markdown(study: Study, explanation: str) -> str:
     for name, width, share in rows:
         bar = "█" * max(1, round(20 * share))
         lines.append(f"| {name} | {width:.3g} | {100 * share:.1f} % | {bar} |")
-    if (study.get("model") or {}).get("fitted_trials") is None:
+    fitted = study.model.fitted_trials if study.model is not None else None
+    if fitted is None:
         lines += [
             "",
             "These widths are set in the study's settings, not fitted to its trials: the "
             "importances restate that choice (all equal when every width is the same).",
         ]
     else:
-        fitted = study["model"]["fitted_trials"]
         lines += ["", f"Widths fitted by marginal likelihood on the first {fitted} told trials."]
     return "\n".join(lines)
 
@@ -497,19 +483,21 @@ class Axis:
     def position(self, values: Sequence[Any]) -> np.ndarray:
         """Give each value's place on the axis: the number itself (a log axis draws it on a
         log scale), a choice its index; NaN for a missing or unknown value."""
+        if self.scale != "choice":
+            return np.fromiter((_number(v) for v in values), dtype=float, count=len(values))
         out = np.full(len(values), math.nan)
         for i, value in enumerate(values):
-            if self.scale == "choice":
-                if value in self.choices:
-                    out[i] = self.choices.index(value)
-            else:
-                out[i] = _number(value)
+            if value in self.choices:
+                out[i] = self.choices.index(value)
         return out
 
     def unit(self, values: Sequence[Any]) -> np.ndarray:
         """Give each value's place as a share of the axis, 0 at low and 1 at high (log axes
         on their log scale)."""
-        x = self.position(values)
+        return self.share(self.position(values))
+
+    def share(self, x: np.ndarray) -> np.ndarray:
+        """Give positions on the axis (`position`'s) as shares of it."""
         if self.scale == "log":
             with np.errstate(invalid="ignore", divide="ignore"):
                 x, low, high = np.log(x), math.log(self.low), math.log(self.high)
@@ -518,15 +506,15 @@ class Axis:
         return (x - low) / (high - low) if high > low else np.full(len(x), 0.5)
 
 
-def axis_of(spec: Mapping[str, Any]) -> Axis:
+def axis_of(spec: Parameter) -> Axis:
     """Give the axis of one of the study's parameters (its `choices`, `log`, `low`, `high`)."""
-    name = str(spec["name"])
-    if spec.get("choices") is not None:
-        choices = tuple(spec["choices"])
-        return Axis(name, "choice", 0.0, float(max(len(choices) - 1, 1)), choices)
-    scale = "log" if spec.get("log") else "linear"
-    integer = spec.get("type") == "int"
-    return Axis(name, scale, float(spec["low"]), float(spec["high"]), integer=integer)
+    if spec.choices is not None:
+        choices = tuple(spec.choices)
+        return Axis(spec.name, "choice", 0.0, float(max(len(choices) - 1, 1)), choices)
+    scale = "log" if spec.log else "linear"
+    return Axis(
+        spec.name, scale, float(spec.low or 0.0), float(spec.high or 0.0), integer=spec.integer
+    )
 
 
 @dataclass(frozen=True)
@@ -544,18 +532,14 @@ class ParallelCoordinates:
 def parallel_coordinates(study: Study, trials: Sequence[Trial]) -> ParallelCoordinates:
     """Give the parallel-coordinates view: every complete trial with a return, one axis per
     parameter in its declared order; the colours' scale is the study's own reward range."""
-    axes = tuple(axis_of(p) for p in study.get("parameters", []))
-    rows = [
-        t
-        for t in ordered(trials)
-        if t.get("state") == "complete" and math.isfinite(_number(t.get("reward")))
-    ]
-    columns = [a.position([(t.get("params") or {}).get(a.name) for t in rows]) for a in axes]
+    axes = tuple(axis_of(p) for p in study.parameters)
+    rows = told(trials)
+    columns = [a.position([t.params.get(a.name) for t in rows]) for a in axes]
     values = np.stack(columns, axis=1) if axes else np.zeros((len(rows), 0))
-    unit_columns = [a.unit([(t.get("params") or {}).get(a.name) for t in rows]) for a in axes]
+    unit_columns = [a.share(column) for a, column in zip(axes, columns, strict=True)]
     unit = np.stack(unit_columns, axis=1) if axes else np.zeros((len(rows), 0))
-    reward = np.asarray([_number(t.get("reward")) for t in rows], dtype=float)
-    numbers = np.asarray([_number(t.get("number", i)) for i, t in enumerate(rows)], dtype=float)
+    reward = np.asarray([t.reward for t in rows], dtype=float)
+    numbers = np.asarray([t.number for t in rows], dtype=float)
     scale = (float(reward.min()), float(reward.max())) if len(reward) else None
     return ParallelCoordinates(axes, values, unit, reward, numbers, scale)
 
@@ -566,24 +550,9 @@ CONTOUR_SIZE = 30
 CONTOUR_TRIALS = 200
 
 
-def _grid(spec: Mapping[str, Any], count: int) -> np.ndarray:
-    """Give up to `count` values across a numeric parameter's range, on its scale (whole
-    numbers for an integer)."""
-    low, high = float(spec["low"]), float(spec["high"])
-    grid = np.geomspace(low, high, count) if spec.get("log") else np.linspace(low, high, count)
-    return np.unique(np.rint(grid)) if spec.get("type") == "int" else grid
-
-
-def _spec(study: Study, name: str) -> Mapping[str, Any]:
-    spec = next((p for p in study.get("parameters", []) if p["name"] == name), None)
-    if spec is None or spec.get("choices") is not None:
-        raise ValueError(f"study {study.get('name')!r} has no numeric parameter {name!r}")
-    return spec
-
-
 def contour_points(
     study: Study, x: str, y: str, size: int = CONTOUR_SIZE
-) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
+) -> tuple[np.ndarray, np.ndarray, list[dict[str, Value]]]:
     """Give the contour's grid over numeric parameters `x` and `y` (each on its scale), the
     others at the incumbent (the best trial): (x values (gx,), y values (gy,), the gy·gx
     points to predict at, row by row: y outer, x inner)."""
@@ -592,11 +561,7 @@ def contour_points(
     x_spec, y_spec = _spec(study, x), _spec(study, y)
     xs, ys = _grid(x_spec, size), _grid(y_spec, size)
     base = incumbent(study)
-
-    def cast(spec: Mapping[str, Any], v: float) -> float | int:
-        return int(v) if spec.get("type") == "int" else float(v)
-
-    points = [{**base, x: cast(x_spec, vx), y: cast(y_spec, vy)} for vy in ys for vx in xs]
+    points = [{**base, x: _cast(x_spec, vx), y: _cast(y_spec, vy)} for vy in ys for vx in xs]
     return xs, ys, points
 
 
@@ -620,7 +585,7 @@ def contour(
     y: np.ndarray,
     x_name: str,
     y_name: str,
-    predictions: Sequence[Mapping[str, Any]],
+    predictions: Sequence[Prediction],
     trials: Sequence[Trial],
 ) -> Contour:
     """Give the contour view from its grid (see contour_points) and the server's predictions
@@ -629,23 +594,14 @@ def contour(
     if len(predictions) != len(x) * len(y):
         raise ValueError(f"a {len(y)}×{len(x)} contour grid but {len(predictions)} predictions")
     shape = (len(y), len(x))
-    mean = np.asarray([_number(p.get("mean")) for p in predictions]).reshape(shape)
-    merit = np.asarray([_number(p.get("merit")) for p in predictions]).reshape(shape)
-    sign = -1.0 if minimizes(study) else 1.0
-    complete = [
-        t
-        for t in trials
-        if t.get("state") == "complete" and math.isfinite(_number(t.get("reward")))
-    ]
-    complete.sort(key=lambda t: -sign * _number(t.get("reward")))
-    tried = [
-        (_number((t.get("params") or {}).get(x_name)), _number((t.get("params") or {}).get(y_name)))
-        for t in complete
-    ]
+    mean = np.asarray([p.mean for p in predictions], dtype=float).reshape(shape)
+    merit = np.asarray([p.merit for p in predictions], dtype=float).reshape(shape)
+    sign = -1.0 if study.minimize else 1.0
+    complete = sorted(told(trials), key=lambda t: -sign * (t.reward or 0.0))
+    tried = [(_number(t.params.get(x_name)), _number(t.params.get(y_name))) for t in complete]
     tried = [p for p in tried if all(map(math.isfinite, p))][:CONTOUR_TRIALS]
-    tried_array = np.asarray(tried, dtype=float)
     base = incumbent(study)
-    best = (float(base[x_name]), float(base[y_name])) if study.get("best") is not None else None
+    best = (_number(base[x_name]), _number(base[y_name])) if study.best is not None else None
     return Contour(
         axis_of(_spec(study, x_name)),
         axis_of(_spec(study, y_name)),
@@ -653,7 +609,7 @@ def contour(
         np.asarray(y, dtype=float),
         mean,
         merit,
-        tried_array.reshape(-1, 2),
+        np.asarray(tried, dtype=float).reshape(-1, 2),
         best,
     )
 
@@ -661,7 +617,7 @@ def contour(
 def most_important(study: Study, count: int = 3) -> list[str]:
     """Give the names of up to `count` parameters, the most important first (by the model's
     widths, see parameter_importance), then the others in their declared order."""
-    names = [str(p["name"]) for p in study.get("parameters", [])]
+    names = [p.name for p in study.parameters]
     ranked = [name for name, _, _ in parameter_importance(study) if name in names]
     rest = [n for n in names if n not in ranked]
     return (ranked + rest)[:count]

@@ -9,7 +9,22 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from app.client import Study, Trial
 from dashboard import geometry
+
+
+def _study(data: dict[str, Any]) -> Study:
+    """The study of these JSON fields (a name if they give none)."""
+    return Study.model_validate({"name": "s", **data})
+
+
+def _trials(rows: list[dict[str, Any]]) -> list[Trial]:
+    """The trials of these JSON fields, numbered (and given ids) in order if they have none."""
+    return [
+        Trial.model_validate({"id": i + 1, "number": i, "params": {}, **row})
+        for i, row in enumerate(rows)
+    ]
+
 
 GRASP: dict[str, Any] = {
     "name": "grasp",
@@ -32,7 +47,7 @@ def test_hand_frames_place_rotate_colour_and_mark_every_pose():
         _pose(4, "failed", None, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
         {"id": 5, "state": "complete", "reward": 0.9, "params": {"x": 0.0}},  # no full pose
     ]
-    frames = geometry.hand_frames(GRASP, trials)
+    frames = geometry.hand_frames(_study(GRASP), _trials(trials))
     assert frames.positions.shape == (4, 3) and frames.wxyzs.shape == (4, 4)
     np.testing.assert_allclose(frames.positions[2], [0.0, 0.0, 0.3])
     # A yaw of 90° is the quaternion (cos 45°, 0, 0, sin 45°).
@@ -46,10 +61,19 @@ def test_hand_frames_place_rotate_colour_and_mark_every_pose():
     assert frames.colors[1].astype(int).sum() > frames.colors[0].astype(int).sum()
 
 
+def test_the_best_hand_frame_of_a_cost_is_its_lowest():
+    trials = _trials([_pose(1, "complete", 0.2, (0, 0, 0), (0, 0, 0)),
+                      _pose(2, "complete", 0.8, (0, 0, 0), (0, 0, 0))])  # fmt: skip
+    assert geometry.hand_frames(_study({**GRASP, "direction": "minimize"}), trials).best == 0
+    assert geometry.hand_frames(_study(GRASP), trials).best == 1
+
+
 def test_hand_frames_without_complete_trials_have_no_best():
-    frames = geometry.hand_frames(GRASP, [_pose(1, "pending", None, (0, 0, 0), (0, 0, 0))])
+    frames = geometry.hand_frames(
+        _study(GRASP), _trials([_pose(1, "pending", None, (0, 0, 0), (0, 0, 0))])
+    )
     assert frames.best is None and frames.pending.tolist() == [True]
-    assert geometry.hand_frames(GRASP, []).positions.shape == (0, 3)
+    assert geometry.hand_frames(_study(GRASP), _trials([])).positions.shape == (0, 3)
 
 
 def test_pose_layout_reads_explicit_metadata_then_names_then_order():
@@ -72,7 +96,7 @@ def test_rotation_vector_layout_turns_by_the_vector_norm():
              "metadata": {"task": "grasp"}}  # fmt: skip
     trial = {"id": 1, "state": "complete", "reward": 0.5,
              "params": {"a": 0, "b": 0, "c": 0, "d": 0.0, "e": math.pi, "f": 0.0}}  # fmt: skip
-    frames = geometry.hand_frames(study, [trial])
+    frames = geometry.hand_frames(_study(study), _trials([trial]))
     np.testing.assert_allclose(np.abs(frames.wxyzs[0]), [0, 0, 1, 0], atol=1e-12)
 
 
@@ -153,21 +177,22 @@ def test_trial_cloud_scales_the_first_three_parameters_into_the_unit_cube():
     }
     trials = [{"id": 1, "state": "complete", "reward": 1.0, "params": {"u": 2.5, "v": 1.0}},
               {"id": 2, "state": "pending", "params": {"u": 10.0, "v": -1.0}}]  # fmt: skip
-    cloud = geometry.trial_cloud(study, trials)
+    cloud = geometry.trial_cloud(_study(study), _trials(trials))
     np.testing.assert_allclose(cloud.points, [[0.25, 1.0, 0.5], [1.0, 0.0, 0.5]])
     assert tuple(cloud.colors[1]) == geometry.PENDING_COLOR
-    assert geometry.trial_cloud(study, []).points.shape == (0, 3)
+    assert geometry.trial_cloud(_study(study), _trials([])).points.shape == (0, 3)
 
 
 def test_task_of_falls_back_to_generic():
-    assert geometry.task_of({"metadata": {"task": "grasp"}}) == "grasp"
-    assert geometry.task_of({"metadata": {"task": "pd"}}) == "pd"
-    assert geometry.task_of({"metadata": None}) == "generic"
-    assert geometry.task_of({}) == "generic"
+    assert geometry.task_of(_study({"metadata": {"task": "grasp"}})) == "grasp"
+    assert geometry.task_of(_study({"metadata": {"task": "pd"}})) == "pd"
+    assert geometry.task_of(_study({"metadata": None})) == "generic"
+    assert geometry.task_of(_study({})) == "generic"
 
 
 def test_tracking_note_says_what_is_drawn_and_how_well_the_best_tracks():
-    best = {"id": 7, "reward": 0.61, "info": {"tracking_error": 0.0123}}
+    (best,) = _trials([{"id": 7, "number": 7, "state": "complete", "reward": 0.61,
+                        "info": {"tracking_error": 0.0123}}])  # fmt: skip
     note = geometry.tracking_note(best, has_path=False)
     assert "reference wrist path" in note and "red:" not in note
     assert note.endswith("best trial 7: return 0.61, mean tracking error 0.0123 rad")
@@ -223,7 +248,7 @@ def test_trial_cloud_places_choices_by_their_place_and_log_values_on_their_scale
         ]
     }
     trials = [{"params": {"kp": 10.0, "finger": "c", "x": 0.5}, "state": "complete", "reward": 1}]
-    cloud = geometry.trial_cloud(study, trials)
+    cloud = geometry.trial_cloud(_study(study), _trials(trials))
     assert np.allclose(cloud.points, [[0.5, 1.0, 0.25]])
 
 
@@ -231,18 +256,20 @@ def test_colours_span_each_studys_own_reward_range_with_a_legend():
     # Negative returns (a gymnasium task's) all looked the same on a fixed 0-1 scale.
     trials = [{"state": "complete", "reward": r} for r in (-250.0, -120.0, -3.5)]
     trials.append({"state": "pending", "reward": None})
-    colors = geometry.trial_cloud({"parameters": []}, trials).colors
+    colors = geometry.trial_cloud(_study({"parameters": []}), _trials(trials)).colors
     assert len({tuple(c) for c in colors[:3]}) == 3
     assert tuple(colors[0]) == tuple(geometry.reward_colors(np.array([0.0]))[0])  # the worst
     assert tuple(colors[2]) == tuple(geometry.reward_colors(np.array([1.0]))[0])  # the best
     assert tuple(colors[3]) == geometry.PENDING_COLOR
-    legend = geometry.color_legend(trials)
+    legend = geometry.color_legend(_trials(trials))
     assert "-250 to -3.5" in legend and "return -250 (worst)" in legend
     assert "-3.5 (best)" in legend and "linear-gradient" in legend
     # A cost: the lowest is the best, so it is the yellow end.
-    cost = geometry.trial_cloud({"parameters": [], "direction": "minimize"}, trials).colors
+    cost = geometry.trial_cloud(
+        _study({"parameters": [], "direction": "minimize"}), _trials(trials)
+    ).colors
     assert tuple(cost[0]) == tuple(colors[2])
-    assert "cost -3.5 (worst)" in geometry.color_legend(trials, minimize=True)
+    assert "cost -3.5 (worst)" in geometry.color_legend(_trials(trials), minimize=True)
     assert "nothing yet, no trial is complete" in geometry.color_legend([])
 
 
@@ -270,9 +297,13 @@ def test_trial_cloud_puts_the_three_most_important_parameters_on_labelled_axes()
     }
     trials = [{"state": "complete", "reward": 1.0,
                "params": {"a": 0.25, "b": 10.0, "c": "right", "d": 0.0}}]  # fmt: skip
-    cloud = geometry.trial_cloud(study, trials)
+    cloud = geometry.trial_cloud(_study(study), _trials(trials))
     assert cloud.names == ("b", "c", "a")
     np.testing.assert_allclose(cloud.points, [[0.5, 1.0, 0.25]])
     assert cloud.labels == ("b: 1 … 100, log", "c: left … right", "a: 0 … 1")
     # Without a model (no widths yet): the first three, in their declared order.
-    assert geometry.trial_cloud({**study, "model": None}, trials).names == ("a", "b", "c")
+    assert geometry.trial_cloud(_study({**study, "model": None}), _trials(trials)).names == (
+        "a",
+        "b",
+        "c",
+    )

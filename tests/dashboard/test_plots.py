@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from dashboard import plots, views
-from tests.dashboard.test_views import MIXED, _trial
+from tests.dashboard.test_views import MIXED, _predictions, _study, _trial
 
 
 def _trials(rewards):
@@ -19,7 +19,7 @@ def _trials(rewards):
 
 
 def test_axis_ticks_are_in_the_users_units():
-    kp, b, mode, n = (views.axis_of(p) for p in MIXED["parameters"])
+    kp, b, mode, n = (views.axis_of(p) for p in _study(MIXED).parameters)
     ticks, labels = plots.axis_ticks(kp)
     assert labels == ["0.1", "1", "10", "100"]  # powers of ten on a log axis
     np.testing.assert_allclose(ticks, [0, 1 / 3, 2 / 3, 1])
@@ -29,21 +29,23 @@ def test_axis_ticks_are_in_the_users_units():
 
 
 def test_the_parallel_plot_colours_negative_returns_on_their_own_range():
-    view = views.parallel_coordinates(MIXED, _trials(np.linspace(-250.0, -3.5, 40)))
+    view = views.parallel_coordinates(_study(MIXED), _trials(np.linspace(-250.0, -3.5, 40)))
     image = plots.parallel_image(view)
     assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
     # The lines span viridis (dark purple to yellow), not one colour for every negative reward.
     yellow = (image[..., 0] > 180) & (image[..., 1] > 180) & (image[..., 2] < 100)
     purple = (image[..., 0] < 90) & (image[..., 1] < 40) & (image[..., 2] > 60)
     assert yellow.sum() > 100 and purple.sum() > 100
-    blank = plots.parallel_image(views.parallel_coordinates(MIXED, []))
+    blank = plots.parallel_image(views.parallel_coordinates(_study(MIXED), []))
     assert blank.shape[2] == 3
 
 
 def test_the_contour_image_draws_both_panels():
-    xs, ys, points = views.contour_points(MIXED, "kp", "b", size=8)
-    predictions = [{"mean": p["b"], "std": 0.1, "merit": p["b"] + 0.2} for p in points]
-    view = views.contour(MIXED, xs, ys, "kp", "b", predictions, _trials([0.1, 0.2]))
+    xs, ys, points = views.contour_points(_study(MIXED), "kp", "b", size=8)
+    predictions = _predictions(
+        [{"mean": p["b"], "std": 0.1, "merit": p["b"] + 0.2} for p in points]
+    )
+    view = views.contour(_study(MIXED), xs, ys, "kp", "b", predictions, _trials([0.1, 0.2]))
     image = plots.contour_image(view)
     assert image.shape[1] == 768 and image.shape[2] == 3
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50  # filled contours, not blank

@@ -9,13 +9,15 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from app.client import Study, Trial
 from dashboard import geometry
 from dashboard.replay import Replayer, episode_seed, pick_trial, replay_task, simulate
 from sim_worker.tasks import get_task
 from sim_worker.tasks.pd import reference
 
 PD = get_task("pd")
-PD_STUDY = {"name": "arm", "parameters": PD.parameters, "metadata": PD.metadata}
+PD_METADATA = PD.metadata
+PD_STUDY = Study(name="arm", parameters=PD.parameters, metadata=PD_METADATA)
 GAINS = dict(
     zip(
         [p["name"] for p in PD.parameters],
@@ -25,19 +27,23 @@ GAINS = dict(
 )
 
 
-def _pd_trial(trial_id: int = 11, seed: int = 3) -> dict:
+def _pd_trial(trial_id: int = 11, seed: int = 3) -> Trial:
     """A told pd trial as the server gives it, with the return its seeded episode had."""
     episode = PD.run_episode(GAINS, np.random.default_rng([seed, trial_id]))
     info = {**episode.info, "episode_seed": [seed, trial_id]}
-    return {"id": trial_id, "number": 4, "state": "complete", "params": GAINS,
-            "reward": episode.reward, "info": info}  # fmt: skip
+    return Trial(id=trial_id, number=4, state="complete", params=GAINS, reward=episode.reward,
+                 info=info)  # fmt: skip
+
+
+def _study(name: str = "s", **fields) -> Study:
+    return Study.model_validate({"name": name, **fields})
 
 
 def test_the_replay_of_a_pd_trial_comes_from_mujoco_from_its_start_pose():
     trial = _pd_trial()
     replay = simulate("pd", "arm", trial)
     assert replay.seeded and replay.seed == (3, 11)
-    assert replay.reward == trial["reward"]  # the told episode, re-simulated exactly
+    assert replay.reward == trial.reward  # the told episode, re-simulated exactly
     assert replay.qpos_names == (
         "shoulder.qw",
         "shoulder.qx",
@@ -47,7 +53,7 @@ def test_the_replay_of_a_pd_trial_comes_from_mujoco_from_its_start_pose():
     )
     # The first frame is the episode's start: the elbow at the home posture the study stores,
     # the shoulder where the 2 Hz reference starts.
-    home = PD_STUDY["metadata"]["arm"]["home"]
+    home = PD_METADATA["arm"]["home"]
     assert replay.time[0] == 0.0 and replay.qpos[0, 4] == pytest.approx(home["elbow"])
     np.testing.assert_allclose(replay.qpos[0, :4], reference(1).shoulder[0], atol=1e-6)
     # The joint angles change over time: the arm tracks the reference.
@@ -57,7 +63,7 @@ def test_the_replay_of_a_pd_trial_comes_from_mujoco_from_its_start_pose():
     kinds = {s.name: (s.kind, s.moving) for s in replay.shapes}
     assert kinds["upper_arm"] == ("capsule", True) and kinds["pedestal"] == ("cylinder", False)
     wrist = [s.name for s in replay.shapes].index("wrist")
-    arm = geometry.arm_model(PD_STUDY["metadata"])
+    arm = geometry.arm_model(PD_METADATA)
     for frame in (0, 40):
         shoulder = Rotation.from_quat(replay.qpos[frame, :4], scalar_first=True)
         expected = geometry.arm_points(arm, shoulder, replay.qpos[frame, 4])[-1]
@@ -68,7 +74,7 @@ def test_the_replay_of_a_pd_trial_comes_from_mujoco_from_its_start_pose():
 
 
 def test_a_trial_without_a_stored_seed_is_replayed_with_the_default_one_and_says_so():
-    trial = {**_pd_trial(), "info": {}}
+    trial = _pd_trial().model_copy(update={"info": {}})
     assert episode_seed(trial) == ([0, 11], False)
     replay = simulate("pd", "arm", trial)
     assert not replay.seeded and "stored no seed" in replay.caption()
@@ -77,13 +83,13 @@ def test_a_trial_without_a_stored_seed_is_replayed_with_the_default_one_and_says
 def test_which_studies_replay_and_which_trial():
     assert replay_task(PD_STUDY) == "pd"
     log = get_task("pd-log")
-    assert replay_task({"parameters": log.parameters, "metadata": log.metadata}) == "pd-log"
+    assert replay_task(_study(parameters=log.parameters, metadata=log.metadata)) == "pd-log"
     grasp = get_task("grasp")
-    assert replay_task({"parameters": grasp.parameters, "metadata": grasp.metadata}) == "grasp"
-    assert replay_task({"parameters": [{"name": "kp", "low": 0, "high": 1}]}) is None
+    assert replay_task(_study(parameters=grasp.parameters, metadata=grasp.metadata)) == "grasp"
+    assert replay_task(_study(parameters=[{"name": "kp", "low": 0, "high": 1}])) is None
     other = [{"name": "kp", "low": 0, "high": 1}]
-    assert replay_task({"parameters": other, "metadata": {"task": "pd"}}) is None
-    trials = [
+    assert replay_task(_study(parameters=other, metadata={"task": "pd"})) is None
+    rows = [
         {
             "id": 1,
             "number": 0,
@@ -100,12 +106,18 @@ def test_which_studies_replay_and_which_trial():
         },
         {"id": 3, "number": 2, "state": "pending", "reward": None},
     ]
-    study = {"best": trials[1]}
-    assert pick_trial(study, trials, "best")["id"] == 2
-    assert pick_trial(study, trials, "latest")["id"] == 1  # told last
-    assert pick_trial(study, trials, "trial number", 2)["id"] == 3
-    assert pick_trial(study, trials, "trial number", 7) is None
-    assert pick_trial({"best": None}, [], "best") is None
+    trials = [Trial.model_validate(row) for row in rows]
+    study = _study(best=rows[1])
+
+    def picked(mode: str, number: int | None = None) -> int | None:
+        trial = pick_trial(study, trials, mode, number)
+        return None if trial is None else trial.id
+
+    assert picked("best") == 2
+    assert picked("latest") == 1  # told last
+    assert picked("trial number", 2) == 3
+    assert picked("trial number", 7) is None
+    assert pick_trial(_study(best=None), [], "best") is None
 
 
 def test_the_replayer_simulates_in_the_background_once_per_trial():
@@ -119,7 +131,7 @@ def test_the_replayer_simulates_in_the_background_once_per_trial():
         assert first is not None and not isinstance(first, str)
         assert replayer.get("pd", "arm", trial) is first  # from the cache
         ready.clear()
-        bad = {**trial, "id": 12, "params": {"kp": 1.0}}
+        bad = trial.model_copy(update={"id": 12, "params": {"kp": 1.0}})
         assert replayer.get("pd", "arm", bad) is None
         assert ready.wait(120)
         assert "the replay's simulation failed" in str(replayer.get("pd", "arm", bad))
@@ -134,7 +146,8 @@ def test_closing_the_replayer_ends_a_simulation_under_way():
     ready = threading.Event()
     slow = [sys.executable, "-c", "import time; time.sleep(60)"]
     replayer = Replayer(on_ready=ready.set, command=slow)
-    assert replayer.get("pd", "arm", {"id": 1, "params": GAINS}) is None
+    trial = Trial(id=1, number=0, state="complete", params=GAINS, reward=0.5)
+    assert replayer.get("pd", "arm", trial) is None
     deadline = time.monotonic() + 30
     while replayer._process is None and time.monotonic() < deadline:
         time.sleep(0.05)
