@@ -2,14 +2,16 @@
 
 Each browser tab gets a page of its own (its handles created once, when it connects), so what
 one viewer picks is its own; dashboard/access.py decides who may connect. One polling thread
-owns every update of the pages: it reads the trial list of each study viewed (once, however
-many tabs show it), computes the views (pure functions in views.py and geometry.py) and assigns
-them to each tab's handles, grouped in ``server.atomic()``. What costs the server a model — the
-study with its hyperparameters, the slice's and the contour's predictions, about a second each
-at 1000 trials — is re-read by a second thread, at most every MODEL_EVERY_S, so the page keeps
-its one-second pace on a big study; a third draws the matplotlib images (parallel coordinates,
-contour, dashboard/plots.py) and a fourth moves the replays. GUI callbacks run in viser's
-thread pool and only wake the poller; state shared between threads sits behind one lock.
+owns every update of the pages: it brings the trials of each study viewed up to date (once,
+however many tabs show it; after the first read only what changed, source.TrialLog), computes
+the views (pure functions in views.py and geometry.py) and assigns them to each tab's handles,
+grouped in ``server.atomic()``, when the trials, the model or the tab's choices changed. What
+costs the server a model — the study with its hyperparameters, the slice's and the contour's
+predictions, about a second each at 1000 trials — is re-read by a second thread, at most every
+MODEL_EVERY_S, so the page keeps its one-second pace on a big study; a third has the
+matplotlib images (parallel coordinates, contour, dashboard/plots.py) drawn in the painter's
+process and a fourth moves the replays. GUI callbacks run in viser's thread pool and only wake
+the poller; state shared between threads sits behind one lock.
 """
 
 from __future__ import annotations
@@ -445,10 +447,12 @@ class Dashboard:
                 self._wake.set()
 
     def _loop(self) -> None:
-        """Refresh, then sleep until the interval passes or a control changes."""
+        """Refresh every interval (from one start to the next: a refresh that took long is
+        followed at once), or at once when a control changes."""
         while not self._stop.is_set():
+            start = time.monotonic()
             self.refresh()
-            self._wake.wait(self.interval)
+            self._wake.wait(max(0.0, self.interval - (time.monotonic() - start)))
             self._wake.clear()
 
     def refresh(self) -> Timing:

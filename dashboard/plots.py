@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -33,6 +34,7 @@ from dashboard.views import Axis, Contour, ParallelCoordinates
 DPI = 160
 WIDTH_IN = 4.8
 _BEST = "#d62728"
+PAINTER_NICE = 10  # added to the painter process's niceness
 
 
 def _pixels(figure: Figure) -> np.ndarray:
@@ -150,7 +152,8 @@ def contour_image(view: Contour) -> np.ndarray:
 
 class Painter:
     """Draws with the functions above in one process of its own, started at the first drawing
-    (spawned: the dashboard's threads make forking unsafe) and again if it died."""
+    (spawned: the dashboard's threads make forking unsafe) and again if it died, at a lower
+    priority (PAINTER_NICE): a picture a few seconds late matters less than the page's pace."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
@@ -162,7 +165,10 @@ class Painter:
         with self._lock:
             if self._pool is None:
                 self._pool = ProcessPoolExecutor(
-                    max_workers=1, mp_context=multiprocessing.get_context("spawn")
+                    max_workers=1,
+                    mp_context=multiprocessing.get_context("spawn"),
+                    initializer=os.nice,
+                    initargs=(PAINTER_NICE,),
                 )
             pool = self._pool
         try:
