@@ -674,7 +674,7 @@ class Dashboard:
         read_at = read.read_at if read else None
         choice = (page.table_state.value, page.table_order.value, page.table_page.value)
         key = (
-            f"{name}|{id(shown.log)}|{shown.log.version}|{parameter}|{made_at}|{read_at}|"
+            f"{name}|{shown.log.created_at}|{shown.log.version}|{parameter}|{made_at}|{read_at}|"
             f"{merit_slice is None}|{choice}"
         )
         if key == viewer.signature:
@@ -788,7 +788,7 @@ class Dashboard:
         minimize = study.minimize
         # Drawn from the complete trials only, which never change once complete: their count
         # (in this log, made anew with a study of the same name) says which ones they are.
-        told = f"{id(shown.log)}|{shown.log.complete}"
+        told = f"{shown.log.created_at}|{shown.log.complete}"
         paint = self._painter.draw
         parallel = self._image(
             ("parallel", name),
