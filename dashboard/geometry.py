@@ -138,7 +138,7 @@ def _state_colors(trials: Sequence[Trial], minimize: bool = False) -> np.ndarray
 
 def _reward(trial: Trial) -> float:
     """Give a complete trial's reward, NaN for any other."""
-    return trial.reward if trial.state == "complete" and trial.reward is not None else math.nan
+    return trial.reward if trial.told and trial.reward is not None else math.nan
 
 
 def _column(trials: Sequence[Trial], spec: Parameter) -> np.ndarray:

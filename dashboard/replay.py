@@ -49,14 +49,6 @@ def replay_task(study: Study) -> str | None:
     return None
 
 
-def _told(trial: Trial) -> float | None:
-    """Give a complete trial's reward, None for any other trial."""
-    reward = trial.reward
-    if trial.state != "complete" or reward is None or not math.isfinite(reward):
-        return None
-    return reward
-
-
 def pick_trial(
     study: Study, trials: Sequence[Trial], mode: str, number: int | None = None
 ) -> Trial | None:
@@ -65,12 +57,12 @@ def pick_trial(
     if mode == "trial number":
         return next((t for t in trials if t.number == number), None)
     if mode == "latest":
-        complete = [t for t in trials if _told(t) is not None]
+        complete = [t for t in trials if t.told]
         if not complete:
             return None
         return max(complete, key=lambda t: (t.told_at is not None, t.told_at or 0, t.id))
     best = study.best
-    return best if best is not None and _told(best) is not None else None
+    return best if best is not None and best.told else None
 
 
 def episode_seed(trial: Trial) -> tuple[list[int], bool]:
@@ -205,7 +197,7 @@ def parse_replay(answer: Mapping[str, Any], study: str, trial: Trial, seeded: bo
         trial_id=trial.id,
         number=trial.number,
         task=str(answer["task"]),
-        told=_told(trial),
+        told=trial.reward if trial.told else None,
         reward=float(answer["reward"]),
         seed=tuple(int(s) for s in answer["seed"]),
         seeded=seeded,

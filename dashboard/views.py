@@ -41,12 +41,8 @@ def _number(value: Any) -> float:
 
 
 def told(trials: Sequence[Trial]) -> list[Trial]:
-    """Give the complete trials with a finite reward, in their order."""
-    return [
-        t
-        for t in trials
-        if t.state == "complete" and t.reward is not None and math.isfinite(t.reward)
-    ]
+    """Give the complete trials (each with its reward), in their order."""
+    return [t for t in trials if t.told]
 
 
 @dataclass(frozen=True)

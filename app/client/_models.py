@@ -8,6 +8,7 @@ are ignored, and what an older one lacks takes its default.
 
 from __future__ import annotations
 
+import math
 from datetime import datetime
 from typing import Any, Literal
 
@@ -68,8 +69,8 @@ class Trial(_Answer):
 
     @property
     def told(self) -> bool:
-        """Whether it is complete with a reward."""
-        return self.state == "complete" and self.reward is not None
+        """Whether it is complete with its reward (a finite number, as the server takes them)."""
+        return self.state == "complete" and self.reward is not None and math.isfinite(self.reward)
 
 
 class Counts(_Answer):
