@@ -32,16 +32,8 @@ import viser
 import viser.uplot as uplot
 from pydantic import TypeAdapter
 
-from app.client import (
-    MeritAPIError,
-    MeritClient,
-    Prediction,
-    Recommendation,
-    ServerUnreachableError,
-    Study,
-    Trial,
-    Value,
-)
+from app.client import MeritAPIError, MeritClient, ServerUnreachableError
+from app.client.models import Prediction, Recommendation, Study, Trial, Value
 from dashboard import geometry, plots, views
 from dashboard.access import Gate, gated, view_of
 from dashboard.page import (

@@ -19,7 +19,7 @@ import numpy as np
 from matplotlib import colormaps
 from scipy.spatial.transform import Rotation
 
-from app.client import Parameter, Study, Trial
+from app.client.models import Parameter, Study, Trial
 from app.client.tasks import GRASP_R0, Matrix3, hand_r0
 from dashboard.views import axis_of, most_important, told
 

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from app.client import Study, Trial
+from app.client.models import Study, Trial
 
 REPLAY_MODES = ("best", "latest", "trial number")
 DEFAULT_SEED = 0  # `merit worker --seed`'s default

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import viser
 
-from app.client import Study, Trial
+from app.client.models import Study, Trial
 from dashboard import geometry
 from dashboard.replay import Replay, Shape
 

@@ -16,7 +16,8 @@ from datetime import datetime
 
 from pydantic import TypeAdapter
 
-from app.client import MeritClient, Trial
+from app.client import MeritClient
+from app.client.models import Trial
 
 # Connecting fails fast when the server is down; an answer may take long on a big study (the
 # model's refit), and that is slow, not unreachable.

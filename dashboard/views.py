@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from app.client import Counts, Parameter, Prediction, Recommendation, Study, Trial, Value
+from app.client.models import Counts, Parameter, Prediction, Recommendation, Study, Trial, Value
 
 # The model's terms, in one line under its numbers in the summary.
 MODEL_TERMS = (

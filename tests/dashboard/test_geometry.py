@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from app.client import Study, Trial
+from app.client.models import Study, Trial
 from dashboard import geometry
 
 

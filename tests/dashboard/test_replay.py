@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from app.client import Study, Trial
+from app.client.models import Study, Trial
 from dashboard import geometry
 from dashboard.replay import Replayer, episode_seed, pick_trial, replay_task, simulate
 from sim_worker.tasks import get_task

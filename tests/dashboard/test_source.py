@@ -6,7 +6,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from app.client import MeritClient, Trial
+from app.client import MeritClient
+from app.client.models import Trial
 from dashboard.source import TrialLog, connect
 
 PARAMETERS = [{"name": "x", "low": 0.0, "high": 1.0}]

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from app.client import Counts, Prediction, Recommendation, Study, Trial
+from app.client.models import Counts, Prediction, Recommendation, Study, Trial
 from dashboard import views
 
 
