@@ -272,33 +272,70 @@ class HandFrames:
     best: int | None  # index of the best complete trial, None when there is none
 
 
+class HandPoses:
+    """Each trial's hand pose, worked out once (a trial's parameters never change), so the
+    frames of thousands of trials cost a lookup each when one more is told."""
+
+    def __init__(self) -> None:
+        self._reset(None)
+
+    def _reset(self, key: tuple[Any, ...] | None) -> None:
+        self._key = key  # what the poses are worked out for: the study, its layout and R0
+        self._row: dict[int, int] = {}  # trial id -> its row below, -1 without a full pose
+        self._positions = np.zeros((0, 3))  # (m, 3)
+        self._wxyzs = np.zeros((0, 4))  # (m, 4)
+
+    def frames(self, study: Study, trials: Sequence[Trial]) -> HandFrames:
+        """Give the hand frames of all trials that carry a full pose (paper Sec. III-C)."""
+        metadata = study.metadata or {}
+        layout = pose_layout([p.name for p in study.parameters], metadata)
+        r0 = hand_r0(metadata)
+        key = (study.name, study.created_at, layout, np.asarray(r0, float).tobytes())
+        if key != self._key:
+            self._reset(key)
+        if layout is None:
+            return _NO_FRAMES
+        self._add([t for t in trials if t.id not in self._row], study, layout, r0)
+        rows = np.fromiter((self._row[t.id] for t in trials), dtype=int, count=len(trials))
+        full = np.flatnonzero(rows >= 0)
+        if not len(full):
+            return _NO_FRAMES
+        kept = [trials[int(i)] for i in full]
+        sign = -1.0 if study.minimize else 1.0
+        goodness = np.nan_to_num(sign * np.array([_reward(t) for t in kept]), nan=-math.inf)
+        best = int(np.argmax(goodness)) if np.isfinite(goodness).any() else None
+        return HandFrames(
+            self._positions[rows[full]],
+            self._wxyzs[rows[full]],
+            _state_colors(kept, study.minimize),
+            np.array([t.state == "pending" for t in kept], dtype=bool),
+            best,
+        )
+
+    def _add(self, trials: list[Trial], study: Study, layout: PoseLayout, r0: Matrix3) -> None:
+        """Work out the poses of the trials not seen yet."""
+        if not trials:
+            return
+        specs = {p.name: p for p in study.parameters}
+        names = (*layout.position, *layout.rotation)
+        pose = np.stack([_column(trials, specs[n]) for n in names], axis=1)  # (k, 6)
+        full = np.isfinite(pose).all(axis=1)  # (k,)
+        rows = np.where(full, len(self._positions) + np.cumsum(full) - 1, -1)
+        self._row.update(zip((t.id for t in trials), rows.tolist(), strict=True))
+        if full.any():
+            rotation = pose_rotation(layout.kind, pose[full, 3:], r0)
+            self._positions = np.concatenate([self._positions, pose[full, :3]])
+            self._wxyzs = np.concatenate([self._wxyzs, rotation.as_quat(scalar_first=True)])
+
+
+_NO_FRAMES = HandFrames(
+    np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 3), np.uint8), np.zeros(0, bool), None
+)
+
+
 def hand_frames(study: Study, trials: Sequence[Trial]) -> HandFrames:
     """Give the hand frames of all trials that carry a full pose (paper Sec. III-C)."""
-    metadata = study.metadata or {}
-    layout = pose_layout([p.name for p in study.parameters], metadata)
-    specs = {p.name: p for p in study.parameters}
-    names = (*layout.position, *layout.rotation) if layout is not None else ()
-    pose = (
-        np.stack([_column(trials, specs[n]) for n in names], axis=1) if trials and names else None
-    )
-    full = np.flatnonzero(np.isfinite(pose).all(axis=1)) if pose is not None else np.zeros(0, int)
-    if layout is None or pose is None or not len(full):
-        return HandFrames(
-            np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 3), np.uint8), np.zeros(0, bool), None
-        )
-    kept = [trials[int(i)] for i in full]
-    pose = pose[full]  # (n, 6) of the trials with a full pose
-    rotation = pose_rotation(layout.kind, pose[:, 3:], hand_r0(metadata))
-    sign = -1.0 if study.minimize else 1.0
-    goodness = np.nan_to_num(sign * np.array([_reward(t) for t in kept]), nan=-math.inf)
-    best = int(np.argmax(goodness)) if np.isfinite(goodness).any() else None
-    return HandFrames(
-        pose[:, :3],
-        rotation.as_quat(scalar_first=True),  # (n, 4) wxyz
-        _state_colors(kept, study.minimize),
-        np.array([t.state == "pending" for t in kept], dtype=bool),
-        best,
-    )
+    return HandPoses().frames(study, trials)
 
 
 def paddle_geometry(metadata: Mapping[str, Any]) -> dict[str, float]:

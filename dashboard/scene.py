@@ -55,6 +55,7 @@ class Scene:
         self._scene = scene
         self._paddle_key: tuple[float, ...] | None = None
         self._paddle_parts: list[Any] = []
+        self._poses = geometry.HandPoses()
         self.hand_axes = scene.add_batched_axes(
             "/grasp/hands",
             batched_wxyzs=np.array([[1.0, 0.0, 0.0, 0.0]]),
@@ -264,7 +265,7 @@ class Scene:
         """Update the hand frames, their colours by return, the best and the pending ones."""
         if shown:
             self._paddle(study.metadata or {})
-        frames = geometry.hand_frames(study, trials) if shown else None
+        frames = self._poses.frames(study, trials) if shown else None
         has = frames is not None and len(frames.positions) > 0
         if has:
             assert frames is not None

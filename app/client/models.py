@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
+from functools import cached_property
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -67,7 +68,7 @@ class Trial(_Answer):
     told_at: datetime | None = None
     lease_expires_at: datetime | None = None
 
-    @property
+    @cached_property  # read for every trial by each view; ignored by == (pydantic ≥ 2.6)
     def told(self) -> bool:
         """Whether it is complete with its reward (a finite number, as the server takes them)."""
         return self.state == "complete" and self.reward is not None and math.isfinite(self.reward)

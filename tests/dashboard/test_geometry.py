@@ -61,6 +61,22 @@ def test_hand_frames_place_rotate_colour_and_mark_every_pose():
     assert frames.colors[1].astype(int).sum() > frames.colors[0].astype(int).sum()
 
 
+def test_hand_poses_kept_between_polls_give_the_frames_worked_out_afresh():
+    rng = np.random.default_rng(0)
+    rows = [_pose(i, "complete" if i % 3 else "pending", float(rng.uniform()) if i % 3 else None,
+                  rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3)) for i in range(1, 31)]  # fmt: skip
+    rows.insert(5, {"id": 99, "state": "complete", "reward": 0.5, "params": {"x": 0.0}})
+    trials, study = _trials(rows), _study(GRASP)
+    poses = geometry.HandPoses()
+    for end in (4, 12, len(trials)):  # the trials told so far, at three polls
+        kept, fresh = poses.frames(study, trials[:end]), geometry.hand_frames(study, trials[:end])
+        for name in ("positions", "wxyzs", "colors", "pending"):
+            np.testing.assert_array_equal(getattr(kept, name), getattr(fresh, name))
+        assert kept.best == fresh.best
+    other = _study({**GRASP, "name": "other"})  # another study: worked out anew
+    assert len(poses.frames(other, trials[:3]).positions) == 3
+
+
 def test_the_best_hand_frame_of_a_cost_is_its_lowest():
     trials = _trials([_pose(1, "complete", 0.2, (0, 0, 0), (0, 0, 0)),
                       _pose(2, "complete", 0.8, (0, 0, 0), (0, 0, 0))])  # fmt: skip

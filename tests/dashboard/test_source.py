@@ -56,3 +56,12 @@ def test_the_log_follows_new_told_expired_and_late_told_trials(merit_server) -> 
     assert asked == [4, 2]
     source.close()
     client.close()
+
+
+def test_a_trial_read_again_equals_the_one_kept_whatever_was_asked_of_it() -> None:
+    # The log tells a changed trial by ==: `told`, worked out once and kept, must not count.
+    row = {"id": 1, "number": 0, "state": "complete", "reward": 0.5, "params": {"x": 0.1}}
+    kept = Trial.model_validate(row)
+    assert kept.told
+    assert kept == Trial.model_validate(row)
+    assert kept != Trial.model_validate({**row, "reward": 0.6})
