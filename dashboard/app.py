@@ -326,19 +326,30 @@ class Dashboard:
             return list(self._shared.model_reads)
 
     def start(self) -> None:
-        """Start the polling thread and the model thread."""
+        """Start the threads: the poller, the model reader, the replay player and the plotter."""
         for target, name in (
             (self._loop, "merit-poll"),
             (self._model_loop, "merit-model"),
             (self._play_loop, "merit-play"),
             (self._plot_loop, "merit-plot"),
         ):
-            thread = threading.Thread(target=target, name=name, daemon=True)
+            thread = threading.Thread(target=self._run, args=(target,), name=name, daemon=True)
             thread.start()
             self._threads.append(thread)
 
+    def _run(self, loop: Callable[[], None]) -> None:
+        """Run one thread's loop. An error once stop() was called ends it quietly: the caller
+        may close the client while a read is still under way (at 10,000 trials a model read can
+        outlast the wait for the threads), and the read then fails with "client has been
+        closed"."""
+        try:
+            loop()
+        except Exception:
+            if not self._stop.is_set():
+                raise
+
     def stop(self) -> None:
-        """Stop both threads and wait for them."""
+        """Stop the threads and wait for them, then the replay and the painter processes."""
         self._stop.set()
         self._wake.set()
         self._model_wake.set()

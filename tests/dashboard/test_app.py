@@ -207,3 +207,30 @@ def test_the_parallel_plot_the_contour_and_the_labelled_cloud_of_an_outside_stud
     finally:
         dashboard.stop()
         source.close()
+
+
+def test_a_read_that_fails_once_stopped_ends_its_thread_quietly(
+    merit_server, viser_server, monkeypatch
+):
+    """The caller may close the client while a model read is under way (the bench did, at
+    10,000 trials): that read's "client has been closed" is no error to report."""
+    import threading
+
+    dashboard = Dashboard(viser_server, connect(merit_server.url))
+    raised: list[BaseException | None] = []
+    monkeypatch.setattr(threading, "excepthook", lambda args: raised.append(args.exc_value))
+
+    def model_loop() -> None:
+        dashboard._stop.wait(30)
+        raise RuntimeError("Cannot send a request, as the client has been closed.")
+
+    monkeypatch.setattr(dashboard, "_model_loop", model_loop)
+    dashboard.start()
+    dashboard.stop()
+    assert raised == []
+    # Before stop() an error is a bug, and it is reported.
+    thread = threading.Thread(target=dashboard._run, args=(lambda: 1 / 0,))
+    dashboard._stop.clear()
+    thread.start()
+    thread.join()
+    assert len(raised) == 1 and isinstance(raised[0], ZeroDivisionError)
