@@ -124,12 +124,10 @@ def _state_colors(trials: Sequence[Trial], minimize: bool = False) -> np.ndarray
     """Give (n, 3) colours: viridis by reward on the trials' own range when complete, orange
     pending, grey otherwise."""
     n = len(trials)
-    states = [t.state for t in trials]
-    rewards = np.fromiter((_reward(t) for t in trials), dtype=float, count=n)
-    complete = np.fromiter((s == "complete" for s in states), dtype=bool, count=n)
-    complete &= np.isfinite(rewards)
+    rewards = np.fromiter((_reward(t) for t in trials), dtype=float, count=n)  # NaN: not told
+    complete = np.isfinite(rewards)
     colors = np.tile(np.asarray(FAILED_COLOR, dtype=np.uint8), (n, 1))
-    colors[np.fromiter((s == "pending" for s in states), dtype=bool, count=n)] = PENDING_COLOR
+    colors[np.fromiter((t.state == "pending" for t in trials), dtype=bool, count=n)] = PENDING_COLOR
     if complete.any():
         scale = (float(rewards[complete].min()), float(rewards[complete].max()))
         colors[complete] = reward_colors(rewards[complete], scale, minimize)
