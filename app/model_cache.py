@@ -41,7 +41,7 @@ from app.schemas import Model, Prediction, Predictions, SearchState
 
 if TYPE_CHECKING:  # the optimizer is imported where it runs: the model process, not the server
     from app.optimizer import Optimizer
-    from app.optimizer._fit import Hyperparameters
+    from app.optimizer._fit import FitCache, Hyperparameters
 
 # Studies whose optimizers stay in memory; the least recently used beyond this are dropped.
 MAX_CACHED_STUDIES = 64
@@ -95,8 +95,9 @@ def width_labels(view: StudyView) -> list[str]:
     return labels
 
 
-def build_optimizer(view: StudyView) -> Optimizer:
-    """Gives a fresh optimizer for the study; ValueError if its settings are not acceptable."""
+def build_optimizer(view: StudyView, fit_cache: FitCache | None = None) -> Optimizer:
+    """Gives a fresh optimizer for the study; ValueError if its settings are not acceptable.
+    With `fit_cache`, the optimizer looks its fits up there and stores them there."""
     from app.optimizer import Optimizer
 
     initial = None if view.initial_points is None else np.asarray(view.initial_points, float)
@@ -107,6 +108,7 @@ def build_optimizer(view: StudyView) -> Optimizer:
         initial_points=initial,
         parameters=None if view.parameters is None else [dict(p) for p in view.parameters],
         direction=view.direction,
+        fit_cache=fit_cache,
     )
 
 
@@ -128,6 +130,10 @@ class ModelCache:
         self._guard = threading.Lock()
         self._background_fits = background_fits
         self._fit_process = fit_process
+        # The fits of every study's optimizer by their inputs, shared by them all: a study
+        # rebuilt (evicted, or told a different order) costs no second fit of the same trials.
+        # A background fit on the thread fills it too; one in the fitting process does not.
+        self._fit_cache: FitCache | None = None
         self._fitter = LazyExecutor(
             partial(spawned_worker, _start_fitter)
             if fit_process
@@ -143,7 +149,7 @@ class ModelCache:
                 self._entries.move_to_end(key)
         order = data.order()
         if entry is None or order[: len(entry.told)] != entry.told:
-            entry = _Entry(build_optimizer(view))
+            entry = _Entry(build_optimizer(view, self._shared_fits()))
             if self._background_fits:
                 entry.optimizer.defer_fits()
         self._install_fit(entry)
@@ -165,6 +171,16 @@ class ModelCache:
                 self._entries.popitem(last=False)  # the least recently used, never this one
         self._start_fit(entry)
         return entry.optimizer
+
+    def _shared_fits(self) -> FitCache:
+        """Gives the fit cache the optimizers share (made on first use: the optimizer's modules
+        are imported where it runs)."""
+        from app.optimizer._fit import FitCache
+
+        with self._guard:
+            if self._fit_cache is None:
+                self._fit_cache = FitCache()
+            return self._fit_cache
 
     def _install_fit(self, entry: _Entry) -> None:
         """Installs the entry's background fit once it is done (a failed one is logged)."""

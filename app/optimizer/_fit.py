@@ -128,8 +128,38 @@ def negative_log_likelihood(
     return float(nll), grad[free]
 
 
-_cache: dict[bytes, Hyperparameters] = {}
-_cache_lock = threading.Lock()
+class FitCache:
+    """Fitted hyperparameters by the fit's inputs (the oldest of more than `size` dropped).
+
+    One optimizer holds one, its own unless it was given one to share: a server's model cache
+    gives all its optimizers the same, so an optimizer rebuilt from the same trials costs no
+    second fit. Thread-safe (a background fit fills it while asks read it). A copy sent to
+    another process (a pickled fit job) starts empty there.
+    """
+
+    def __init__(self, size: int = _CACHE_SIZE) -> None:
+        self.size = size
+        self._entries: dict[bytes, Hyperparameters] = {}
+        self._lock = threading.Lock()
+
+    def __reduce__(self) -> tuple[type[FitCache], tuple[int]]:
+        return type(self), (self.size,)
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._entries)
+
+    def get(self, key: bytes) -> Hyperparameters | None:
+        """Gives the fit stored under key, or None."""
+        with self._lock:
+            return self._entries.get(key)
+
+    def put(self, key: bytes, fitted: Hyperparameters) -> None:
+        """Stores a fit under key."""
+        with self._lock:
+            if key not in self._entries and len(self._entries) >= self.size:
+                self._entries.pop(next(iter(self._entries)))
+            self._entries[key] = fitted
 
 
 def fit_hyperparameters(
@@ -145,6 +175,7 @@ def fit_hyperparameters(
     kernel: str = "gaussian",
     min_noise: float = MIN_NOISE,
     seconds: float | None = None,
+    cache: FitCache | None = None,
 ) -> Hyperparameters:
     """Gives the maximum-marginal-likelihood hyperparameters; the given ones stay fixed.
 
@@ -156,9 +187,9 @@ def fit_hyperparameters(
     objective over some widths, as `merit bench replay` draws). Starts from the defaults and
     from ``restarts`` random perturbations of them (drawn from ``rng``); fitted widths stay in
     [SHORTEST_WIDTH, max_width] and the fitted noise in [min_noise, LARGEST_NOISE] times the
-    targets' root-mean-square. Results are cached by their inputs, so rebuilding an
-    optimizer from the same trials (as a server does) costs no second fit and gives the same
-    answer.
+    targets' root-mean-square. With a ``cache``, results are looked up and stored there by
+    their inputs, so rebuilding an optimizer from the same trials (as a server does) costs no
+    second fit and gives the same answer.
     """
     d = U.shape[1]
     scale = float(np.sqrt(np.mean(t**2))) or 1.0
@@ -188,9 +219,10 @@ def fit_hyperparameters(
     draws = rng.standard_normal((restarts, int(free.sum())))
     parts = [U, t, fixed, free, draws, np.float64(max_width), np.float64(min_noise)]
     key = b"".join(part.tobytes() for part in parts) + kernel.encode()
-    with _cache_lock:
-        if key in _cache:
-            return _cache[key]
+    if cache is not None:
+        known = cache.get(key)
+        if known is not None:
+            return known
     lower = np.log(
         np.concatenate(
             [np.full(d, SHORTEST_WIDTH), [AMPLITUDE_BOUNDS[0] * scale], [min_noise * scale]]
@@ -230,12 +262,9 @@ def fit_hyperparameters(
     full = fixed.copy()
     full[free] = best_theta
     fitted = assemble(full)
-    if cut:
+    if cut or cache is None:
         return fitted
-    with _cache_lock:
-        if len(_cache) >= _CACHE_SIZE:
-            _cache.pop(next(iter(_cache)))
-        _cache[key] = fitted
+    cache.put(key, fitted)
     return fitted
 
 

@@ -6,7 +6,6 @@ P pending points ``P`` (P, d) in the unit box; widths ℓ (d,) so whitened point
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 import math
@@ -19,7 +18,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import qmc
 
-from ._fit import Hyperparameters, default_hyperparameters, fit_hyperparameters
+from ._blas import BlasThreads
+from ._fit import FitCache, Hyperparameters, default_hyperparameters, fit_hyperparameters
 from ._gp import GaussianProcess, squared_distances
 from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
@@ -62,33 +62,9 @@ RING_DIRECTIONS = 16
 UNEXPLORED = 0.3
 
 
-_controller: Any = None
-
-
-def _blas_threads(threads: int | None) -> contextlib.AbstractContextManager[Any]:
-    """Gives a context capping the BLAS threads (a no-op for None or without threadpoolctl).
-
-    The matrices here are small: on a busy machine BLAS threads mostly spin, and a 200 × 200
-    Cholesky measured 0.4 ms with one thread against 8-90 ms with two under load.
-    """
-    global _controller
-    if threads is None:
-        return contextlib.nullcontext()
-    if _controller is None:
-        try:
-            from threadpoolctl import ThreadpoolController
-        except ImportError:
-            return contextlib.nullcontext()
-        _controller = ThreadpoolController()  # after scipy.linalg loaded its BLAS (imports)
-    limited: contextlib.AbstractContextManager[Any] = _controller.limit(
-        limits=threads, user_api="blas"
-    )
-    return limited
-
-
-def _capped(threads: int | None, call: Callable[[], Hyperparameters]) -> Hyperparameters:
+def _capped(blas: BlasThreads, call: Callable[[], Hyperparameters]) -> Hyperparameters:
     """Gives call() computed with the BLAS threads capped (a fit job's work, picklable)."""
-    with _blas_threads(threads):
+    with blas.limit():
         return call()
 
 
@@ -139,9 +115,13 @@ class Optimizer:
         *,
         parameters: Sequence[Mapping[str, Any] | Parameter] | None = None,
         direction: str = "maximize",
+        fit_cache: FitCache | None = None,
     ) -> None:
         self.space = ParameterSpace(bounds, parameters)
         self.settings = Settings.coerce(settings)
+        self._blas = BlasThreads(self.settings.blas_threads)
+        # Fits by their inputs: this optimizer's own, or one shared (a server's model cache).
+        self._fit_cache = FitCache() if fit_cache is None else fit_cache
         if direction not in DIRECTIONS:
             raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
         self.direction = direction
@@ -405,7 +385,7 @@ class Optimizer:
         else EXPLORING. The sentence says why, in reward units."""
         if self.n_told < self._initial.shape[0] + EXPLOIT_WINDOW or self.n_told < 2:
             return EXPLORING, "too few trials told to tell"
-        with _blas_threads(self.settings.blas_threads):
+        with self._blas.limit():
             model = self._model()
         far = self._far_merit(model)
         best = float(np.max(self._r))
@@ -438,7 +418,7 @@ class Optimizer:
     def hyperparameters(self) -> dict[str, Any]:
         """Gives the model's σa, σs (reward units; at the best told reward when the GP models
         warped rewards, ``warped``), widths (unit box), m, κ and M at infinity."""
-        with _blas_threads(self.settings.blas_threads):
+        with self._blas.limit():
             model = self._model()
         scale = self._reward_scale(model)
         a = model.hyper.amplitude * scale
@@ -477,7 +457,7 @@ class Optimizer:
         if size in self._fits or self._fit_in_use() in (None, size):
             return None  # no fit wanted, or the first one (computed inside suggest)
         assert size is not None
-        return size, functools.partial(_capped, self.settings.blas_threads, self._fit_call(size))
+        return size, functools.partial(_capped, self._blas, self._fit_call(size))
 
     def current_fit(self) -> tuple[int, functools.partial[Hyperparameters]] | None:
         """Gives (size, work) of the fit the model uses now, or None when nothing is fitted.
@@ -505,7 +485,7 @@ class Optimizer:
     def predict(self, X: ArrayLike) -> Posterior:
         """Gives μ, σ and the merit (reward units) at points X (n, d), pending ones included."""
         U = self.space.validate(X, "X")
-        with _blas_threads(self.settings.blas_threads):
+        with self._blas.limit():
             model = self._model()
             mean, var = model.gp.mean_var(U / model.hyper.widths)
         result = self._posterior(model, mean, var)
@@ -521,7 +501,7 @@ class Optimizer:
         if self.n_told == 0 or self.n_failed == self.n_told:
             raise ValueError("nothing to recommend: no trial with a reward has been told")
         ok = np.flatnonzero(~np.isnan(self._told))
-        with _blas_threads(self.settings.blas_threads):
+        with self._blas.limit():
             model = self._model()
             mean, var = model.gp.mean_var(self._U[ok] / model.hyper.widths)
         best = int(np.argmax(mean))
@@ -541,7 +521,7 @@ class Optimizer:
         The search is anytime: past ``search_seconds`` it stops with the best mode found so
         far, and the suggestion says so (``complete`` is False)."""
         self._start_clock()
-        with _blas_threads(self.settings.blas_threads):
+        with self._blas.limit():
             s = self._suggest()
         return s if not self._timed_out else dataclasses.replace(s, complete=False)
 
@@ -565,7 +545,7 @@ class Optimizer:
         picks: list[Suggestion] = []
         candidates = np.empty((0, self._D))  # unit box, modes of the first search
         try:
-            with _blas_threads(self.settings.blas_threads):
+            with self._blas.limit():
                 for _ in range(int(k)):
                     initial = self._next_initial()
                     if initial is not None:
@@ -944,6 +924,7 @@ class Optimizer:
             "kernel": s.kernel,
             "min_noise": s.min_noise,
             "seconds": s.fit_seconds,
+            "cache": self._fit_cache,
         }
         if s.warping != "none" and s.standardize:
             # Two fits, the plain and the warped GP, and the better explanation of r is kept.

@@ -340,3 +340,22 @@ def test_current_fit_is_none_without_fitted_hyperparameters() -> None:
     assert fixed.current_fit() is None
     current = fitted.current_fit()
     assert current is not None and current[0] == 3
+
+
+def test_a_shared_fit_cache_spares_a_rebuilt_optimizer_its_fit() -> None:
+    import pickle
+
+    from app.optimizer._fit import FitCache
+
+    cache = FitCache()
+    rng = np.random.default_rng(2)
+    X = rng.random((12, 2))
+    answers, sizes = [], []
+    for _ in range(2):
+        opt = Optimizer([(0.0, 1.0)] * 2, seed=3, fit_cache=cache)
+        for x in X:
+            opt.tell(x, float(np.sin(3 * x).sum()))
+        answers.append(opt.hyperparameters)
+        sizes.append(len(cache))
+    assert answers[0] == answers[1] and sizes[0] == sizes[1] > 0  # the second fitted nothing
+    assert len(pickle.loads(pickle.dumps(cache))) == 0  # a copy in another process starts empty
