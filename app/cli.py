@@ -208,6 +208,13 @@ def build_parser() -> argparse.ArgumentParser:
         "other studies",
     )
     serve.add_argument(
+        "--blas-threads",
+        type=int,
+        default=None,
+        help="BLAS threads each study's optimizer computes on, 1 to 64 (default: "
+        "MERIT_BLAS_THREADS, else 1): its matrices are small, and more threads mostly spin",
+    )
+    serve.add_argument(
         "--log-level",
         default="info",
         choices=["critical", "error", "warning", "info", "debug", "trace"],

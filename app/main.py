@@ -184,6 +184,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         settings.lease_seconds,
         model_process=settings.model_process,
         model_processes=settings.model_processes,
+        blas_threads=settings.blas_threads,
     )
 
     @asynccontextmanager

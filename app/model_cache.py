@@ -40,8 +40,8 @@ from app.processes import LazyExecutor, spawned_worker, watch_parent
 from app.schemas import Model, Prediction, Predictions, SearchState
 
 if TYPE_CHECKING:  # the optimizer is imported where it runs: the model process, not the server
-    from app.optimizer import Optimizer
-    from app.optimizer._fit import FitCache, Hyperparameters
+    from app.optimizer import BlasThreads, FitCache, Optimizer
+    from app.optimizer._fit import Hyperparameters
 
 # Studies whose optimizers stay in memory; the least recently used beyond this are dropped.
 MAX_CACHED_STUDIES = 64
@@ -95,9 +95,12 @@ def width_labels(view: StudyView) -> list[str]:
     return labels
 
 
-def build_optimizer(view: StudyView, fit_cache: FitCache | None = None) -> Optimizer:
+def build_optimizer(
+    view: StudyView, blas: BlasThreads | None = None, fit_cache: FitCache | None = None
+) -> Optimizer:
     """Gives a fresh optimizer for the study; ValueError if its settings are not acceptable.
-    With `fit_cache`, the optimizer looks its fits up there and stores them there."""
+    With `blas`, it computes under that cap of the BLAS threads (else one thread); with
+    `fit_cache`, it looks its fits up there and stores them there."""
     from app.optimizer import Optimizer
 
     initial = None if view.initial_points is None else np.asarray(view.initial_points, float)
@@ -108,6 +111,7 @@ def build_optimizer(view: StudyView, fit_cache: FitCache | None = None) -> Optim
         initial_points=initial,
         parameters=None if view.parameters is None else [dict(p) for p in view.parameters],
         direction=view.direction,
+        blas_threads=1 if blas is None else blas,
         fit_cache=fit_cache,
     )
 
@@ -124,16 +128,20 @@ class ModelCache:
         max_studies: int = MAX_CACHED_STUDIES,
         background_fits: bool = True,
         fit_process: bool = False,
+        blas_threads: int | None = 1,
     ) -> None:
         self._max_studies = max_studies
+        self._blas_threads = blas_threads
         self._entries: OrderedDict[tuple[int, datetime], _Entry] = OrderedDict()
         self._guard = threading.Lock()
         self._background_fits = background_fits
         self._fit_process = fit_process
-        # The fits of every study's optimizer by their inputs, shared by them all: a study
-        # rebuilt (evicted, or told a different order) costs no second fit of the same trials.
-        # A background fit on the thread fills it too; one in the fitting process does not.
-        self._fit_cache: FitCache | None = None
+        # What every study's optimizer shares, made on first use (the optimizer's modules are
+        # imported where it runs): the cap of the BLAS threads, and the fits by their inputs,
+        # so a study rebuilt (evicted, or told a different order) costs no second fit of the
+        # same trials. A background fit on the thread fills it too; one in the fitting process
+        # does not.
+        self._shared: tuple[BlasThreads, FitCache] | None = None
         self._fitter = LazyExecutor(
             partial(spawned_worker, _start_fitter)
             if fit_process
@@ -149,7 +157,7 @@ class ModelCache:
                 self._entries.move_to_end(key)
         order = data.order()
         if entry is None or order[: len(entry.told)] != entry.told:
-            entry = _Entry(build_optimizer(view, self._shared_fits()))
+            entry = _Entry(build_optimizer(view, *self._shared_by_optimizers()))
             if self._background_fits:
                 entry.optimizer.defer_fits()
         self._install_fit(entry)
@@ -172,15 +180,14 @@ class ModelCache:
         self._start_fit(entry)
         return entry.optimizer
 
-    def _shared_fits(self) -> FitCache:
-        """Gives the fit cache the optimizers share (made on first use: the optimizer's modules
-        are imported where it runs)."""
-        from app.optimizer._fit import FitCache
+    def _shared_by_optimizers(self) -> tuple[BlasThreads, FitCache]:
+        """Gives the BLAS cap and the fit cache that every study's optimizer shares."""
+        from app.optimizer import BlasThreads, FitCache
 
         with self._guard:
-            if self._fit_cache is None:
-                self._fit_cache = FitCache()
-            return self._fit_cache
+            if self._shared is None:
+                self._shared = (BlasThreads(self._blas_threads), FitCache())
+            return self._shared
 
     def _install_fit(self, entry: _Entry) -> None:
         """Installs the entry's background fit once it is done (a failed one is logged)."""
@@ -235,7 +242,8 @@ class ModelCache:
         ask does not pay for imports (about a second in a fresh process)."""
         from app.optimizer import Optimizer
 
-        optimizer = Optimizer([(0.0, 1.0)] * 2, seed=0)
+        blas, _ = self._shared_by_optimizers()
+        optimizer = Optimizer([(0.0, 1.0)] * 2, seed=0, blas_threads=blas)
         for x in ((0.2, 0.3), (0.7, 0.6), (0.4, 0.9)):
             optimizer.tell(np.asarray(x), float(sum(x)))
         optimizer.suggest_batch(2)

@@ -63,8 +63,9 @@ class UnsyncedError(Exception):
 class _ChildState:
     """What the child process holds: its ModelCache and each study's told trials so far."""
 
-    def __init__(self) -> None:
-        self.cache = ModelCache(fit_process=True)  # its refits in a process of their own
+    def __init__(self, blas_threads: int | None = 1) -> None:
+        # Its refits in a process of their own; every optimizer on `blas_threads` BLAS threads.
+        self.cache = ModelCache(fit_process=True, blas_threads=blas_threads)
         self.told: OrderedDict[StudyKey, list[Told]] = OrderedDict()
         # A process that multiprocessing started joins its own children when it ends, before
         # any atexit handler runs: the fitting process must have stopped by then, or both wait
@@ -95,6 +96,14 @@ def _child_state() -> _ChildState:
     if _child is None:
         _child = _ChildState()
     return _child
+
+
+def _start_child(blas_threads: int | None, parent_pid: int) -> None:
+    """Initialises a model process: it ends with its parent, and its optimizers compute on
+    `blas_threads` BLAS threads (the server's setting)."""
+    global _child
+    watch_parent(parent_pid)
+    _child = _ChildState(blas_threads)
 
 
 def _run_in_child(work: Work[T], view: StudyView, delta: TrialDelta) -> T:
@@ -135,8 +144,8 @@ class _Slot:
     """One model process: its executor, the told keys its child holds per study (as far as
     this process knows), and how many calls it is running."""
 
-    def __init__(self) -> None:
-        self.pool = LazyExecutor(partial(spawned_worker, watch_parent))
+    def __init__(self, blas_threads: int | None = 1) -> None:
+        self.pool = LazyExecutor(partial(spawned_worker, partial(_start_child, blas_threads)))
         self.sent: dict[StudyKey, list[ToldKey]] = {}
         self.running = 0
 
@@ -151,10 +160,12 @@ class ChildProcessModels:
     the server: the others keep answering.
     """
 
-    def __init__(self, processes: int = DEFAULT_MODEL_PROCESSES) -> None:
+    def __init__(
+        self, processes: int = DEFAULT_MODEL_PROCESSES, blas_threads: int | None = 1
+    ) -> None:
         if processes < 1:
             raise ValueError(f"at least one model process is needed, got {processes}")
-        self._slots = [_Slot() for _ in range(processes)]
+        self._slots = [_Slot(blas_threads) for _ in range(processes)]
         self._home: OrderedDict[StudyKey, int] = OrderedDict()
         self._guard = threading.Lock()
 
@@ -263,10 +274,16 @@ class ModelRunner:
 
     @classmethod
     def make(
-        cls, in_child_process: bool = True, processes: int = DEFAULT_MODEL_PROCESSES
+        cls,
+        in_child_process: bool = True,
+        processes: int = DEFAULT_MODEL_PROCESSES,
+        blas_threads: int | None = 1,
     ) -> ModelRunner:
-        """Gives a runner on `processes` child processes' models, or on this process's."""
-        return cls(ChildProcessModels(processes) if in_child_process else ModelCache())
+        """Gives a runner on `processes` child processes' models, or on this process's; the
+        optimizers compute on `blas_threads` BLAS threads either way."""
+        if in_child_process:
+            return cls(ChildProcessModels(processes, blas_threads))
+        return cls(ModelCache(blas_threads=blas_threads))
 
     def lock(self, study_id: int) -> threading.Lock:
         """Gives the lock that serialises the study's optimizer work in this process."""

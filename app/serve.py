@@ -23,6 +23,7 @@ _FLAGS = {
     "token": "--token",
     "lease_seconds": "--lease-seconds",
     "model_processes": "--model-processes",
+    "blas_threads": "--blas-threads",
 }
 
 
@@ -34,6 +35,7 @@ def server_settings(args: argparse.Namespace) -> ServerSettings:
         "token": args.token,
         "lease_seconds": args.lease_seconds,
         "model_processes": args.model_processes,
+        "blas_threads": args.blas_threads,
     }
     try:
         return ServerSettings(**{k: v for k, v in given.items() if v is not None})
@@ -78,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
     os.environ["MERIT_DB"] = url
     os.environ["MERIT_LEASE_SECONDS"] = repr(settings.lease_seconds)
     os.environ["MERIT_MODEL_PROCESSES"] = str(settings.model_processes)
+    os.environ["MERIT_BLAS_THREADS"] = str(settings.blas_threads)
     if settings.token:
         os.environ["MERIT_TOKEN"] = settings.token
     else:

@@ -13,13 +13,18 @@ MAX_LEASE_SECONDS = 1e8
 # Model processes per server process: a study whose settings make each ask cost seconds holds
 # one of them, and the other studies are served by the others.
 DEFAULT_MODEL_PROCESSES = 2
+# BLAS threads each optimizer computes on: its matrices are small, and on a busy server more
+# threads mostly spin (a 200 × 200 Cholesky: 0.4 ms on one thread, 8-90 ms on two under load).
+DEFAULT_BLAS_THREADS = 1
+MAX_BLAS_THREADS = 64  # as app.optimizer's BlasThreads allows (not imported: it loads scipy)
 
 
 class ServerSettings(BaseSettings):
     """Gives what one server process needs: where the data lives, who may call, lease length.
 
-    Read from `MERIT_DB`, `MERIT_TOKEN` and `MERIT_LEASE_SECONDS` when not passed in, so that
-    `uvicorn --workers N` can build the same app in every worker process from the environment.
+    Read from `MERIT_DB`, `MERIT_TOKEN`, `MERIT_LEASE_SECONDS` and the other fields' `MERIT_*`
+    variables when not passed in, so that `uvicorn --workers N` can build the same app in every
+    worker process from the environment.
     """
 
     model_config = SettingsConfigDict(env_prefix="MERIT_", extra="ignore")
@@ -51,6 +56,16 @@ class ServerSettings(BaseSettings):
         description=(
             "model processes per server process: a study whose settings make each ask cost "
             "seconds holds one of them while the others serve the other studies"
+        ),
+    )
+
+    blas_threads: int = Field(
+        default=DEFAULT_BLAS_THREADS,
+        ge=1,
+        le=MAX_BLAS_THREADS,
+        description=(
+            "BLAS threads each study's optimizer computes on (its matrices are small: more "
+            "threads mostly spin on a busy server)"
         ),
     )
 

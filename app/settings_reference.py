@@ -129,10 +129,6 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
         "integer 0…16",
         "random restarts of L-BFGS-B beside the default start",
     ),
-    "blas_threads": (
-        "integer 1…64, or null",
-        "BLAS threads while the optimizer computes (null: leave BLAS alone)",
-    ),
     "max_exact": (
         "integer 4…5000",
         "the GP conditions on every told trial up to this many, then on a deterministic subset (latency)",

@@ -36,9 +36,7 @@ def costliest_settings() -> dict[str, Any]:
     """Gives the settings of the costliest study the server accepts."""
     from app.optimizer._settings import LIMITS, MAX_SECONDS
 
-    costly = {
-        k: v for k, v in LIMITS.items() if k not in ("n_initial", "fit_start", "blas_threads")
-    }
+    costly = {k: v for k, v in LIMITS.items() if k not in ("n_initial", "fit_start")}
     return {**costly, "search_seconds": MAX_SECONDS, "fit_seconds": MAX_SECONDS, "n_initial": 2}
 
 

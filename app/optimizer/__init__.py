@@ -6,6 +6,8 @@ x = opt.ask()
 opt.tell(x, reward)
 """
 
+from ._blas import BlasThreads
+from ._fit import FitCache
 from ._merit import Posterior
 from ._optimizer import DIRECTIONS, Optimizer, Recommendation, Suggestion
 from ._settings import PRESETS, SETTINGS_VERSION, Settings
@@ -15,6 +17,8 @@ __all__ = [
     "DIRECTIONS",
     "PRESETS",
     "SETTINGS_VERSION",
+    "BlasThreads",
+    "FitCache",
     "Optimizer",
     "Parameter",
     "ParameterSpace",

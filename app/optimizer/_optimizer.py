@@ -23,7 +23,7 @@ from ._fit import FitCache, Hyperparameters, default_hyperparameters, fit_hyperp
 from ._gp import GaussianProcess, squared_distances
 from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
-from ._settings import Settings, default_max_width
+from ._settings import Settings, default_max_width, moved_blas_threads
 from ._space import Parameter, ParameterSpace
 from ._subset import select_subset
 from ._warp import Targets, fit_choosing_warp, fit_warp, make_targets
@@ -104,7 +104,17 @@ class _Model:
 
 
 class Optimizer:
-    """Kroemer & Peters (2011) GP-UCB mode search: ``ask`` a point, ``tell`` its reward."""
+    """Kroemer & Peters (2011) GP-UCB mode search: ``ask`` a point, ``tell`` its reward.
+
+    ``settings`` are the method's (`Settings`); how it runs is given beside them.
+    ``blas_threads`` caps the BLAS threads while it computes: 1 by default (its matrices are
+    small, and more threads mostly spin on a busy machine), None leaves BLAS alone, and a
+    `BlasThreads` is one cap shared by several optimizers. ``fit_cache`` holds the fitted
+    hyperparameters by their inputs: the optimizer's own by default, one shared by several
+    (a server's model cache) so that an optimizer rebuilt from the same trials fits nothing
+    again. A settings dict that still holds the deprecated key ``blas_threads`` sets the cap
+    when ``blas_threads`` is left at 1 (with a DeprecationWarning).
+    """
 
     def __init__(
         self,
@@ -115,11 +125,16 @@ class Optimizer:
         *,
         parameters: Sequence[Mapping[str, Any] | Parameter] | None = None,
         direction: str = "maximize",
+        blas_threads: int | BlasThreads | None = 1,
         fit_cache: FitCache | None = None,
     ) -> None:
+        moved, threads = moved_blas_threads(settings)  # the deprecated settings key, if given
         self.space = ParameterSpace(bounds, parameters)
         self.settings = Settings.coerce(settings)
-        self._blas = BlasThreads(self.settings.blas_threads)
+        if isinstance(blas_threads, BlasThreads):
+            self._blas = blas_threads  # shared with other optimizers (a server's)
+        else:
+            self._blas = BlasThreads(threads if moved and blas_threads == 1 else blas_threads)
         # Fits by their inputs: this optimizer's own, or one shared (a server's model cache).
         self._fit_cache = FitCache() if fit_cache is None else fit_cache
         if direction not in DIRECTIONS:

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+from ._blas import check_blas_threads
 from ._fit import MIN_NOISE
 from ._kernels import KERNELS
 from ._warp import WARPINGS
@@ -19,6 +21,11 @@ SETTINGS_VERSION = 3
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
 KAPPA_CLOCKS = ("trials", "stagnation")
+# A key that was a setting and is no longer: how many BLAS threads the optimizer computes on is
+# a matter of where it runs, not of the method (Optimizer(blas_threads=...), a server's
+# MERIT_BLAS_THREADS). Settings.from_dict still takes it, checks it and drops it with a
+# DeprecationWarning; an Optimizer given it in a settings dict uses it (moved_blas_threads).
+MOVED_BLAS_THREADS = "blas_threads"
 
 
 @dataclass(frozen=True)
@@ -80,7 +87,6 @@ class Settings:
     refit_growth: float | None = 0.1  # refit when N grew by this fraction (None: fit once)
     fit_max_points: int = 256  # a fit uses at most this many trials (a seeded subset)
     fit_restarts: int = 2  # random restarts of L-BFGS-B beside the default start
-    blas_threads: int | None = 1  # BLAS threads while computing (None: leave BLAS alone)
     max_exact: int = 2000  # the GP conditions on every told trial up to this many (_subset.py)
     search_seconds: float = 10.0  # an ask's mode search stops here with the best so far
     fit_seconds: float = 30.0  # a hyperparameter fit keeps the best of its restarts so far
@@ -95,6 +101,16 @@ class Settings:
             return cls()
         if not isinstance(data, Mapping):
             raise ValueError(f"settings must be a JSON object, got {type(data).__name__}")
+        if MOVED_BLAS_THREADS in data:
+            check_blas_threads(data[MOVED_BLAS_THREADS], f"setting {MOVED_BLAS_THREADS!r}")
+            warnings.warn(
+                f"setting {MOVED_BLAS_THREADS!r} is no longer a setting of the method: pass "
+                "Optimizer(..., blas_threads=N) (a server: MERIT_BLAS_THREADS or merit serve "
+                "--blas-threads); a settings dict given to an Optimizer still sets it, for now",
+                DeprecationWarning,
+                stacklevel=3,
+            )
+            data = {k: v for k, v in data.items() if k != MOVED_BLAS_THREADS}
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
@@ -131,6 +147,15 @@ class Settings:
         return out
 
 
+def moved_blas_threads(settings: object) -> tuple[bool, int | None]:
+    """Gives (whether the settings dict holds the deprecated ``blas_threads``, its value)."""
+    if isinstance(settings, Mapping) and MOVED_BLAS_THREADS in settings:
+        return True, check_blas_threads(
+            settings[MOVED_BLAS_THREADS], f"setting {MOVED_BLAS_THREADS!r}"
+        )
+    return False, None
+
+
 def default_max_width(dim: int) -> float:
     """Gives the fitted widths' default cap in box lengths: min(1, √(d/6)).
 
@@ -164,7 +189,6 @@ LIMITS: dict[str, int] = {
     "fit_start": 1000,
     "fit_max_points": 2048,
     "fit_restarts": 16,
-    "blas_threads": 64,
     "max_exact": 5000,
 }
 
@@ -249,7 +273,6 @@ def _check(s: Settings) -> None:
     _number("refit_growth", s.refit_growth, allow_none=True)
     _integer("fit_max_points", s.fit_max_points, 2)
     _integer("fit_restarts", s.fit_restarts, 0)
-    _integer("blas_threads", s.blas_threads, 1, allow_none=True)
     _integer("max_exact", s.max_exact, 4)
     for name in ("search_seconds", "fit_seconds"):
         value = getattr(s, name)

@@ -31,7 +31,7 @@ from app.service.store import PointCache, utc_now
 from app.service.studies import Studies
 from app.service.tells import Tell, Tells
 from app.service.trials import Trials
-from app.settings import DEFAULT_MODEL_PROCESSES
+from app.settings import DEFAULT_BLAS_THREADS, DEFAULT_MODEL_PROCESSES
 
 __all__ = ["Service", "utc_now"]
 
@@ -45,10 +45,13 @@ class Service:
         lease_seconds: float,
         model_process: bool = True,
         model_processes: int = DEFAULT_MODEL_PROCESSES,
+        blas_threads: int = DEFAULT_BLAS_THREADS,
     ) -> None:
         self.db = db
         self.lease_seconds = lease_seconds
-        self.models = ModelRunner.make(in_child_process=model_process, processes=model_processes)
+        self.models = ModelRunner.make(
+            in_child_process=model_process, processes=model_processes, blas_threads=blas_threads
+        )
         points: PointCache = {}  # study id: trial id: x, shared by every part that reads them
         self.studies = Studies(db, self.models, points)
         self.asks = Asks(db, self.models, points, lease_seconds)

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
@@ -98,7 +99,8 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
     # the short form back.
     from app.optimizer import SETTINGS_VERSION, Settings
 
-    version_1 = _revision_module("0006").VERSION_1
+    # Revision 0011 takes blas_threads out again: the server's, no longer a study's.
+    version_1 = {k: v for k, v in _revision_module("0006").VERSION_1.items() if k != "blas_threads"}
     before = {
         "defaults": {"kernel": "gaussian", "max_width": 1.0, "min_noise": 1e-3},
         "leased": {"kappa": 2.0, "lease_seconds": 30},
@@ -167,7 +169,46 @@ def test_revision_0010_keeps_old_studies_unwarped_and_new_ones_get_the_warp(db_u
     _downgrade(db_url, "0009")
     decoded = _stored_settings(db_url)
     assert all("warping" not in settings for settings in decoded.values())  # 0009 refuses it
-    assert decoded["old"] == version_2
+    assert decoded["old"] == {**version_2, "blas_threads": 1}  # 0011's downgrade puts it back
+
+
+@pytest.mark.filterwarnings("ignore:setting 'blas_threads':DeprecationWarning")
+def test_revision_0011_takes_blas_threads_out_of_the_studies_settings(db_url: str) -> None:
+    # Stored with the key (every study resolved before 0011), the study runs without it; a new
+    # study that still names it is accepted and stores none; the downgrade puts back the 1
+    # that the code of revision 0010 resolves a study with.
+    from app.optimizer import Settings
+
+    upgrade_database(db_url, "0010")
+    resolved = {**Settings().to_dict(), "blas_threads": 1}
+    _insert_studies(db_url, {"old": resolved, "four": {**resolved, "blas_threads": 4}})
+    upgrade_database(db_url)
+    with TestClient(create_app(ServerSettings(db=db_url))) as api:
+        for name in ("old", "four"):
+            assert api.get(f"/v1/studies/{name}").json()["settings"] == Settings().to_dict()
+            assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200
+        made = api.post(
+            "/v1/studies",
+            json={
+                "name": "new",
+                "parameters": [{"name": "x", "low": 0, "high": 1}],
+                "settings": {"blas_threads": 2},
+            },
+        )
+        assert made.status_code == 201, made.text
+        assert "blas_threads" not in made.json()["settings"]
+        bad = api.post(
+            "/v1/studies",
+            json={
+                "name": "bad",
+                "parameters": [{"name": "x", "low": 0, "high": 1}],
+                "settings": {"blas_threads": 0},
+            },
+        )
+        assert bad.status_code == 422 and "blas_threads" in bad.text
+    _downgrade(db_url, "0010")
+    decoded = _stored_settings(db_url)
+    assert {decoded[n]["blas_threads"] for n in ("old", "four", "new")} == {1}
 
 
 def test_revision_0007_keeps_old_failures_released_as_they_ran(db_url: str) -> None:

@@ -105,3 +105,25 @@ def test_the_cache_drops_the_least_recent_studies_beyond_its_memory_budget(
     alone = ModelCache(background_fits=False)
     first = alone.optimizer(VIEW, _data(X))
     assert alone.optimizer(VIEW, _data(X)) is first
+
+
+def test_every_study_shares_the_servers_blas_cap_and_fit_cache() -> None:
+    import argparse
+    import dataclasses
+
+    from app.model_runner import _ChildState
+    from app.serve import server_settings
+
+    X = np.random.default_rng(3).random((6, 3))
+    cache = ModelCache(background_fits=False, blas_threads=2)
+    one = cache.optimizer(VIEW, _data(X))
+    two = cache.optimizer(dataclasses.replace(VIEW, id=2), _data(X))
+    assert one._blas is two._blas and one._blas.threads == 2
+    assert one._fit_cache is two._fit_cache
+    assert one.hyperparameters == two.hyperparameters == _fresh(X).hyperparameters
+    assert _ChildState(3).cache._blas_threads == 3  # a model process's, from the server's
+    flags = {"db": "sqlite:///m.db", "token": None, "lease_seconds": None, "model_processes": None}
+    args = argparse.Namespace(**flags, blas_threads=4)
+    assert server_settings(args).blas_threads == 4
+    with pytest.raises(ValueError, match="--blas-threads"):
+        server_settings(argparse.Namespace(**flags, blas_threads=0))

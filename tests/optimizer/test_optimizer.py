@@ -359,3 +359,28 @@ def test_a_shared_fit_cache_spares_a_rebuilt_optimizer_its_fit() -> None:
         sizes.append(len(cache))
     assert answers[0] == answers[1] and sizes[0] == sizes[1] > 0  # the second fitted nothing
     assert len(pickle.loads(pickle.dumps(cache))) == 0  # a copy in another process starts empty
+
+
+def test_blas_threads_is_the_optimizers_argument_and_the_old_setting_still_works() -> None:
+    import pickle
+    import warnings
+
+    from app.optimizer import BlasThreads, Settings
+
+    assert "blas_threads" not in Settings().to_dict()  # not a setting of the method
+    assert Optimizer([(0.0, 1.0)], blas_threads=None)._blas.threads is None
+    shared = BlasThreads(2)
+    assert Optimizer([(0.0, 1.0)], blas_threads=shared)._blas is shared
+    assert pickle.loads(pickle.dumps(shared)).threads == 2  # a fit job's copy
+    for bad in (0, 65, 1.5, True):
+        with pytest.raises(ValueError, match="blas_threads"):
+            Optimizer([(0.0, 1.0)], blas_threads=bad)  # type: ignore[arg-type]
+    with pytest.warns(DeprecationWarning, match="blas_threads"):
+        old = Optimizer([(0.0, 1.0)], settings={"blas_threads": 3, "kappa": 2.0})
+    assert old._blas.threads == 3 and old.settings == Settings(kappa=2.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        given = Optimizer([(0.0, 1.0)], settings={"blas_threads": 3}, blas_threads=None)
+        assert given._blas.threads is None  # the argument, when given, wins
+        with pytest.raises(ValueError, match="blas_threads"):
+            Settings.from_dict({"blas_threads": 0})
