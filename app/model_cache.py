@@ -9,7 +9,7 @@ is in the state a fresh one told the same sequence would be in, with one excepti
 
 Hyperparameter refits run in the background (`background_fits`, the default). A refit on a
 few hundred trials takes 0.2-0.5 s, and every ask of the study queued behind it would wait;
-instead the asks keep the latest fit until the new one is in (`Optimizer.defer_fits`). Only a
+instead the asks keep the latest fit until the new one is in (a deferred `FitSchedule`). Only a
 study's first fit is computed inside an ask. Once the background fit is installed the model is
 again exactly a fresh optimizer's (`model.fitted_trials` says which fit is in use).
 
@@ -40,7 +40,7 @@ from app.processes import LazyExecutor, spawned_worker, watch_parent
 from app.schemas import Model, Prediction, Predictions, SearchState
 
 if TYPE_CHECKING:  # the optimizer is imported where it runs: the model process, not the server
-    from app.optimizer import BlasThreads, FitCache, Optimizer
+    from app.optimizer import BlasThreads, FitCache, FitSchedule, Optimizer
     from app.optimizer._fit import Hyperparameters
 
 # Studies whose optimizers stay in memory; the least recently used beyond this are dropped.
@@ -76,6 +76,7 @@ def _start_fitter(parent_pid: int) -> None:
 @dataclass
 class _Entry:
     optimizer: Optimizer
+    schedule: FitSchedule  # the optimizer's, which this cache made (deferred, shared cache)
     told: list[ToldKey] = field(default_factory=list)  # (told time, id), in order
     # The background fit running: (how many told trials it fits, its result).
     fit: tuple[int, Future[Hyperparameters]] | None = None
@@ -96,11 +97,11 @@ def width_labels(view: StudyView) -> list[str]:
 
 
 def build_optimizer(
-    view: StudyView, blas: BlasThreads | None = None, fit_cache: FitCache | None = None
+    view: StudyView, blas: BlasThreads | None = None, fits: FitSchedule | None = None
 ) -> Optimizer:
     """Gives a fresh optimizer for the study; ValueError if its settings are not acceptable.
     With `blas`, it computes under that cap of the BLAS threads (else one thread); with
-    `fit_cache`, it looks its fits up there and stores them there."""
+    `fits`, on that fit schedule (else one of its own, fitting inside suggest)."""
     from app.optimizer import Optimizer
 
     initial = None if view.initial_points is None else np.asarray(view.initial_points, float)
@@ -112,7 +113,7 @@ def build_optimizer(
         parameters=None if view.parameters is None else [dict(p) for p in view.parameters],
         direction=view.direction,
         blas_threads=1 if blas is None else blas,
-        fit_cache=fit_cache,
+        fits=fits,
     )
 
 
@@ -157,9 +158,7 @@ class ModelCache:
                 self._entries.move_to_end(key)
         order = data.order()
         if entry is None or order[: len(entry.told)] != entry.told:
-            entry = _Entry(build_optimizer(view, *self._shared_by_optimizers()))
-            if self._background_fits:
-                entry.optimizer.defer_fits()
+            entry = self._new_entry(view)
         self._install_fit(entry)
         for told_key, x, reward in data.told[len(entry.told) :]:
             if reward is None:
@@ -180,6 +179,15 @@ class ModelCache:
         self._start_fit(entry)
         return entry.optimizer
 
+    def _new_entry(self, view: StudyView) -> _Entry:
+        """Gives a fresh entry for the study: its optimizer on a fit schedule of this cache's,
+        deferred when the refits run in the background, its fits in the shared cache."""
+        from app.optimizer import FitSchedule
+
+        blas, cache = self._shared_by_optimizers()
+        schedule = FitSchedule(deferred=self._background_fits, cache=cache)
+        return _Entry(build_optimizer(view, blas, schedule), schedule)
+
     def _shared_by_optimizers(self) -> tuple[BlasThreads, FitCache]:
         """Gives the BLAS cap and the fit cache that every study's optimizer shares."""
         from app.optimizer import BlasThreads, FitCache
@@ -195,7 +203,7 @@ class ModelCache:
             return
         (size, result), entry.fit = entry.fit, None
         try:
-            entry.optimizer.install_fit(size, result.result())
+            entry.schedule.install(size, result.result())
         except Exception:
             log.exception("a background hyperparameter fit on %d trials failed", size)
 
@@ -203,7 +211,7 @@ class ModelCache:
         """Starts the fit the entry's schedule wants, unless one is running."""
         if entry.fit is not None:
             return
-        job = entry.optimizer.fit_job()
+        job = entry.schedule.job()
         if job is None:
             return
         for attempt in range(2):
@@ -274,21 +282,20 @@ class ModelCache:
         """Gives the model's hyperparameters for `data` (widths per parameter), and whether they
         are the ones the schedule wants (no background fit is due)."""
         optimizer = self.optimizer(view, data)
-        hyper = optimizer.hyperparameters
-        fitted = hyper["fitted_trials"]
+        hyper = optimizer.model_hyperparameters()
         labels = width_labels(view)
-        widths = np.broadcast_to(np.asarray(hyper["widths"], float), (len(labels),))
+        widths = np.broadcast_to(np.asarray(hyper.widths, float), (len(labels),))
         search, note = optimizer.search_state()
         model = Model(
-            amplitude=float(hyper["amplitude"]),
-            noise=float(hyper["noise"]),
+            amplitude=hyper.amplitude,
+            noise=hyper.noise,
             widths={n: float(w) for n, w in zip(labels, widths, strict=True)},
-            max_step=float(hyper["max_step"]),
-            kappa=float(hyper["kappa"]),
-            merit_at_infinity=float(hyper["merit_at_infinity"]),
-            fitted_trials=None if fitted is None else int(fitted),
-            warped=bool(hyper["warped"]),
+            max_step=hyper.max_step,
+            kappa=hyper.kappa,
+            merit_at_infinity=hyper.merit_at_infinity,
+            fitted_trials=hyper.fitted_trials,
+            warped=hyper.warped,
             search=cast(SearchState, search),
             search_note=note,
         )
-        return Fitted(model=model, final=optimizer.fit_job() is None)
+        return Fitted(model=model, final=optimizer.fits.job() is None)

@@ -64,7 +64,7 @@ def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | N
     on the inputs of the fit the model uses; None when nothing is fitted (all fixed)."""
     from app.optimizer._fit import fit_hyperparameters
 
-    current = optimizer.current_fit()
+    current = optimizer.fits.current()
     if current is None:
         return None
     size, call = current

@@ -9,7 +9,8 @@ opt.tell(x, reward)
 from ._blas import BlasThreads
 from ._fit import FitCache
 from ._merit import Posterior
-from ._optimizer import DIRECTIONS, Optimizer, Recommendation, Suggestion
+from ._optimizer import DIRECTIONS, ModelHyperparameters, Optimizer, Recommendation, Suggestion
+from ._schedule import FitSchedule
 from ._settings import PRESETS, SETTINGS_VERSION, Settings
 from ._space import Parameter, ParameterSpace
 
@@ -19,6 +20,8 @@ __all__ = [
     "SETTINGS_VERSION",
     "BlasThreads",
     "FitCache",
+    "FitSchedule",
+    "ModelHyperparameters",
     "Optimizer",
     "Parameter",
     "ParameterSpace",

@@ -10,7 +10,7 @@ import dataclasses
 import functools
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,10 +19,11 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.stats import qmc
 
 from ._blas import BlasThreads
-from ._fit import FitCache, Hyperparameters, default_hyperparameters, fit_hyperparameters
+from ._fit import Hyperparameters, default_hyperparameters, fit_hyperparameters
 from ._gp import GaussianProcess, squared_distances
 from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
+from ._schedule import FitSchedule
 from ._settings import Settings, default_max_width, moved_blas_threads
 from ._space import Parameter, ParameterSpace
 from ._subset import select_subset
@@ -34,8 +35,6 @@ SAME_POINT = 1e-9
 # believer is a noiseless observation (σ collapses there), the small noise keeps K + σ²I
 # well conditioned when a believer sits on a told point.
 BELIEVER_NOISE = 0.05
-# Up to this many told trials a fit runs after every tell; beyond, on the refit_growth schedule.
-_DENSE_FIT_UNTIL = 32
 # Told rewards beyond this magnitude are refused: differences of two of them must stay finite.
 MAX_REWARD = 1e300
 # A batch's pick is climbed again only when the best mode left is worse than an earlier pick by
@@ -60,12 +59,6 @@ RING_DIRECTIONS = 16
 # κ grows while the search stalls (kappa_stall) only while some probe point of the box has σ
 # above this fraction of σa (_unexplored): once the model has seen the whole box, it stops.
 UNEXPLORED = 0.3
-
-
-def _capped(blas: BlasThreads, call: Callable[[], Hyperparameters]) -> Hyperparameters:
-    """Gives call() computed with the BLAS threads capped (a fit job's work, picklable)."""
-    with blas.limit():
-        return call()
 
 
 @dataclass(frozen=True)
@@ -94,6 +87,26 @@ class Recommendation:
 
 
 @dataclass(frozen=True)
+class ModelHyperparameters:
+    """The model's hyperparameters as `Optimizer.model_hyperparameters` gives them."""
+
+    amplitude: float  # σa, reward units (at the best told reward when warped)
+    noise: float  # σs, the same units
+    widths: tuple[float, ...]  # ℓ per model coordinate, unit-box lengths
+    max_step: float  # m, widths
+    kappa: float  # κ now (Optimizer.kappa)
+    merit_at_infinity: float  # the merit far from every trial: the prior mean plus κσa
+    fitted_trials: int | None  # the fit in use came from the first this many told trials
+    warped: bool  # the GP models warped rewards (setting warping)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Gives the JSON form (`Optimizer.hyperparameters`): the fields, widths a list."""
+        out = dataclasses.asdict(self)
+        out["widths"] = list(self.widths)
+        return out
+
+
+@dataclass(frozen=True)
 class _Model:
     """The GP with believers, and the map from model units to reward units."""
 
@@ -109,11 +122,13 @@ class Optimizer:
     ``settings`` are the method's (`Settings`); how it runs is given beside them.
     ``blas_threads`` caps the BLAS threads while it computes: 1 by default (its matrices are
     small, and more threads mostly spin on a busy machine), None leaves BLAS alone, and a
-    `BlasThreads` is one cap shared by several optimizers. ``fit_cache`` holds the fitted
-    hyperparameters by their inputs: the optimizer's own by default, one shared by several
-    (a server's model cache) so that an optimizer rebuilt from the same trials fits nothing
-    again. A settings dict that still holds the deprecated key ``blas_threads`` sets the cap
-    when ``blas_threads`` is left at 1 (with a DeprecationWarning).
+    `BlasThreads` is one cap shared by several optimizers. ``fits`` is the fit schedule
+    (`FitSchedule`, held as ``fits``): when the hyperparameters are fitted, whether a fit due
+    is computed inside suggest or deferred to be computed elsewhere (a server's), and the
+    `FitCache` the fits are kept in by their inputs, which several optimizers may share so that
+    one rebuilt from the same trials fits nothing again; by default a schedule of its own that
+    fits inside suggest. A settings dict that still holds the deprecated key ``blas_threads``
+    sets the cap when ``blas_threads`` is left at 1 (with a DeprecationWarning).
     """
 
     def __init__(
@@ -126,7 +141,7 @@ class Optimizer:
         parameters: Sequence[Mapping[str, Any] | Parameter] | None = None,
         direction: str = "maximize",
         blas_threads: int | BlasThreads | None = 1,
-        fit_cache: FitCache | None = None,
+        fits: FitSchedule | None = None,
     ) -> None:
         moved, threads = moved_blas_threads(settings)  # the deprecated settings key, if given
         self.space = ParameterSpace(bounds, parameters)
@@ -135,8 +150,10 @@ class Optimizer:
             self._blas = blas_threads  # shared with other optimizers (a server's)
         else:
             self._blas = BlasThreads(threads if moved and blas_threads == 1 else blas_threads)
-        # Fits by their inputs: this optimizer's own, or one shared (a server's model cache).
-        self._fit_cache = FitCache() if fit_cache is None else fit_cache
+        # When the hyperparameters are fitted and where, and the fits made (its own, or a
+        # server's: deferred fits, a shared cache).
+        self.fits = FitSchedule() if fits is None else fits
+        self.fits.bind(self, self._blas)
         if direction not in DIRECTIONS:
             raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
         self.direction = direction
@@ -176,10 +193,6 @@ class Optimizer:
         self._r = np.empty(0)  # the rewards the model uses (maximised; failures: the worst)
         self._told = np.empty(0)  # the values told, maximised (nan: a failed trial)
         self._P = np.empty((0, self._D))
-        self._fits: dict[int, Hyperparameters] = {}
-        # Fits the schedule wants are computed inside suggest unless they are deferred (a
-        # server computes them beside the asks: defer_fits, fit_job, install_fit).
-        self._defer_fits = False
         self._cached: tuple[tuple[int, bytes, int | None], _Model] | None = None
         self._told_gp: tuple[tuple[int, float, float, bytes], GaussianProcess] | None = None
         self._repeat_check: tuple[int, bool] | None = None  # (n_told, _deterministic())
@@ -429,10 +442,11 @@ class Optimizer:
     def _noun(self) -> str:
         return "reward" if self._sign > 0 else "value"
 
-    @property
-    def hyperparameters(self) -> dict[str, Any]:
+    def model_hyperparameters(self) -> ModelHyperparameters:
         """Gives the model's σa, σs (reward units; at the best told reward when the GP models
-        warped rewards, ``warped``), widths (unit box), m, κ and M at infinity."""
+        warped rewards, ``warped``), widths (unit box), m, κ and M at infinity, and how many told
+        trials the fit in use came from. Computes the fit the schedule wants first, unless the
+        schedule defers it (`FitSchedule`)."""
         with self._blas.limit():
             model = self._model()
         scale = self._reward_scale(model)
@@ -441,61 +455,21 @@ class Optimizer:
             far = model.targets.offset + self.kappa * a
         else:
             far = self._far_merit(model)
-        return {
-            "amplitude": a,
-            "noise": model.hyper.noise * scale,
-            "widths": [float(w) for w in model.hyper.widths],
-            "max_step": self.settings.max_step,
-            "kappa": self.kappa,
-            "merit_at_infinity": self._sign * far,
-            "fitted_trials": self._fit_in_use(),
-            "warped": model.hyper.warped,
-        }
+        return ModelHyperparameters(
+            amplitude=float(a),
+            noise=float(model.hyper.noise * scale),
+            widths=tuple(float(w) for w in model.hyper.widths),
+            max_step=self.settings.max_step,
+            kappa=self.kappa,
+            merit_at_infinity=float(self._sign * far),
+            fitted_trials=self.fits.in_use(),
+            warped=bool(model.hyper.warped),
+        )
 
-    # ---- deferred fits (a server's) ------------------------------------------------------
-
-    def defer_fits(self) -> None:
-        """From now on, a hyperparameter fit the schedule wants is not computed inside suggest
-        while an earlier fit exists: the model keeps the latest fit installed, and `fit_job`
-        gives the wanted one to compute elsewhere (the server's background fits). Without an
-        earlier fit (the first one) it is still computed inside suggest."""
-        self._defer_fits = True
-
-    def fit_job(self) -> tuple[int, Callable[[], Hyperparameters]] | None:
-        """Gives (size, work) of the fit the schedule wants and the model lacks, or None.
-
-        ``work()`` computes the fit on the first `size` told trials from copies of them, so it
-        may run on another thread, or be pickled to another process, while this optimizer is
-        told and asked.
-        """
-        size = self._fit_size()
-        if size in self._fits or self._fit_in_use() in (None, size):
-            return None  # no fit wanted, or the first one (computed inside suggest)
-        assert size is not None
-        return size, functools.partial(_capped, self._blas, self._fit_call(size))
-
-    def current_fit(self) -> tuple[int, functools.partial[Hyperparameters]] | None:
-        """Gives (size, work) of the fit the model uses now, or None when nothing is fitted.
-
-        ``work()`` recomputes that fit (the cache makes it the same answer); its ``args`` are
-        the fit's inputs (the unit-box points and the targets in model units) and its
-        ``keywords`` the fit's options, so a diagnostic (`merit bench replay`) can evaluate the
-        fit's objective around it without the optimizer's internals.
-        """
-        size = self._fit_in_use()
-        if size is None:
-            return None
-        return size, self._fit_call(size)
-
-    def install_fit(self, size: int, hyper: Hyperparameters) -> None:
-        """Stores a fit that `fit_job` gave the work of; the next model uses it when it is the
-        newest installed fit the schedule allows."""
-        self._fits[size] = hyper
-
-    def _fitted_at_all(self) -> bool:
-        s = self.settings
-        fixed = s.amplitude is not None and s.noise is not None and s.widths is not None
-        return not fixed
+    @property
+    def hyperparameters(self) -> dict[str, Any]:
+        """Gives `model_hyperparameters()` as a dict (its JSON form, widths a list)."""
+        return self.model_hyperparameters().to_dict()
 
     def predict(self, X: ArrayLike) -> Posterior:
         """Gives μ, σ and the merit (reward units) at points X (n, d), pending ones included."""
@@ -863,30 +837,13 @@ class Optimizer:
         best = targets.to_model(np.max(self._r, keepdims=True))
         return float(targets.reward_slope(best)[0])
 
-    def _fit_size(self) -> int | None:
-        """Gives how many of the first told trials the current fit uses (None: no fit yet)."""
-        s = self.settings
-        n = self.n_told
-        if n < s.fit_start:
-            return None
-        if s.refit_growth is None:
-            return s.fit_start
-        if n <= _DENSE_FIT_UNTIL:
-            return n
-        size = _DENSE_FIT_UNTIL
-        while True:
-            nxt = max(size + 1, math.ceil(size * (1.0 + s.refit_growth)))
-            if nxt > n:
-                return size
-            size = nxt
-
     def _hyperparameters(self) -> Hyperparameters:
         """Gives the hyperparameters: fixed ones as set, the others fitted on the schedule."""
         s = self.settings
         d = self._D
         fixed_widths = self._fixed_widths()
-        size = self._fit_size()
-        if size is None or not self._fitted_at_all():
+        fitted = self.fits.fitted()
+        if fitted is None:
             t = self._targets(self._r).to_model(self._r)
             rms = float(np.sqrt(np.mean(t**2))) if t.size else 0.0
             guess = default_hyperparameters(d, rms if rms > 0.0 else 1.0, self.max_width)
@@ -895,22 +852,7 @@ class Optimizer:
                 noise=s.noise if s.noise is not None else guess.noise,
                 widths=fixed_widths if fixed_widths is not None else guess.widths,
             )
-        if size not in self._fits:
-            used = self._fit_in_use()
-            if self._defer_fits and used is not None:
-                return self._fits[used]  # the wanted fit is computed elsewhere (fit_job)
-            self._fits[size] = self._fit_call(size)()
-        return self._fits[size]
-
-    def _fit_in_use(self) -> int | None:
-        """Gives the size of the fit the model uses: the schedule's, else (deferred fits) the
-        largest installed one below it; None when the hyperparameters are not fitted."""
-        size = self._fit_size()
-        if size is None or not self._fitted_at_all():
-            return None
-        if size in self._fits or not self._defer_fits:
-            return size
-        return max((k for k in list(self._fits) if k < size), default=None)
+        return fitted
 
     def _fixed_widths(self) -> NDArray[np.float64] | None:
         """Gives the widths the settings fix (d,), or None when they are fitted."""
@@ -939,7 +881,7 @@ class Optimizer:
             "kernel": s.kernel,
             "min_noise": s.min_noise,
             "seconds": s.fit_seconds,
-            "cache": self._fit_cache,
+            "cache": self.fits.cache,
         }
         if s.warping != "none" and s.standardize:
             # Two fits, the plain and the warped GP, and the better explanation of r is kept.
@@ -956,7 +898,7 @@ class Optimizer:
     def _model(self) -> _Model:
         """Gives the GP on the told trials plus the pending believers (cached per state)."""
         hyper = self._hyperparameters()  # a fit due now is computed first: the key names it
-        key = (self.n_told, self._P.tobytes(), self._fit_in_use())
+        key = (self.n_told, self._P.tobytes(), self.fits.in_use())
         if self._cached is None or self._cached[0] != key:
             self._cached = (key, self._build_model(hyper))
         return self._cached[1]

@@ -119,7 +119,7 @@ def test_every_study_shares_the_servers_blas_cap_and_fit_cache() -> None:
     one = cache.optimizer(VIEW, _data(X))
     two = cache.optimizer(dataclasses.replace(VIEW, id=2), _data(X))
     assert one._blas is two._blas and one._blas.threads == 2
-    assert one._fit_cache is two._fit_cache
+    assert one.fits.cache is two.fits.cache and one.fits is not two.fits
     assert one.hyperparameters == two.hyperparameters == _fresh(X).hyperparameters
     assert _ChildState(3).cache._blas_threads == 3  # a model process's, from the server's
     flags = {"db": "sqlite:///m.db", "token": None, "lease_seconds": None, "model_processes": None}

@@ -9,8 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from app.optimizer import Optimizer, Settings
-from app.optimizer._fit import FitCache
+from app.optimizer import FitCache, FitSchedule, Optimizer, Settings
 from app.optimizer._settings import LIMITS, MAX_SECONDS
 
 
@@ -80,9 +79,9 @@ def test_deadlines_are_positive_and_bounded(name: str) -> None:
             Settings.from_dict({name: bad})
 
 
-def _told(settings: dict, n: int = 40, d: int = 4, fit_cache: FitCache | None = None) -> Optimizer:
+def _told(settings: dict, n: int = 40, d: int = 4, fits: FitSchedule | None = None) -> Optimizer:
     rng = np.random.default_rng(1)
-    opt = Optimizer([(0.0, 1.0)] * d, seed=1, settings=settings, fit_cache=fit_cache)
+    opt = Optimizer([(0.0, 1.0)] * d, seed=1, settings=settings, fits=fits)
     for x in rng.random((n, d)):
         opt.tell(x, float(-np.sum((x - 0.4) ** 2) + 0.01 * rng.standard_normal()))
     return opt
@@ -104,7 +103,7 @@ def test_a_search_past_its_deadline_answers_with_the_best_mode_so_far() -> None:
 def test_a_fit_past_its_deadline_keeps_the_best_so_far_and_is_not_cached() -> None:
     slow = {"fit_restarts": 16, "fit_seconds": 1e-4}
     cache = FitCache()
-    opt = _told(slow, n=120, d=6, fit_cache=cache)
+    opt = _told(slow, n=120, d=6, fits=FitSchedule(cache=cache))
     hyper = opt.hyperparameters
     assert _finite(hyper["amplitude"], hyper["noise"], *hyper["widths"])
     assert len(cache) == 0  # a cut fit is not remembered

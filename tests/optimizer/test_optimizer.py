@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.optimizer import PRESETS, Optimizer, ParameterSpace, Settings
+from app.optimizer import PRESETS, FitSchedule, Optimizer, ParameterSpace, Settings
 
 
 def bump(x: np.ndarray) -> float:
@@ -265,9 +265,7 @@ def test_no_design_and_no_extra_starts_still_gives_a_point() -> None:
 
 
 def _told_optimizer(n: int, defer: bool) -> tuple[Optimizer, np.random.Generator]:
-    opt = Optimizer([(0.0, 1.0)] * 3, seed=4)
-    if defer:
-        opt.defer_fits()
+    opt = Optimizer([(0.0, 1.0)] * 3, seed=4, fits=FitSchedule(deferred=defer))
     rng = np.random.default_rng(4)
     for x in rng.random((n, 3)):
         opt.tell(x, float(np.sin(4 * x).sum()))
@@ -278,16 +276,16 @@ def test_deferred_fits_keep_the_last_fit_until_the_wanted_one_is_installed() -> 
     opt, rng = _told_optimizer(40, defer=True)
     first = opt.suggest()  # no fit installed yet: the first one is computed inside suggest
     assert opt.hyperparameters["fitted_trials"] == 40  # 32, 36, 40: +10 % on the schedule
-    assert opt.fit_job() is None
+    assert opt.fits.job() is None
     for x in rng.random((4, 3)):  # 44 told: the schedule now wants the fit of 44
         opt.tell(x, float(np.sin(4 * x).sum()))
     before = opt.hyperparameters
     assert before["fitted_trials"] == 40  # the old fit serves while the new one is computed
-    job = opt.fit_job()
+    job = opt.fits.job()
     assert job is not None and job[0] == 44
     opt.suggest()
-    opt.install_fit(job[0], job[1]())
-    assert opt.fit_job() is None
+    opt.fits.install(job[0], job[1]())
+    assert opt.fits.job() is None
     # Installed, the model is the one an optimizer fitting inside suggest has.
     eager, _ = _told_optimizer(40, defer=False)
     for x in np.random.default_rng(4).random((44, 3))[40:]:
@@ -300,20 +298,24 @@ def test_deferred_fits_keep_the_last_fit_until_the_wanted_one_is_installed() -> 
 
 
 def test_fixed_hyperparameters_have_no_fit_to_defer() -> None:
-    opt = Optimizer([(0.0, 1.0)], seed=0, settings={"amplitude": 1.0, "noise": 0.1, "widths": 0.3})
-    opt.defer_fits()
+    opt = Optimizer(
+        [(0.0, 1.0)],
+        seed=0,
+        settings={"amplitude": 1.0, "noise": 0.1, "widths": 0.3},
+        fits=FitSchedule(deferred=True),
+    )
     for x in (0.1, 0.5, 0.9, 0.3):
         opt.tell([x], x)
-    assert opt.fit_job() is None and opt.hyperparameters["fitted_trials"] is None
+    assert opt.fits.job() is None and opt.hyperparameters["fitted_trials"] is None
 
 
 def test_current_fit_names_the_fit_in_use_and_recomputes_it() -> None:
     opt, rng = _told_optimizer(40, defer=True)
-    assert opt.current_fit() is None  # deferred: no fit is computed yet
+    assert opt.fits.current() is None  # deferred: no fit is computed yet
     opt.suggest()  # the first one is, inside suggest
     for x in rng.random((4, 3)):  # the schedule wants 44, the model still uses 40
         opt.tell(x, float(np.sin(4 * x).sum()))
-    current = opt.current_fit()
+    current = opt.fits.current()
     assert current is not None
     size, work = current
     assert size == opt.hyperparameters["fitted_trials"] == 40
@@ -334,11 +336,11 @@ def test_current_fit_is_none_without_fitted_hyperparameters() -> None:
     for x in (0.1, 0.5):  # fewer than fit_start (3) trials
         fixed.tell([x], x)
         fitted.tell([x], x)
-    assert fixed.current_fit() is None and fitted.current_fit() is None
+    assert fixed.fits.current() is None and fitted.fits.current() is None
     fixed.tell([0.9], 0.9)
     fitted.tell([0.9], 0.9)
-    assert fixed.current_fit() is None
-    current = fitted.current_fit()
+    assert fixed.fits.current() is None
+    current = fitted.fits.current()
     assert current is not None and current[0] == 3
 
 
@@ -352,7 +354,7 @@ def test_a_shared_fit_cache_spares_a_rebuilt_optimizer_its_fit() -> None:
     X = rng.random((12, 2))
     answers, sizes = [], []
     for _ in range(2):
-        opt = Optimizer([(0.0, 1.0)] * 2, seed=3, fit_cache=cache)
+        opt = Optimizer([(0.0, 1.0)] * 2, seed=3, fits=FitSchedule(cache=cache))
         for x in X:
             opt.tell(x, float(np.sin(3 * x).sum()))
         answers.append(opt.hyperparameters)
@@ -384,3 +386,22 @@ def test_blas_threads_is_the_optimizers_argument_and_the_old_setting_still_works
         assert given._blas.threads is None  # the argument, when given, wins
         with pytest.raises(ValueError, match="blas_threads"):
             Settings.from_dict({"blas_threads": 0})
+
+
+def test_the_hyperparameters_dict_is_a_view_of_a_frozen_dataclass() -> None:
+    import dataclasses
+
+    opt, _ = _told_optimizer(10, defer=False)
+    hyper = opt.model_hyperparameters()
+    assert opt.hyperparameters == hyper.to_dict()
+    assert isinstance(hyper.widths, tuple) and isinstance(opt.hyperparameters["widths"], list)
+    assert hyper.fitted_trials == opt.fits.in_use() == 10
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        hyper.kappa = 2.0  # type: ignore[misc]
+
+
+def test_a_fit_schedule_serves_one_optimizer() -> None:
+    schedule = FitSchedule()
+    Optimizer([(0.0, 1.0)], fits=schedule)
+    with pytest.raises(ValueError, match="another optimizer"):
+        Optimizer([(0.0, 1.0)], fits=schedule)
