@@ -129,3 +129,15 @@ def test_a_study_whose_home_is_busy_is_served_by_another_process(
     # Once idle, each study stays in its own process (its optimizer kept there).
     assert child._call(partial(_pid_after, 0.0), VIEW, data) == slow[0]
     assert child._call(partial(_pid_after, 0.0), other, data) == fast
+
+
+def _blas_threads_of(cache: ModelCache, view: StudyView, data: TrialData) -> int | None:
+    return cache.optimizer(view, data)._blas.threads
+
+
+def test_the_servers_blas_threads_reach_the_optimizers_in_the_model_process() -> None:
+    models = ChildProcessModels(processes=1, blas_threads=3)
+    try:
+        assert models._call(_blas_threads_of, VIEW, _data(4)) == 3
+    finally:
+        models.close()
