@@ -6,8 +6,11 @@ x = opt.ask()
 opt.tell(x, reward)
 """
 
+from ._blas import BlasThreads
+from ._fit import FitCache
 from ._merit import Posterior
-from ._optimizer import DIRECTIONS, Optimizer, Recommendation, Suggestion
+from ._optimizer import DIRECTIONS, ModelHyperparameters, Optimizer, Recommendation, Suggestion
+from ._schedule import FitSchedule
 from ._settings import PRESETS, SETTINGS_VERSION, Settings
 from ._space import Parameter, ParameterSpace
 
@@ -15,6 +18,10 @@ __all__ = [
     "DIRECTIONS",
     "PRESETS",
     "SETTINGS_VERSION",
+    "BlasThreads",
+    "FitCache",
+    "FitSchedule",
+    "ModelHyperparameters",
     "Optimizer",
     "Parameter",
     "ParameterSpace",
