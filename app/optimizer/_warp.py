@@ -248,6 +248,7 @@ def fit_choosing_warp(
             widths=fit.get("widths"),
             amplitude=fit.get("amplitude"),
             seconds=left,
+            cache=fit.get("cache"),
         )
 
     warp = fit_warp(r, tail=tail)

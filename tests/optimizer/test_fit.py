@@ -79,7 +79,7 @@ def test_noisy_rewards_keep_the_lognormal_noise_prior_fit_exactly(seed: int) -> 
     t = (t - t.min()) / t.std()
     lognormal = _fit(U, t)
     chosen = fit_choosing_noise(U, t, **_options())
-    assert chosen == lognormal  # the same fit, not a refit near it
+    assert _same(chosen, lognormal)  # the same fit, not a refit near it
 
 
 def test_rewards_that_tie_at_different_points_keep_the_lognormal_fit() -> None:
@@ -89,7 +89,7 @@ def test_rewards_that_tie_at_different_points_keep_the_lognormal_fit() -> None:
     U = rng.random((30, 2))
     t = np.maximum(-np.sum((U - 0.4) ** 2, axis=1) * 10.0 + 1.0, 0.0)
     assert np.sum(t == 0.0) > 2
-    assert fit_choosing_noise(U, t, **_options()) == _fit(U, t)
+    assert _same(fit_choosing_noise(U, t, **_options()), _fit(U, t))
     smooth = -np.sum((U - 0.4) ** 2, axis=1) * 10.0 + 1.0  # the same without the floor
     assert fit_choosing_noise(U, smooth, **_options()).flat_noise
 
@@ -108,6 +108,14 @@ def test_a_given_noise_is_not_chosen_again() -> None:
     t = U[:, 0] ** 2
     given = fit_choosing_noise(U, t, **{**_options(), "noise": 0.1})
     assert given.noise == 0.1
+
+
+def _same(a: Hyperparameters, b: Hyperparameters) -> bool:
+    return (
+        (a.amplitude, a.noise, a.warped, a.flat_noise)
+        == (b.amplitude, b.noise, b.warped, b.flat_noise)
+        and np.array_equal(a.widths, b.widths)
+    )
 
 
 def _options() -> dict:

@@ -6,11 +6,11 @@ on σs where the rewards look noise-free: docs/exploration.md).
 Without this, upgrading the server would change the model of every running study between one
 ask and the next, since a stored study's missing key takes today's default.
 
-The downgrade drops the key, which the code of revision 0010 does not know (it refuses unknown
+The downgrade drops the key, which the code of revision 0011 does not know (it refuses unknown
 settings): a study made with version 4 then keeps the log-normal prior.
 
-Revision ID: 0011
-Revises: 0010
+Revision ID: 0012
+Revises: 0011
 Create Date: 2026-12-17
 """
 
@@ -21,8 +21,8 @@ from typing import Any
 
 from app.migration_tools import rewrite_study_settings
 
-revision: str = "0011"
-down_revision: str | None = "0010"
+revision: str = "0012"
+down_revision: str | None = "0011"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
