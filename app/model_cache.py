@@ -295,6 +295,7 @@ class ModelCache:
             merit_at_infinity=hyper.merit_at_infinity,
             fitted_trials=hyper.fitted_trials,
             warped=hyper.warped,
+            noise_prior=hyper.noise_prior,
             search=cast(SearchState, search),
             search_note=note,
         )

@@ -12,14 +12,19 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import qmc
 
 from ._blas import BlasThreads
-from ._fit import Hyperparameters, default_hyperparameters, fit_hyperparameters
+from ._fit import (
+    Hyperparameters,
+    default_hyperparameters,
+    fit_choosing_noise,
+    fit_hyperparameters,
+)
 from ._gp import GaussianProcess, squared_distances
 from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
@@ -98,6 +103,7 @@ class ModelHyperparameters:
     merit_at_infinity: float  # the merit far from every trial: the prior mean plus κσa
     fitted_trials: int | None  # the fit in use came from the first this many told trials
     warped: bool  # the GP models warped rewards (setting warping)
+    noise_prior: Literal["lognormal", "flat"]  # the prior σs was fitted under (noise_prior)
 
     def to_dict(self) -> dict[str, Any]:
         """Gives the JSON form (`Optimizer.hyperparameters`): the fields, widths a list."""
@@ -464,6 +470,7 @@ class Optimizer:
             merit_at_infinity=float(self._sign * far),
             fitted_trials=self.fits.in_use(),
             warped=bool(model.hyper.warped),
+            noise_prior="flat" if model.hyper.flat_noise else "lognormal",
         )
 
     @property
@@ -883,17 +890,21 @@ class Optimizer:
             "seconds": s.fit_seconds,
             "cache": self.fits.cache,
         }
+        choose_noise = s.noise_prior == "adaptive"
         if s.warping != "none" and s.standardize:
-            # Two fits, the plain and the warped GP, and the better explanation of r is kept.
+            # Two fits, the plain and the warped GP, and the better explanation of r is kept;
+            # then, with noise_prior "adaptive", the better of two noise priors for it.
             return functools.partial(
                 fit_choosing_warp,
                 U,
                 r,
                 prior_mean=s.prior_mean,
                 tail=s.warping == "tail",
+                choose_noise=choose_noise,
                 **options,
             )
-        return functools.partial(fit_hyperparameters, U, self._targets(r).to_model(r), **options)
+        fit = fit_choosing_noise if choose_noise else fit_hyperparameters
+        return functools.partial(fit, U, self._targets(r).to_model(r), **options)
 
     def _model(self) -> _Model:
         """Gives the GP on the told trials plus the pending believers (cached per state)."""
