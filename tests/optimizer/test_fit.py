@@ -111,11 +111,12 @@ def test_a_given_noise_is_not_chosen_again() -> None:
 
 
 def _same(a: Hyperparameters, b: Hyperparameters) -> bool:
-    return (
-        (a.amplitude, a.noise, a.warped, a.flat_noise)
-        == (b.amplitude, b.noise, b.warped, b.flat_noise)
-        and np.array_equal(a.widths, b.widths)
-    )
+    return (a.amplitude, a.noise, a.warped, a.flat_noise) == (
+        b.amplitude,
+        b.noise,
+        b.warped,
+        b.flat_noise,
+    ) and np.array_equal(a.widths, b.widths)
 
 
 def _options() -> dict:
