@@ -56,7 +56,7 @@ from dashboard.source import TrialLog, connect
 
 _EMPTY = np.zeros(0)
 NO_NUMERIC = "(no numeric parameter)"  # the slice's selector on a study of choices only
-NO_PAIR = "(fewer than two numeric parameters)"  # the contour's selectors then
+NO_PAIR = "(fewer than two parameters)"  # the contour's selectors then
 # With many trials every model answer costs the server a refit (about a second at 1000 trials),
 # so what only changes slowly is asked for less often than the once-a-second poll.
 LIST_EVERY_S = 5.0  # the study list, for the selectors
@@ -763,9 +763,9 @@ class Dashboard:
 
     @staticmethod
     def _contour_pair(viewer: Viewer, study: Study) -> tuple[str, str] | None:
-        """Give the viewer's two contour parameters (the first two numeric ones until it picks
-        others), after offering the study's numeric parameters; None without two of them."""
-        names = views.parameter_names(study)
+        """Give the viewer's two contour parameters (the first two until it picks others),
+        after offering the study's parameters, choices included; None without two of them."""
+        names = views.contour_names(study)
         page = viewer.page
         options = tuple(names) if len(names) >= 2 else (NO_PAIR,)
         for index, selector in enumerate((page.contour_x, page.contour_y)):
@@ -808,7 +808,7 @@ class Dashboard:
         pair = self._contour_pair(viewer, study)
         image: np.ndarray | None = None
         if pair is None:
-            note = "*This study has fewer than two numeric parameters: no contour to draw.*"
+            note = "*This study has fewer than two parameters: no contour to draw.*"
         elif pair[0] == pair[1]:
             note = "*Choose two different parameters.*"
         elif study.model is None:

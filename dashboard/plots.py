@@ -120,6 +120,7 @@ def contour_image(view: Contour) -> np.ndarray:
     red star."""
     figure = Figure(figsize=(WIDTH_IN, 6.0), dpi=DPI)
     panels = figure.subplots(2, 1, sharex=True)
+    categorical = "choice" in (view.x_axis.scale, view.y_axis.scale)
     for ax, values, title in ((panels[0], view.mean, "μ"), (panels[1], view.merit, "merit")):
         finite = values[np.isfinite(values)]
         if finite.size == 0:
@@ -128,7 +129,12 @@ def contour_image(view: Contour) -> np.ndarray:
             levels = np.linspace(finite.min(), finite.max(), 15)
             if levels[-1] <= levels[0]:
                 levels = np.linspace(levels[0] - 0.5, levels[0] + 0.5, 15)
-            filled = ax.contourf(view.x, view.y, values, levels=levels, cmap="viridis")
+            if categorical:
+                # A choice's categories have no order to draw contours across: one cell each.
+                filled = ax.pcolormesh(view.x, view.y, values, shading="nearest", cmap="viridis",
+                                       vmin=levels[0], vmax=levels[-1])  # fmt: skip
+            else:
+                filled = ax.contourf(view.x, view.y, values, levels=levels, cmap="viridis")
             figure.colorbar(filled, ax=ax, fraction=0.05, pad=0.02)
         if len(view.tried):
             ax.scatter(view.tried[:, 0], view.tried[:, 1], s=4, c="white", edgecolors="black",
@@ -136,12 +142,17 @@ def contour_image(view: Contour) -> np.ndarray:
         if view.best is not None:
             ax.scatter([view.best[0]], [view.best[1]], s=160, marker="*", c=_BEST, zorder=5,
                        edgecolors="white", linewidths=0.6, label="best")  # fmt: skip
-        if view.x_axis.scale == "log":
-            ax.set_xscale("log")
-        if view.y_axis.scale == "log":
-            ax.set_yscale("log")
-        ax.set_xlim(view.x[0], view.x[-1])
-        ax.set_ylim(view.y[0], view.y[-1])
+        for axis, positions, scale, limits, ticks in (
+            (view.x_axis, view.x, ax.set_xscale, ax.set_xlim, ax.set_xticks),
+            (view.y_axis, view.y, ax.set_yscale, ax.set_ylim, ax.set_yticks),
+        ):
+            if axis.scale == "choice":
+                limits(positions[0] - 0.5, positions[-1] + 0.5)
+                ticks(positions, [str(c) for c in axis.choices])
+                continue
+            if axis.scale == "log":
+                scale("log")
+            limits(positions[0], positions[-1])
         ax.set_ylabel(view.y_axis.label, fontsize=8)
         ax.set_title(title, fontsize=9)
         ax.tick_params(labelsize=7)

@@ -156,6 +156,13 @@ def parameter_names(study: Study) -> list[str]:
     return [p.name for p in study.parameters if p.numeric]
 
 
+def contour_names(study: Study) -> list[str]:
+    """Give the names of the parameters a contour may be drawn over: every one, the numeric
+    ones first (the first two are the contour's until a viewer picks others), then the choices
+    (whose categories make the cells of their axis), each group in its declared order."""
+    return parameter_names(study) + [p.name for p in study.parameters if not p.numeric]
+
+
 def _middle(spec: Parameter) -> Value:
     """Give the middle of a parameter's range: its first choice, the geometric middle on a log
     scale, a whole number for an integer."""
@@ -546,18 +553,39 @@ CONTOUR_SIZE = 30
 CONTOUR_TRIALS = 200
 
 
+def _any_spec(study: Study, name: str) -> Parameter:
+    """Give the study's parameter `name`, numeric or a choice; ValueError when it has none."""
+    spec = next((p for p in study.parameters if p.name == name), None)
+    if spec is None:
+        raise ValueError(f"study {study.name!r} has no parameter {name!r}")
+    return spec
+
+
+def _axis_values(spec: Parameter, size: int) -> tuple[np.ndarray, list[Value]]:
+    """Give a contour axis's positions (`Axis.position`'s: user units, a choice's index) and
+    the values the parameter takes there: `size` across a numeric range, every category of a
+    choice."""
+    if spec.choices is not None:
+        return np.arange(len(spec.choices), dtype=float), list(spec.choices)
+    grid = _grid(spec, size)
+    return grid, [_cast(spec, v) for v in grid]
+
+
 def contour_points(
     study: Study, x: str, y: str, size: int = CONTOUR_SIZE
 ) -> tuple[np.ndarray, np.ndarray, list[dict[str, Value]]]:
-    """Give the contour's grid over numeric parameters `x` and `y` (each on its scale), the
-    others at the incumbent (the best trial): (x values (gx,), y values (gy,), the gy·gx
-    points to predict at, row by row: y outer, x inner)."""
+    """Give the contour's grid over parameters `x` and `y` (a numeric one on its scale, a
+    choice at each of its categories), the others at the incumbent (the best trial): (x
+    positions (gx,), y positions (gy,), the gy·gx points to predict at, row by row: y outer,
+    x inner). A choice's positions are its categories' indices (`Axis.position`)."""
     if x == y:
         raise ValueError(f"a contour needs two different parameters, got {x!r} twice")
-    x_spec, y_spec = _spec(study, x), _spec(study, y)
-    xs, ys = _grid(x_spec, size), _grid(y_spec, size)
+    (xs, x_values), (ys, y_values) = (
+        _axis_values(_any_spec(study, x), size),
+        _axis_values(_any_spec(study, y), size),
+    )
     base = incumbent(study)
-    points = [{**base, x: _cast(x_spec, vx), y: _cast(y_spec, vy)} for vy in ys for vx in xs]
+    points = [{**base, x: vx, y: vy} for vy in y_values for vx in x_values]
     return xs, ys, points
 
 
@@ -594,13 +622,24 @@ def contour(
     merit = np.asarray([p.merit for p in predictions], dtype=float).reshape(shape)
     sign = -1.0 if study.minimize else 1.0
     complete = sorted(told(trials), key=lambda t: -sign * (t.reward or 0.0))
-    tried = [(_number(t.params.get(x_name)), _number(t.params.get(y_name))) for t in complete]
-    tried = [p for p in tried if all(map(math.isfinite, p))][:CONTOUR_TRIALS]
+    x_axis, y_axis = axis_of(_any_spec(study, x_name)), axis_of(_any_spec(study, y_name))
+    at = np.column_stack(
+        [
+            x_axis.position([t.params.get(x_name) for t in complete]),
+            y_axis.position([t.params.get(y_name) for t in complete]),
+        ]
+    ).reshape(-1, 2)
+    tried = [tuple(p) for p in at if np.all(np.isfinite(p))][:CONTOUR_TRIALS]
     base = incumbent(study)
-    best = (_number(base[x_name]), _number(base[y_name])) if study.best is not None else None
+    best = None
+    if study.best is not None:
+        best = (
+            float(x_axis.position([base[x_name]])[0]),
+            float(y_axis.position([base[y_name]])[0]),
+        )
     return Contour(
-        axis_of(_spec(study, x_name)),
-        axis_of(_spec(study, y_name)),
+        x_axis,
+        y_axis,
         np.asarray(x, dtype=float),
         np.asarray(y, dtype=float),
         mean,

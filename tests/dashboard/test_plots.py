@@ -49,3 +49,25 @@ def test_the_contour_image_draws_both_panels():
     image = plots.contour_image(view)
     assert image.shape[1] == 768 and image.shape[2] == 3
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50  # filled contours, not blank
+
+
+def test_a_choice_parameter_is_a_contour_axis_of_one_cell_per_category():
+    study = _study(MIXED)
+    assert views.contour_names(study) == ["kp", "b", "n", "mode"]  # numeric first, then choices
+    xs, ys, points = views.contour_points(study, "mode", "b", size=8)
+    np.testing.assert_array_equal(xs, [0.0, 1.0])  # the categories' places
+    assert [p["mode"] for p in points[:2]] == ["slow", "fast"] and len(points) == 2 * len(ys)
+    predictions = _predictions(
+        [
+            {"mean": p["b"] + (p["mode"] == "fast"), "std": 0.1, "merit": p["b"] + 0.2}
+            for p in points
+        ]
+    )
+    trials = _trials([0.1, 0.2, 0.3])
+    view = views.contour(study, xs, ys, "mode", "b", predictions, trials)
+    assert view.x_axis.scale == "choice" and view.mean.shape == (len(ys), 2)
+    assert set(view.tried[:, 0]) <= {0.0, 1.0}  # the trials at their category's index
+    image = plots.contour_image(view)
+    assert image.shape[1] == 768 and image.shape[2] == 3
+    # Two columns of cells whose μ differs by 1: the left and right halves of the μ panel differ.
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 20

@@ -308,8 +308,12 @@ def test_contour_points_are_one_grid_through_the_best_trial_on_each_scale():
     assert len(points) == 40 and all(isinstance(p["n"], int) for p in points)
     with pytest.raises(ValueError, match="two different parameters"):
         views.contour_points(_study(MIXED), "b", "b")
-    with pytest.raises(ValueError, match="no numeric parameter 'mode'"):
-        views.contour_points(_study(MIXED), "kp", "mode")
+    with pytest.raises(ValueError, match="no parameter 'speed'"):
+        views.contour_points(_study(MIXED), "kp", "speed")
+    # A choice axis: each of its categories, at its index.
+    xs, ys, points = views.contour_points(_study(MIXED), "kp", "mode", size=5)
+    np.testing.assert_array_equal(ys, [0, 1])
+    assert [p["mode"] for p in points[::5]] == ["slow", "fast"]
 
 
 def test_contour_reshapes_the_predictions_onto_the_grid_with_the_trials_and_the_best():
