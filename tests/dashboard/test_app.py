@@ -194,7 +194,7 @@ def test_the_parallel_plot_the_contour_and_the_labelled_cloud_of_an_outside_stud
         assert page.parallel.image.shape[2] == 3 and page.contour.image.shape[1] == 768
         assert 900 in asked  # the whole contour grid, in one request
         assert (page.contour_x.value, page.contour_y.value) == ("kp", "kd")
-        assert tuple(page.contour_x.options) == ("kp", "kd", "gain")  # numeric ones only
+        assert tuple(page.contour_x.options) == ("kp", "kd", "gain")  # its parameters
         shown = viewer.shown["contour"]
         asked.clear()
         page.contour_y.value = "gain"  # type: ignore[misc]
