@@ -12,6 +12,7 @@ import re
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -252,13 +253,22 @@ def test_a_trials_episode_replays_in_the_scene_and_any_study_gets_its_own_colour
 
 
 @pytest.mark.slow
+def _page_picture(page: Any, shot: Path, update: bool) -> None:
+    """Take a picture of the page as a viewer sees it (and keep it in docs/ when asked)."""
+    page.screenshot(path=str(shot))
+    assert shot.stat().st_size > 20_000, f"{shot.name} looks empty"
+    if update:
+        shutil.copy(shot, REPO / "docs" / shot.name)
+
+
 def test_the_trial_table_sorts_and_pages_5000_trials_and_the_model_plots_draw(
     merit_server, dashboard_url, tmp_path
 ):
     """A study of 5,000 told trials: the table opens on its 200 pages, sorts by return (the
     best first, the worst on the last page) and filters; the parallel-coordinates plot and
     the contour of μ and the merit draw. MERIT_UPDATE_SCREENSHOT=1 keeps their pictures in
-    docs/ (dashboard-parallel.png, dashboard-contour.png)."""
+    docs/ (dashboard-trials.png, dashboard-importance.png, dashboard-parallel.png,
+    dashboard-contour.png)."""
     from tests.app.helpers import FAST, PARAMETERS
     from tests.dashboard._seed import store_told_trials
 
@@ -300,6 +310,8 @@ def test_the_trial_table_sorts_and_pages_5000_trials_and_the_model_plots_draw(
             page.wait_for_function(f"n => {first_cell} === String(n)", arg=best)
             cells = rows_shown.first.locator("td")
             assert cells.nth(2).inner_text() == f"{reward[best]:.3g}"
+            update = os.environ.get("MERIT_UPDATE_SCREENSHOT") == "1"
+            _page_picture(page, tmp_path / "dashboard-trials.png", update)
             page.get_by_label("Page").fill(str(pages))
             page.get_by_label("Page").press("Enter")
             page.get_by_text(f"page {pages} of {pages}").wait_for()
@@ -312,7 +324,9 @@ def test_the_trial_table_sorts_and_pages_5000_trials_and_the_model_plots_draw(
             page.get_by_role("option", name="pending").click()
             page.get_by_text("No pending trials.").wait_for()
 
-            update = os.environ.get("MERIT_UPDATE_SCREENSHOT") == "1"
+            page.get_by_role("tab", name="Importance").click()
+            page.get_by_text("relevance").first.wait_for()
+            _page_picture(page, tmp_path / "dashboard-importance.png", update)
             for tab, picture in (
                 ("Parallel coordinates", "dashboard-parallel.png"),
                 ("Contour", "dashboard-contour.png"),
