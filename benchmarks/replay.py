@@ -52,11 +52,15 @@ def _points(text: list[str], dim: int) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, dim)
 
 
-def objective(U: np.ndarray, t: np.ndarray, hyper: Any, kernel: str) -> float:
-    """Gives the fit's objective (-log marginal likelihood plus priors) at hyperparameters."""
+def objective(
+    U: np.ndarray, t: np.ndarray, hyper: Any, kernel: str, noise_prior: Any = None
+) -> float:
+    """Gives the fit's objective (-log marginal likelihood plus priors) at hyperparameters,
+    under the noise prior given, or else the one the fit was made under (`flat_noise`)."""
     from app.optimizer._fit import FLAT_NOISE_PRIOR, NOISE_PRIOR, negative_log_posterior
 
-    noise_prior = FLAT_NOISE_PRIOR if getattr(hyper, "flat_noise", False) else NOISE_PRIOR
+    if noise_prior is None:
+        noise_prior = FLAT_NOISE_PRIOR if getattr(hyper, "flat_noise", False) else NOISE_PRIOR
     return negative_log_posterior(U, t, hyper, kernel, noise_prior)
 
 
@@ -79,6 +83,8 @@ def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | N
     # The profile is of the objective the kept fit minimised: under the flat noise prior where
     # `noise_prior` "adaptive" chose it.
     options["noise_prior"] = FLAT_NOISE_PRIOR if fitted.flat_noise else NOISE_PRIOR
+    if fitted.flat_noise:  # that fit started from the log-normal one, not the defaults
+        options["start"] = fitted
     if "prior_mean" in options:  # warping: the args are rewards; profile the targets it chose
         from app.optimizer._warp import fit_warp, make_targets
 
@@ -99,7 +105,7 @@ def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | N
             rows.append(
                 {
                     "width": width,
-                    "objective": objective(U, t, hyper, kernel),
+                    "objective": objective(U, t, hyper, kernel, options["noise_prior"]),
                     "amplitude": hyper.amplitude,
                     "noise": hyper.noise,
                     "widths": hyper.widths,

@@ -59,7 +59,8 @@ def test_the_profile_fixes_each_width_at_its_grid_value_and_includes_the_fitted_
         marked = [r for r in rows if r["fitted"]]
         assert len(marked) == 1
         # Refitting the rest at the fitted width reaches the fit's objective again: the same
-        # objective from the same default start, one parameter fewer.
+        # objective from the same start (the defaults, or the fit itself where it was made
+        # under the flat noise prior: branin has no noise), one parameter fewer.
         assert marked[0]["objective"] <= profile["objective_at_fit"] + 1e-3
 
 

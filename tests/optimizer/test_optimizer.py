@@ -246,6 +246,7 @@ def test_hyperparameters_report_the_model() -> None:
         "max_step",
         "kappa",
         "merit_at_infinity",
+        "noise_prior",
         "fitted_trials",
         "warped",
     }
