@@ -60,7 +60,7 @@ def objective(
     from app.optimizer._fit import FLAT_NOISE_PRIOR, NOISE_PRIOR, negative_log_posterior
 
     if noise_prior is None:
-        noise_prior = FLAT_NOISE_PRIOR if getattr(hyper, "flat_noise", False) else NOISE_PRIOR
+        noise_prior = FLAT_NOISE_PRIOR if hyper.flat_noise else NOISE_PRIOR
     return negative_log_posterior(U, t, hyper, kernel, noise_prior)
 
 

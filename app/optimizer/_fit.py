@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -363,18 +364,24 @@ def choose_noise_prior(
     return hyper
 
 
-def fit_choosing_noise(
-    U: NDArray[np.float64], t: NDArray[np.float64], **fit: Any
+def time_left(seconds: float | None, started: float) -> float | None:
+    """Gives what is left of a fit's ``seconds`` since ``started`` (time.monotonic), at least
+    a millisecond; None: no limit."""
+    return None if seconds is None else max(1e-3, seconds - (time.monotonic() - started))
+
+
+def noise_chosen(
+    U: NDArray[np.float64],
+    t: NDArray[np.float64],
+    hyper: Hyperparameters,
+    fit: Mapping[str, Any],
+    started: float,
 ) -> Hyperparameters:
-    """Gives `fit_hyperparameters` (U, t, **fit) under the log-normal noise prior, or under the
-    flat one where it explains t clearly better (`choose_noise_prior`; setting ``noise_prior``
-    "adaptive"). With the noise given (``noise`` not None) there is nothing to choose."""
-    started = time.monotonic()
-    hyper = fit_hyperparameters(U, t, **fit)
+    """Gives `choose_noise_prior` for ``hyper``, fitted to t with `fit_hyperparameters`'s
+    options ``fit`` from ``started`` on (its ``seconds`` count from there): ``hyper`` itself
+    when the noise is given, since there is nothing to choose."""
     if fit.get("noise") is not None:
         return hyper
-    seconds = fit.get("seconds")
-    left = None if seconds is None else max(1e-3, seconds - (time.monotonic() - started))
     return choose_noise_prior(
         U,
         t,
@@ -384,6 +391,16 @@ def fit_choosing_noise(
         min_noise=fit.get("min_noise", MIN_NOISE),
         widths=fit.get("widths"),
         amplitude=fit.get("amplitude"),
-        seconds=left,
+        seconds=time_left(fit.get("seconds"), started),
         cache=fit.get("cache"),
     )
+
+
+def fit_choosing_noise(
+    U: NDArray[np.float64], t: NDArray[np.float64], **fit: Any
+) -> Hyperparameters:
+    """Gives `fit_hyperparameters` (U, t, **fit) under the log-normal noise prior, or under the
+    flat one where it explains t clearly better (`noise_chosen`; setting ``noise_prior``
+    "adaptive")."""
+    started = time.monotonic()
+    return noise_chosen(U, t, fit_hyperparameters(U, t, **fit), fit, started)

@@ -29,11 +29,11 @@ from numpy.typing import NDArray
 from scipy import optimize
 
 from ._fit import (
-    MIN_NOISE,
     Hyperparameters,
-    choose_noise_prior,
     fit_hyperparameters,
     negative_log_posterior,
+    noise_chosen,
+    time_left,
 )
 
 WARPINGS = ("none", "power", "tail")
@@ -234,41 +234,28 @@ def fit_choosing_warp(
     t = plain.to_model(r)
     hyper = fit_hyperparameters(U, t, kernel=kernel, seconds=seconds, **fit)
 
-    def noise_chosen(targets: NDArray[np.float64], chosen: Hyperparameters) -> Hyperparameters:
-        if not choose_noise or fit.get("noise") is not None:
-            return chosen
-        left = None if seconds is None else max(1e-3, seconds - (time.monotonic() - started))
-        return choose_noise_prior(
-            U,
-            targets,
-            chosen,
-            kernel=kernel,
-            max_width=fit.get("max_width", 20.0),
-            min_noise=fit.get("min_noise", MIN_NOISE),
-            widths=fit.get("widths"),
-            amplitude=fit.get("amplitude"),
-            seconds=left,
-            cache=fit.get("cache"),
-        )
+    options = {**fit, "kernel": kernel, "seconds": seconds}
+
+    def chosen(targets: NDArray[np.float64], kept: Hyperparameters) -> Hyperparameters:
+        return noise_chosen(U, targets, kept, options, started) if choose_noise else kept
 
     warp = fit_warp(r, tail=tail)
     if warp is None:
-        return noise_chosen(t, hyper)
+        return chosen(t, hyper)
     warped = make_targets(r, prior_mean, warp)
     tw = warped.to_model(r)
-    left = None if seconds is None else max(1e-3, seconds - (time.monotonic() - started))
-    hyper_w = fit_hyperparameters(U, tw, kernel=kernel, seconds=left, **fit)
+    hyper_w = fit_hyperparameters(U, tw, kernel=kernel, seconds=time_left(seconds, started), **fit)
     # -log p(r) = -log p(t) - Σ log |dt/dr|: the plain map's slope is 1 / scale everywhere.
     n = r.size
     cost_plain = negative_log_posterior(U, t, hyper, kernel) + n * math.log(plain.scale)
     slopes = warp.slope(r)
     if not np.all(slopes > 0.0):
-        return noise_chosen(t, hyper)
+        return chosen(t, hyper)
     cost_warped = (
         negative_log_posterior(U, tw, hyper_w, kernel)
         + n * math.log(warped.scale)
         - float(np.sum(np.log(slopes)))
     )
     if cost_plain - cost_warped > WARP_GAIN_PER_TRIAL * n:
-        return noise_chosen(tw, replace(hyper_w, warped=True))
-    return noise_chosen(t, hyper)
+        return chosen(tw, replace(hyper_w, warped=True))
+    return chosen(t, hyper)
