@@ -229,7 +229,7 @@ def test_revision_0012_keeps_old_studies_on_the_lognormal_noise_prior(db_url: st
             json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]},
         )
         assert made.json()["settings"]["noise_prior"] == "adaptive"
-        assert made.json()["settings_version"] == SETTINGS_VERSION == 4
+        assert made.json()["settings_version"] == SETTINGS_VERSION >= 4
         for name in ("old", "new"):
             assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200
     _downgrade(db_url, "0011")

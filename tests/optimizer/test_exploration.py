@@ -35,7 +35,9 @@ def _repeats(points: np.ndarray) -> int:
 
 
 def test_kappa_grows_as_the_square_root_of_the_log_of_the_trials_per_design_point() -> None:
-    opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings={"kappa": 1.5, "kappa_growth": 2.0})
+    # The stall-driven growth left out (the told rewards are all equal: a stall).
+    settings = {"kappa": 1.5, "kappa_growth": 2.0, "kappa_stall": 0.0}
+    opt = Optimizer([(0.0, 1.0)] * 2, seed=0, settings=settings)
     n0 = opt._initial.shape[0]
     values = []
     for k in range(40):
@@ -44,7 +46,9 @@ def test_kappa_grows_as_the_square_root_of_the_log_of_the_trials_per_design_poin
         assert opt.kappa == pytest.approx(expected, rel=1e-12)
         opt.tell([k / 40, 0.5], 0.0)
     assert values == sorted(values) and values[-1] > 1.5
-    fixed = Optimizer([(0.0, 1.0)], seed=0, settings={"kappa": 1.5, "kappa_growth": 0.0})
+    fixed = Optimizer(
+        [(0.0, 1.0)], seed=0, settings={"kappa": 1.5, "kappa_growth": 0.0, "kappa_stall": 0.0}
+    )
     for k in range(20):
         fixed.tell([k / 20], 0.0)
     assert fixed.kappa == 1.5
@@ -216,7 +220,15 @@ def test_kappa_stall_must_be_a_non_negative_number() -> None:
             Optimizer([(0.0, 1.0)], settings={"kappa_stall": bad})
 
 
-_CLOCK = {"amplitude": 1.0, "noise": 0.05, "widths": 0.1, "standardize": False, "n_initial": 2}
+# The clock alone: fixed hyperparameters and no stall-driven growth of κ.
+_CLOCK = {
+    "amplitude": 1.0,
+    "noise": 0.05,
+    "widths": 0.1,
+    "standardize": False,
+    "n_initial": 2,
+    "kappa_stall": 0.0,
+}
 
 
 def test_the_stagnation_clock_resets_on_progress_and_runs_on_a_plateau() -> None:
