@@ -47,7 +47,7 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
     ),
     "kappa_stall": (
         "≥ 0",
-        "g_s: κ grows further while the search stays on one mode, by √(1 + g_s max(0, m − 5) / 5) with m the trailing trials within one width of the last one that did not beat the best reward by more than the noise σs; only while the box could be covered (no more corners 2^d, nor cells of one width ∏ 1/ℓ, than told trials) and some corner, face centre or probe point still has σ above 0.3 σa. 2 from settings version 5: it finds optima on a bound beside plateaus in noisy 1-D and 2-D tasks, and since the noise prior lets a noise-free cost's progress count, no longer costs BBOB's precision; 0: off, as in the paper (exploration)",
+        "g_s: κ grows further while the search stays on one mode, by √(1 + g_s max(0, m − 5) / 5) with m the trailing trials within one width of the last one that did not beat the best reward by more than the noise σs; only while the box could be covered (no more corners 2^d, nor cells of one width ∏ 1/ℓ, than told trials) and some corner, face centre or probe point still has σ above 0.3 σa. Off by default: it finds optima on a bound in noisy 1-D and 2-D tasks and costs BBOB's precision (exploration)",
     ),
     "face_starts": (
         "true, false",

@@ -17,8 +17,8 @@ from ._warp import WARPINGS
 # settings resolved at creation, with this number, so a change of defaults never changes a study
 # that exists: 1 until the exploration defaults (kappa_growth, face_starts, no_repeats), 2 from
 # them, 3 from the reward warp (warping "tail"), 4 from the noise prior chosen by the evidence
-# (noise_prior "adaptive"), 5 from the stall-driven κ (kappa_stall 2); docs: exploration.
-SETTINGS_VERSION = 5
+# (noise_prior "adaptive"); docs: exploration.
+SETTINGS_VERSION = 4
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
 KAPPA_CLOCKS = ("trials", "stagnation")
@@ -50,10 +50,10 @@ class Settings:
     κ grows slowly with the told trials (``kappa_growth``, GP-UCB's growing β_t), the mode
     search also starts on the box's faces beside the best trial (``face_starts``), and a told
     point is not asked again once repeats have shown the rewards are deterministic
-    (``no_repeats``). The paper presets turn these off. ``kappa_clock`` "stagnation" counts
+    (``no_repeats``). The paper presets turn all three off. ``kappa_clock`` "stagnation" counts
     that growth from the last told trial that raised the best posterior mean, not from the
-    design's end. ``kappa_stall`` grows κ further while the search stalls on one mode where
-    the box could still be covered. ``warping`` "tail" (with ``standardize``)
+    design's end. ``kappa_stall`` (off by default) grows κ further while the search stalls on
+    one mode where the box could still be covered. ``warping`` "tail" (with ``standardize``)
     fits the GP both to the rewards and to a Yeo-Johnson warp of those below their mean, and
     keeps the warp where it explains them clearly better, so a cost whose range spans orders
     of magnitude is modelled where it matters (near the best trials); "power" warps all of
@@ -70,7 +70,7 @@ class Settings:
     kappa: float = 1.0
     kappa_growth: float = 2.0  # κ grows as κ √(1 + g log(N / n0)) (Optimizer.kappa); 0: fixed
     kappa_clock: str = "trials"  # what drives κ's growth: N, or "stagnation" (Optimizer.kappa)
-    kappa_stall: float = 2.0  # κ grows while the search stalls on one mode (Optimizer.kappa)
+    kappa_stall: float = 0.0  # κ grows while the search stalls on one mode (Optimizer.kappa)
     face_starts: bool = True  # mode-search starts on the box's faces beside the best trial
     no_repeats: bool = True  # never ask a told point again once repeats gave the same reward
     n_initial: int | None = None  # None: 4 in 1-D, else min(10, 2d + 2) Sobol points
