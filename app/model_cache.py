@@ -263,10 +263,14 @@ class ModelCache:
     def predict(self, view: StudyView, data: TrialData, X: list[list[float]]) -> Predictions:
         """Gives μ, σ and merit at the points X (original units)."""
         posterior = self.optimizer(view, data).predict(np.asarray(X, float))
+        assert posterior.noise is not None  # Optimizer.predict fills it
+        noise = posterior.noise
         return Predictions(
             predictions=[
-                Prediction(mean=float(m), std=float(s), merit=float(u))
-                for m, s, u in zip(posterior.mean, posterior.std, posterior.merit, strict=True)
+                Prediction(mean=float(m), std=float(s), merit=float(u), noise=float(e))
+                for m, s, u, e in zip(
+                    posterior.mean, posterior.std, posterior.merit, noise, strict=True
+                )
             ]
         )
 

@@ -442,11 +442,15 @@ class AskAnswer(BaseModel):
 
 
 class Prediction(BaseModel):
-    """μ, σ and merit at one point."""
+    """μ, σ and merit at one point, and the noise σs of a trial there."""
 
     mean: float
-    std: float
+    std: float = Field(description="σ, the confidence in μ: the merit is μ + κσ")
     merit: float
+    noise: float = Field(
+        description="σs, the spread of one trial's reward around μ there: the same everywhere "
+        'unless the setting noise_model is "heteroscedastic"'
+    )
 
 
 class Recommendation(BaseModel):

@@ -81,6 +81,10 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
         '"adaptive", "lognormal"',
         "with σs fitted: each fit fits σs under its log-normal prior (log σs² ~ N(−4, 1) relative to the signal: σs about 0.14 of its size, within a factor of 3) and again under a flat one, and keeps the flat fit where the rewards look noise-free: it explains them better by more than 0.2 nats per trial, its σs is at most a tenth of the other's, and no two points share a reward exactly (clipped rewards do). Otherwise the prior blurs a simulator's differences below a seventh of the rewards' spread, and the search cannot refine its best trials. \"lognormal\": always the first fit (exploration)",
     ),
+    "noise_model": (
+        '"homoscedastic", "heteroscedastic"',
+        "one σs for the whole box, or \"heteroscedastic\": σs(x), a noise level per point from a second GP with a non-zero mean (the fit's log σs²) on the log of the first GP's residuals, iterated three times as in Kersting et al. (2007)'s most-likely heteroscedastic GP; each fit then refits σa and the widths under it. The merit's σ is that of the GP whose trial at x has noise σs(x), so a trial in a noisy region counts for less and a clean one for more; predict reports σs at each point. Measured, off by default: better where the noise varies over the box in 4-D, not in 1-D (exploration)",
+    ),
     "kernel": (
         '"matern52", "gaussian"',
         "the Matérn 5/2 kernel, or the paper's Gaussian one",

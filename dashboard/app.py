@@ -46,6 +46,7 @@ from dashboard.page import (
     EXPLAIN_SLICE,
     NO_STUDY,
     NOTHING_YET,
+    SLICE_SERIES,
     Page,
     build_page,
     slice_scales,
@@ -712,7 +713,7 @@ class Dashboard:
                 page.merit_slice.scales = slice_scales(merit_slice.y_range)
                 page.merit_slice.data = merit_slice.as_data()
             else:
-                page.merit_slice.data = tuple(_EMPTY for _ in range(6))
+                page.merit_slice.data = tuple(_EMPTY for _ in range(SLICE_SERIES))
             # Each plot's sentence, and "nothing yet" while it has nothing to draw.
             empty = (
                 len(returns.trial) == 0,

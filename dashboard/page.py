@@ -37,8 +37,11 @@ EXPLAIN_CONFIDENCE = (
 )
 EXPLAIN_SLICE = (
     "The model along one parameter through the best trial, the others held there: μ (what it "
-    "expects), the μ ± σ band (its uncertainty), the merit (what the search climbs), and the "
-    "complete trials projected onto the line (their other parameters differ)."
+    "expects), the μ ± σ band (its uncertainty, the merit's confidence term), the wider, "
+    "lighter μ ± √(σ² + σs²) band (where one more trial's return would fall: σs is the noise, "
+    "the same everywhere unless the study's noise_model is heteroscedastic), the merit (what "
+    "the search climbs), and the complete trials projected onto the line (their other "
+    "parameters differ)."
 )
 EXPLAIN_IMPORTANCE = (
     "**Parameter importance** from the model's kernel widths: 1/width, normalised to 100 %. A "
@@ -69,6 +72,8 @@ NOTHING_YET = "*Nothing yet: this plot fills as trials are told.*"
 
 _BLUE, _RED, _GREEN, _GREY = "#1f77b4", "#d62728", "#2ca02c", "#555555"
 _EMPTY = np.zeros(0)
+# The merit slice's arrays: x, μ, μ ± σ, μ ± √(σ² + σs²), the merit, the trials.
+SLICE_SERIES = 8
 # Labels only: values under the cursor would make the legend jump on every mouse move.
 _LEGEND = uplot.Legend(live=False)
 _ASPECT = 2.6  # width / height: three plots fit the panel of a laptop screen
@@ -212,16 +217,21 @@ def build_page(gui: viser.GuiApi, server_url: str) -> Page:
     with tabs.add_tab("Merit slice"):
         slice_parameter = gui.add_dropdown("Parameter", [NO_STUDY], initial_value=NO_STUDY)
         merit_slice = gui.add_uplot(
-            data=(_EMPTY,) * 6,
+            data=(_EMPTY,) * SLICE_SERIES,
             series=(
                 uplot.Series(label="value"),
                 _line(_BLUE, "μ"),
                 _line(_BLUE, "μ + σ", dash=(4, 4), width=1.0),
                 _line(_BLUE, "μ − σ", dash=(4, 4), width=1.0),
+                _line(_GREY, "μ + √(σ² + σs²)", dash=(2, 4), width=1.0),
+                _line(_GREY, "μ − √(σ² + σs²)", dash=(2, 4), width=1.0),
                 _line(_GREEN, "merit"),
                 _dots(_GREY, "trials", size=4.0),
             ),
-            bands=(uplot.Band(series=(2, 3), fill="rgba(31,119,180,0.12)"),),
+            bands=(
+                uplot.Band(series=(2, 3), fill="rgba(31,119,180,0.12)"),
+                uplot.Band(series=(4, 5), fill="rgba(127,127,127,0.08)"),
+            ),
             title=TITLE_SLICE,
             scales=slice_scales((0.0, 1.0)),
             legend=_LEGEND,

@@ -229,17 +229,30 @@ class MeritSlice:
     mean: np.ndarray  # (g + c,)
     upper: np.ndarray  # (g + c,) μ + σ
     lower: np.ndarray  # (g + c,) μ − σ
+    spread_upper: np.ndarray  # (g + c,) μ + √(σ² + σs²): where one more trial would fall
+    spread_lower: np.ndarray  # (g + c,) μ − √(σ² + σs²)
     merit: np.ndarray  # (g + c,)
     trials: np.ndarray  # (g + c,) reward of the complete trials at their value, NaN elsewhere
 
     def as_data(self) -> tuple[np.ndarray, ...]:
         """Give the arrays in uPlot's order: x first, then one array per series."""
-        return (self.x, self.mean, self.upper, self.lower, self.merit, self.trials)
+        return (
+            self.x,
+            self.mean,
+            self.upper,
+            self.lower,
+            self.spread_upper,
+            self.spread_lower,
+            self.merit,
+            self.trials,
+        )
 
     @property
     def y_range(self) -> tuple[float, float]:
         """Give (low, high) covering every finite value with 5 % margins; (0, 1) if none."""
-        values = np.concatenate([self.lower, self.upper, self.merit, self.trials])
+        values = np.concatenate(
+            [self.spread_lower, self.spread_upper, self.lower, self.upper, self.merit, self.trials]
+        )
         values = values[np.isfinite(values)]
         if values.size == 0:
             return (0.0, 1.0)
@@ -261,19 +274,24 @@ def merit_slice(
     mean = np.asarray([p.mean for p in predictions], dtype=float)  # (g,)
     std = np.asarray([p.std for p in predictions], dtype=float)  # (g,)
     merit = np.asarray([p.merit for p in predictions], dtype=float)  # (g,)
+    # σs of one trial (0 from a server that does not report it): the band's outer part.
+    noise = np.asarray([p.noise or 0.0 for p in predictions], dtype=float)  # (g,)
+    spread = np.sqrt(std**2 + noise**2)
     pairs = [(_number(t.params.get(name)), t.reward or 0.0) for t in told(trials)]
     pairs = [(v, r) for v, r in pairs if math.isfinite(v)]
     tried = np.asarray([v for v, _ in pairs], dtype=float)  # (c,)
     x = np.concatenate([grid, tried])  # (g + c,)
     curves = [
         np.concatenate([curve, np.interp(tried, grid, curve)])
-        for curve in (mean, mean + std, mean - std, merit)
+        for curve in (mean, mean + std, mean - std, mean + spread, mean - spread, merit)
     ]
     dots = np.concatenate([np.full(len(grid), math.nan), np.asarray([r for _, r in pairs])])
     # uPlot needs x ascending; a stable sort keeps a grid point before a trial at the same value.
     order = np.argsort(x, kind="stable")
-    mean_s, upper_s, lower_s, merit_s = (c[order] for c in curves)
-    return MeritSlice(x[order], mean_s, upper_s, lower_s, merit_s, dots[order])
+    mean_s, upper_s, lower_s, spread_up, spread_low, merit_s = (c[order] for c in curves)
+    return MeritSlice(
+        x[order], mean_s, upper_s, lower_s, spread_up, spread_low, merit_s, dots[order]
+    )
 
 
 def _fmt(value: Any, digits: int = 3) -> str:

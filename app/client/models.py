@@ -119,11 +119,13 @@ class Study(_Answer):
 
 
 class Prediction(_Answer):
-    """μ, σ and the merit at one point (`POST …/predict`)."""
+    """μ, σ and the merit at one point (`POST …/predict`), and the noise σs of a trial there
+    (None from a server that does not report it)."""
 
     mean: float
     std: float
     merit: float
+    noise: float | None = None
 
 
 class Recommendation(_Answer):

@@ -101,12 +101,15 @@ def negative_log_likelihood(
     fixed: NDArray[np.float64],
     kernel: str = "gaussian",
     noise_prior: tuple[float, float] | None = NOISE_PRIOR,
+    noise_shape: NDArray[np.float64] | None = None,
 ) -> tuple[float, NDArray[np.float64]]:
     """Gives -log p(t | θ) - log p(θ) and its gradient with respect to the free log-parameters θ.
 
     ``fixed`` (d + 2,) holds every log-parameter [log ℓ, log σa, log σs]; ``free`` marks those
     that θ replaces. ``noise_prior`` (location, variance) is that of log σs² relative to the
     signal; None leaves the noise prior out (the evidence a choice of that prior compares).
+    ``noise_shape`` (n,), if given, makes the noise heteroscedastic: point j's variance is
+    σs² shape_j (setting ``noise_model``, ``_noise``).
     """
     n, d = U.shape
     full = fixed.copy()
@@ -117,7 +120,8 @@ def negative_log_likelihood(
     D2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0)  # (n, n)
     a2 = float(amplitude**2)
     Kf = kernel_of(kernel, D2, a2)  # (n, n) noise-free kernel
-    K = Kf + noise**2 * np.eye(n)
+    S = np.eye(n) if noise_shape is None else np.diag(noise_shape)  # σs² S is the noise
+    K = Kf + noise**2 * S
     try:
         L = cholesky_with_jitter(K)
     except ValueError:
@@ -132,7 +136,8 @@ def negative_log_likelihood(
     row = BG.sum(1)
     grad[:d] = -0.5 * (2.0 * (row @ (X * X)) - 2.0 * ((BG @ X) * X).sum(0))
     grad[d] = -0.5 * 2.0 * BK.sum()  # ∂K/∂log σa = 2 Kf
-    grad[d + 1] = -0.5 * 2.0 * noise**2 * np.trace(B)  # ∂K/∂log σs = 2 σs² I
+    trace = np.trace(B) if noise_shape is None else float(np.diag(B) @ noise_shape)
+    grad[d + 1] = -0.5 * 2.0 * noise**2 * trace  # ∂K/∂log σs = 2 σs² S
     # Priors (negative log densities up to constants) in the same log-parameters.
     width_mean = _WIDTH_PRIOR_LOCATION + 0.5 * np.log(d)
     nll += 0.5 * float(np.sum((full[:d] - width_mean) ** 2)) / _WIDTH_PRIOR_VARIANCE
@@ -199,6 +204,7 @@ def fit_hyperparameters(
     noise_prior: tuple[float, float] = NOISE_PRIOR,
     start: Hyperparameters | None = None,
     cache: FitCache | None = None,
+    noise_shape: NDArray[np.float64] | None = None,
 ) -> Hyperparameters:
     """Gives the maximum-marginal-likelihood hyperparameters; the given ones stay fixed.
 
@@ -214,7 +220,8 @@ def fit_hyperparameters(
     [SHORTEST_WIDTH, max_width] and the fitted noise in [min_noise, LARGEST_NOISE] times the
     targets' root-mean-square. With a ``cache``, results are looked up and stored there by
     their inputs, so rebuilding an optimizer from the same trials (as a server does) costs no
-    second fit and gives the same answer.
+    second fit and gives the same answer. ``noise_shape`` (n,) makes point j's noise variance
+    σs² shape_j (`negative_log_likelihood`).
     """
     d = U.shape[1]
     scale = float(np.sqrt(np.mean(t**2))) or 1.0
@@ -246,6 +253,8 @@ def fit_hyperparameters(
     parts = [U, t, fixed, free, draws, np.float64(max_width), np.float64(min_noise)]
     if noise_prior != NOISE_PRIOR:
         parts.append(np.array(noise_prior, dtype=np.float64))
+    if noise_shape is not None:
+        parts.append(np.asarray(noise_shape, dtype=np.float64))
     key = b"".join(part.tobytes() for part in parts) + kernel.encode()
     if cache is not None:
         known = cache.get(key)
@@ -278,7 +287,7 @@ def fit_hyperparameters(
         result = scipy.optimize.minimize(
             negative_log_likelihood,
             x0,
-            args=(U, t, free, fixed, kernel, noise_prior),
+            args=(U, t, free, fixed, kernel, noise_prior, noise_shape),
             jac=True,
             method="L-BFGS-B",
             bounds=list(zip(lower, upper, strict=True)),

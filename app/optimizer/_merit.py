@@ -5,7 +5,7 @@ It depends only on the posterior: a mean, a standard deviation and their gradien
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,11 +13,16 @@ from numpy.typing import NDArray
 
 @dataclass(frozen=True)
 class Posterior:
-    """The posterior at n points in reward units: mean μ, std σ and merit μ + κσ, each (n,)."""
+    """The posterior at n points in reward units: mean μ, std σ and merit μ + κσ, each (n,),
+    and, where the caller asked for it (`Optimizer.predict`), the noise σs of a trial there.
+
+    σ is the confidence in μ (the merit's term); σs the spread of one trial's reward around μ,
+    the same everywhere unless the setting ``noise_model`` is "heteroscedastic"."""
 
     mean: NDArray[np.float64]
     std: NDArray[np.float64]
     merit: NDArray[np.float64]
+    noise: NDArray[np.float64] | None = field(default=None)
 
 
 def merit(mean: NDArray[np.float64], std: NDArray[np.float64], kappa: float) -> NDArray[np.float64]:

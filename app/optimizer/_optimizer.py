@@ -20,6 +20,7 @@ from scipy.stats import qmc
 
 from ._blas import BlasThreads
 from ._fit import (
+    LARGEST_NOISE,
     Hyperparameters,
     default_hyperparameters,
     fit_choosing_noise,
@@ -28,11 +29,12 @@ from ._fit import (
 from ._gp import GaussianProcess, squared_distances
 from ._merit import Posterior, merit, posterior
 from ._mode_search import BoundTerms, mode_search
+from ._noise import NoiseModel, fit_heteroscedastic, fit_noise
 from ._schedule import FitSchedule
 from ._settings import Settings, default_max_width, moved_blas_threads
 from ._space import Parameter, ParameterSpace
 from ._subset import select_subset
-from ._warp import Targets, fit_choosing_warp, fit_warp, make_targets
+from ._warp import Targets, fit_choosing_warp, model_targets
 
 # Two unit-box points closer than this (max-norm) are the same point (a pending trial told).
 SAME_POINT = 1e-9
@@ -120,6 +122,7 @@ class _Model:
     hyper: Hyperparameters
     targets: Targets
     stored: NDArray[np.intp]  # (K,) told trials conditioned on: all, up to max_exact
+    noise: NoiseModel | None = None  # σs(x) (noise_model "heteroscedastic"); None: hyper.noise
 
 
 class Optimizer:
@@ -201,6 +204,7 @@ class Optimizer:
         self._P = np.empty((0, self._D))
         self._cached: tuple[tuple[int, bytes, int | None], _Model] | None = None
         self._told_gp: tuple[tuple[int, float, float, bytes], GaussianProcess] | None = None
+        self._told_noise: NoiseModel | None = None  # the noise model of _told_gp's GP
         self._repeat_check: tuple[int, bool] | None = None  # (n_told, _deterministic())
         self._stall_check: tuple[tuple[int, bytes], int] | None = None  # (key, _stalled())
         self._stagnation_check: tuple[tuple[int, float, float, bytes], int] | None = None
@@ -483,12 +487,28 @@ class Optimizer:
         U = self.space.validate(X, "X")
         with self._blas.limit():
             model = self._model()
-            mean, var = model.gp.mean_var(U / model.hyper.widths)
-        result = self._posterior(model, mean, var)
+            Z = U / model.hyper.widths
+            mean, var = model.gp.mean_var(Z)
+            noise = self._noise_at(model, Z, mean)
+        result = dataclasses.replace(self._posterior(model, mean, var), noise=noise)
         if self._sign > 0:
             return result
         # Minimised: μ in the user's units, and the merit the lower bound μ - κσ.
-        return Posterior(mean=-result.mean, std=result.std, merit=-result.merit)
+        return Posterior(mean=-result.mean, std=result.std, merit=-result.merit, noise=noise)
+
+    def _noise_at(
+        self, model: _Model, Z: NDArray[np.float64], mean: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Gives σs (q,) at whitened points Z, in reward units (through a warp, at μ): the
+        second GP's σs(x) with noise_model "heteroscedastic", else the one σs."""
+        if model.noise is None:
+            noise = np.full(Z.shape[0], model.hyper.noise)
+        else:
+            noise = np.sqrt(model.noise.variance(Z))
+        targets = model.targets
+        if targets.warp is None:
+            return targets.scale * noise
+        return targets.reward_slope(mean) * noise
 
     def recommend(self) -> Recommendation:
         """Gives the point to deploy: the told point of the best posterior mean (the highest,
@@ -806,10 +826,14 @@ class Optimizer:
         """Gives the map of rewards to model units: unchanged, or (``standardize``) warped when
         the fit chose the warp, then shifted by the prior mean (the lowest or the mean told
         reward) and divided by their spread."""
-        if not self.settings.standardize or r.size == 0:
-            return Targets(0.0, 1.0)
-        warp = fit_warp(r, tail=self.settings.warping == "tail") if warped else None
-        return make_targets(r, self.settings.prior_mean, warp)
+        s = self.settings
+        return model_targets(
+            r,
+            standardize=s.standardize,
+            prior_mean=s.prior_mean,
+            tail=s.warping == "tail",
+            warped=warped,
+        )
 
     def _posterior(
         self, model: _Model, mean: NDArray[np.float64], var: NDArray[np.float64]
@@ -894,7 +918,7 @@ class Optimizer:
         if s.warping != "none" and s.standardize:
             # Two fits, the plain and the warped GP, and the better explanation of r is kept;
             # then, with noise_prior "adaptive", the better of two noise priors for it.
-            return functools.partial(
+            warp_fit = functools.partial(
                 fit_choosing_warp,
                 U,
                 r,
@@ -903,8 +927,36 @@ class Optimizer:
                 choose_noise=choose_noise,
                 **options,
             )
+            return self._heteroscedastic(warp_fit, U, r, options)
         fit = fit_choosing_noise if choose_noise else fit_hyperparameters
-        return functools.partial(fit, U, self._targets(r).to_model(r), **options)
+        return self._heteroscedastic(
+            functools.partial(fit, U, self._targets(r).to_model(r), **options), U, r, options
+        )
+
+    def _heteroscedastic(
+        self,
+        fit: functools.partial[Hyperparameters],
+        U: NDArray[np.float64],
+        r: NDArray[np.float64],
+        options: dict[str, Any],
+    ) -> functools.partial[Hyperparameters]:
+        """Gives the fit, followed with noise_model "heteroscedastic" by a refit of σa and the
+        widths under σs(x) (`fit_heteroscedastic`); the fit itself otherwise."""
+        s = self.settings
+        if s.noise_model != "heteroscedastic":
+            return fit
+        return functools.partial(
+            fit_heteroscedastic,
+            fit,
+            U,
+            r,
+            targets={
+                "standardize": s.standardize,
+                "prior_mean": s.prior_mean,
+                "tail": s.warping == "tail",
+            },
+            **{k: v for k, v in options.items() if k not in ("noise", "rng", "restarts")},
+        )
 
     def _model(self) -> _Model:
         """Gives the GP on the told trials plus the pending believers (cached per state)."""
@@ -928,10 +980,26 @@ class Optimizer:
         key = (self.n_told, hyper.amplitude, hyper.noise, hyper.widths.tobytes())
         if self._told_gp is None or self._told_gp[0] != key:
             # Every pick of a batch, and every ask while no trial is told, reuses this one.
+            kernel = self.settings.kernel
+            noise_var = None
+            self._told_noise = None
+            if self.settings.noise_model == "heteroscedastic" and t.size:
+                # σs(x) from the second GP (_noise), bounded as a fitted σs is (_fit).
+                rms = float(np.sqrt(np.mean(t**2))) or 1.0
+                self._told_noise = fit_noise(
+                    Y,
+                    t,
+                    hyper.amplitude,
+                    hyper.noise,
+                    kernel=kernel,
+                    floor=self.settings.min_noise * rms,
+                    ceiling=max(LARGEST_NOISE * rms, hyper.noise),
+                )
+                noise_var = self._told_noise.stored
             self._told_gp = (
                 key,
                 GaussianProcess.condition(
-                    Y, t, hyper.amplitude, hyper.noise, kernel_name=self.settings.kernel
+                    Y, t, hyper.amplitude, hyper.noise, noise_var, kernel_name=kernel
                 ),
             )
         gp = self._told_gp[1]
@@ -940,7 +1008,7 @@ class Optimizer:
             believed, _ = gp.mean_var(Yp)  # GP-BUCB: a pending point's target is its own mean
             # The told trials' factor grows by the believers' block: O(N² P), not O(N³).
             gp = gp.extend(Yp, believed, np.full(len(Yp), (BELIEVER_NOISE * hyper.noise) ** 2))
-        return _Model(gp=gp, hyper=hyper, targets=targets, stored=stored)
+        return _Model(gp=gp, hyper=hyper, targets=targets, stored=stored, noise=self._told_noise)
 
     def _starts(self, model: _Model, rng: np.random.Generator) -> NDArray[np.float64]:
         """Gives the mode-search starts (S, d) in the unit box.

@@ -11,6 +11,7 @@ from typing import Any
 from ._blas import check_blas_threads
 from ._fit import MIN_NOISE
 from ._kernels import KERNELS
+from ._noise import NOISE_MODELS
 from ._warp import WARPINGS
 
 # The version of the defaults (and presets) that Settings() resolves with. A study stores its
@@ -60,6 +61,8 @@ class Settings:
     them; "none" models the rewards as told. ``noise_prior`` "adaptive" fits σs under its
     log-normal prior and under a flat one, and keeps the flat fit where it explains the
     rewards clearly better (a simulator without noise); "lognormal" always keeps the first.
+    ``noise_model`` "heteroscedastic" gives σs a value per point, σs(x), from a second GP on
+    the log of the residuals' spread (``_noise``), where "homoscedastic" has one σs for the box.
     """
 
     preset: str | None = None
@@ -79,6 +82,7 @@ class Settings:
     prior_mean: str = "worst"  # with standardize: the lowest told reward, or "mean"
     warping: str = "tail"  # warp bad rewards where that explains them better (_warp.py)
     noise_prior: str = "adaptive"  # σs's log-normal prior, or a flat one where rewards look exact
+    noise_model: str = "homoscedastic"  # one σs, or σs(x) from a second GP (_noise.py)
     kernel: str = "matern52"  # Matérn 5/2, or the paper's "gaussian" (see _kernels.py)
     max_width: float | None = None  # fitted widths ≤ this (box lengths); None: default_max_width
     min_noise: float = MIN_NOISE  # fitted σs ≥ this × the targets' rms (model units): 1e-5
@@ -257,6 +261,10 @@ def _check(s: Settings) -> None:
     if s.noise_prior not in NOISE_PRIORS:
         raise ValueError(
             f"setting 'noise_prior' must be one of {NOISE_PRIORS}, got {s.noise_prior!r}"
+        )
+    if s.noise_model not in NOISE_MODELS:
+        raise ValueError(
+            f"setting 'noise_model' must be one of {NOISE_MODELS}, got {s.noise_model!r}"
         )
     if s.kernel not in KERNELS:
         raise ValueError(f"setting 'kernel' must be one of {KERNELS}, got {s.kernel!r}")

@@ -197,6 +197,17 @@ class Targets:
         return np.minimum(slope, np.finfo(float).max)
 
 
+def model_targets(
+    r: NDArray[np.float64], *, standardize: bool, prior_mean: str, tail: bool, warped: bool
+) -> Targets:
+    """Gives the map of rewards r to model units a fit's hyperparameters go with: unchanged
+    (not ``standardize``, or no rewards), else `make_targets`, warped when the fit chose the
+    warp (``warped``; ``tail``: setting ``warping`` "tail")."""
+    if not standardize or r.size == 0:
+        return Targets(0.0, 1.0)
+    return make_targets(r, prior_mean, fit_warp(r, tail=tail) if warped else None)
+
+
 def make_targets(r: NDArray[np.float64], prior_mean: str, warp: Warp | None = None) -> Targets:
     """Gives the map of rewards r to model units: warped (when a warp is given), shifted by the
     prior mean (the lowest or the mean of the warped rewards) and divided by their spread."""

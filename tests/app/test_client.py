@@ -36,7 +36,7 @@ def test_the_client_covers_the_whole_api(merit_server: ServerProcess) -> None:
         assert [t["id"] for t in client.trials("c", state="complete")] == [told["id"], added["id"]]
         assert client.trials_csv("c").startswith("id,number,state,x,y,reward")
         predictions = client.predict("c", [{"x": 0.5, "y": 0.0}, {"x": 0.1, "y": 1.0}])
-        assert len(predictions) == 2 and set(predictions[0]) == {"mean", "std", "merit"}
+        assert len(predictions) == 2 and set(predictions[0]) == {"mean", "std", "merit", "noise"}
         assert client.get_study("c")["counts"]["complete"] == 2
         assert client.recommendation("c")["trial_id"] in (told["id"], added["id"])
         assert {k["name"] for k in client.settings()["keys"]} >= {"kappa", "lease_seconds"}
