@@ -62,6 +62,7 @@ nav:
       - latency: benchmarks/latency.md
       - service: benchmarks/service.md
       - isolation: benchmarks/isolation.md
+      - hetero: benchmarks/hetero.md
       - replay: benchmarks/replay.md
   - Reliability: reliability.md
   - Deployment: deployment.md

@@ -19,6 +19,7 @@ BENCHMARKS = {
     "bbob": "benchmarks.bbob",
     "optuna": "benchmarks.via_optuna",
     "isolation": "benchmarks.isolation",
+    "hetero": "benchmarks.hetero",
 }
 
 
