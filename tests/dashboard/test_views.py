@@ -144,6 +144,21 @@ def test_merit_slice_merges_grid_and_trials_on_one_sorted_axis():
     assert low == pytest.approx(-0.2 - 0.04) and high == pytest.approx(0.6 + 0.04)
 
 
+def test_merit_slice_band_shows_the_confidence_and_the_noise_apart():
+    points = [{"b": v} for v in (0.0, 1.0)]
+    predictions = _predictions(
+        [
+            {"mean": 0.5, "std": 0.3, "merit": 0.8, "noise": 0.4},  # σ 0.3, σs 0.4: 0.5 in all
+            {"mean": 0.5, "std": 0.1, "merit": 0.6},  # a server that reports no noise
+        ]
+    )
+    view = views.merit_slice("b", points, predictions, [])
+    np.testing.assert_allclose(view.upper - view.mean, [0.3, 0.1])  # the merit's σ
+    np.testing.assert_allclose(view.spread_upper - view.mean, [0.5, 0.1])  # √(σ² + σs²)
+    np.testing.assert_allclose(view.mean - view.spread_lower, [0.5, 0.1])
+    assert view.y_range[0] < 0.0 < 1.0 < view.y_range[1]
+
+
 def test_merit_slice_refuses_a_prediction_count_mismatch():
     with pytest.raises(ValueError, match="3 slice points but 2 predictions"):
         views.merit_slice("b", [{"b": 0.0}] * 3, [Prediction(mean=0, std=0, merit=0)] * 2, [])
