@@ -337,6 +337,29 @@ def test_predict_gives_the_models_mean_std_and_merit(api: httpx.Client) -> None:
     np.testing.assert_allclose([p["merit"] for p in predictions], expected.merit, rtol=1e-9)
 
 
+def test_predict_gives_the_noise_per_point_of_a_heteroscedastic_study(api: httpx.Client) -> None:
+    from app.optimizer import Optimizer
+
+    settings = {"n_initial": 2, "noise_model": "heteroscedastic"}
+    study = make_study(api, settings=settings)
+    assert study["settings"]["noise_model"] == "heteroscedastic"
+    rng = np.random.default_rng(0)
+    points = [{"x": float(x), "y": float(y)} for x, y in rng.random((12, 2)) * [1.0, 4.0] - [0, 2]]
+    for p in points:  # noisy for x > 0.5, clean below
+        noise = 0.3 if p["x"] > 0.5 else 0.01
+        reward = reward_of(p) + noise * float(rng.standard_normal())
+        assert api.post("/v1/studies/s/trials", json={"params": p, "reward": reward}).is_success
+    asked = [{"x": 0.1, "y": 0.0}, {"x": 0.9, "y": 0.0}]
+    predictions = api.post("/v1/studies/s/predict", json={"points": asked}).json()["predictions"]
+    fresh = Optimizer([(0.0, 1.0), (-2.0, 2.0)], seed=0, settings={**FAST, **settings})
+    for p, t in zip(points, api.get("/v1/studies/s/trials").json(), strict=True):
+        fresh.tell(np.array([p["x"], p["y"]]), t["reward"])
+    expected = fresh.predict(np.array([[p["x"], p["y"]] for p in asked]))
+    assert expected.noise is not None
+    np.testing.assert_allclose([p["noise"] for p in predictions], expected.noise, rtol=1e-9)
+    assert predictions[0]["noise"] != predictions[1]["noise"]
+
+
 def test_predict_validates_its_points(api: httpx.Client) -> None:
     make_study(api)
     for body, words in [
