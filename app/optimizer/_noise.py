@@ -63,7 +63,9 @@ _LEAST_RATIO = 1e-4
 
 @dataclass(frozen=True)
 class NoiseModel:
-    """σs(x)² = exp(c + g(x)) in model units, clamped to [floor², ceiling²]."""
+    """σs(x)² = exp(c + g(x)) in model units, clamped to [floor², ceiling²]: the bounds of a
+    fitted σs (``_fit``), min_noise and LARGEST_NOISE times the targets' root-mean-square (the
+    ceiling at least the fit's σs, which may be given)."""
 
     gp: GaussianProcess  # g, on the first GP's stored points (whitened), targets z - c
     offset: float  # c, log σs² of the homoscedastic fit
@@ -84,13 +86,15 @@ def fit_noise(
     noise: float,
     *,
     kernel: str,
-    floor: float,
-    ceiling: float,
+    min_noise: float,
     iterations: int = NOISE_ITERATIONS,
 ) -> NoiseModel:
     """Gives the noise model of the first GP (amplitude σa, homoscedastic σs ``noise``) on
     (Y, t) after ``iterations`` rounds of the fixed-point iteration (module docstring)."""
     n = t.shape[0]
+    rms = float(np.sqrt(np.mean(t**2))) if n else 0.0
+    rms = rms or 1.0
+    floor, ceiling = min_noise * rms, max(LARGEST_NOISE * rms, noise)
     offset = 2.0 * math.log(noise)  # c: the second GP's prior mean, log σs² of the fit
     s2 = np.full(n, noise**2)
     second = GaussianProcess.condition(Y[:0], t[:0], NOISE_AMPLITUDE, 1.0, kernel_name=kernel)
@@ -133,15 +137,8 @@ def fit_heteroscedastic(
     if r.size < 2:
         return hyper
     t = model_targets(r, warped=hyper.warped, **targets).to_model(r)
-    rms = float(np.sqrt(np.mean(t**2))) or 1.0
     noise = fit_noise(
-        U / hyper.widths,
-        t,
-        hyper.amplitude,
-        hyper.noise,
-        kernel=kernel,
-        floor=min_noise * rms,
-        ceiling=max(LARGEST_NOISE * rms, hyper.noise),
+        U / hyper.widths, t, hyper.amplitude, hyper.noise, kernel=kernel, min_noise=min_noise
     )
     refit = fit_hyperparameters(
         U,

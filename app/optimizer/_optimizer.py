@@ -20,7 +20,6 @@ from scipy.stats import qmc
 
 from ._blas import BlasThreads
 from ._fit import (
-    LARGEST_NOISE,
     Hyperparameters,
     default_hyperparameters,
     fit_choosing_noise,
@@ -980,20 +979,14 @@ class Optimizer:
         key = (self.n_told, hyper.amplitude, hyper.noise, hyper.widths.tobytes())
         if self._told_gp is None or self._told_gp[0] != key:
             # Every pick of a batch, and every ask while no trial is told, reuses this one.
-            kernel = self.settings.kernel
+            s = self.settings
+            kernel = s.kernel
             noise_var = None
             self._told_noise = None
-            if self.settings.noise_model == "heteroscedastic" and t.size:
+            if s.noise_model == "heteroscedastic" and t.size:
                 # σs(x) from the second GP (_noise), bounded as a fitted σs is (_fit).
-                rms = float(np.sqrt(np.mean(t**2))) or 1.0
                 self._told_noise = fit_noise(
-                    Y,
-                    t,
-                    hyper.amplitude,
-                    hyper.noise,
-                    kernel=kernel,
-                    floor=self.settings.min_noise * rms,
-                    ceiling=max(LARGEST_NOISE * rms, hyper.noise),
+                    Y, t, hyper.amplitude, hyper.noise, kernel=kernel, min_noise=s.min_noise
                 )
                 noise_var = self._told_noise.stored
             self._told_gp = (

@@ -36,7 +36,7 @@ def test_the_second_gp_is_scikit_learns_gp_on_the_linearised_log_residuals() -> 
     Y = rng.random((12, 2)) * 3
     t = np.sin(Y).sum(1) + 0.2 * rng.standard_normal(12)
     a, s = 0.8, 0.3
-    model = fit_noise(Y, t, a, s, kernel="gaussian", floor=1e-6, ceiling=10.0, iterations=1)
+    model = fit_noise(Y, t, a, s, kernel="gaussian", min_noise=1e-6, iterations=1)
     # The one round by hand (the module docstring's formulas), then scikit-learn's GP on it.
     first = GaussianProcess.condition(Y, t, a, s, kernel_name="gaussian")
     A = np.linalg.inv(first.L @ first.L.T)
@@ -193,7 +193,7 @@ def test_merit_never_decreases_along_any_trajectory_under_the_noise_model(
     spread = np.where(Y[:, 0] > upper[0] / 2, 1.0, 0.01)
     t = np.sin(Y).sum(1) + spread * rng.standard_normal(n)
     amplitude, noise = rng.uniform(0.3, 3.0), 0.2
-    model = fit_noise(Y, t, amplitude, noise, kernel=kernel, floor=1e-5, ceiling=10.0)
+    model = fit_noise(Y, t, amplitude, noise, kernel=kernel, min_noise=1e-5)
     gp = GaussianProcess.condition(Y, t, amplitude, noise, model.stored, kernel)
     starts = np.vstack([Y[:10], rng.random((4, d)) * upper])
     history: list[np.ndarray] = []
