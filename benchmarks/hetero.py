@@ -190,8 +190,11 @@ def run(method: str, family: str, seed: int, trials: int) -> dict[str, Any]:
     }
 
 
-def cached_run(cache: Path, method: str, family: str, seed: int, trials: int) -> dict[str, Any]:
-    """Gives `run`, read from the cache when it was computed before with the same code."""
+def cached_run(
+    cache: Path, method: str, family: str, seed: int, trials: int, compute: bool = True
+) -> dict[str, Any] | None:
+    """Gives `run`, read from the cache when it was computed before with the same code (None
+    when it was not and ``compute`` is false)."""
     from benchmarks.peer_adapters import peer_version
 
     version = peer_version("merit") if method.startswith("merit") else _hebo_version()
@@ -200,6 +203,8 @@ def cached_run(cache: Path, method: str, family: str, seed: int, trials: int) ->
         known = json.loads(path.read_text())
         if known.get("version") == version:
             return dict(known)
+    if not compute:
+        return None
     result = run(method, family, seed, trials)
     result["version"] = version
     write_json(path, result)
@@ -284,6 +289,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--hebo-seeds", type=int, default=None, help="HEBO's seeds, 0 to N - 1 (default: --seeds)"
     )
+    parser.add_argument(
+        "--hebo-cached",
+        action="store_true",
+        help="take HEBO's runs from --cache only, leaving out those not there",
+    )
     parser.add_argument("--cache", type=Path, default=_DEFAULT_CACHE)
     parser.add_argument("--hebo-path", default="", help="a folder HEBO was installed into")
     parser.add_argument("--grasp", action="store_true", help="also run the grasp comparison")
@@ -330,7 +340,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                         continue
                     seeds = args.seeds if args.hebo_seeds is None else args.hebo_seeds
                 for seed in range(seeds):
-                    result = cached_run(args.cache, method, family, seed, trials)
+                    compute = not (method == "hebo" and args.hebo_cached)
+                    result = cached_run(args.cache, method, family, seed, trials, compute)
+                    if result is None:
+                        continue
                     say(
                         f"{family} {method} seed {seed}: mean E[r] "
                         f"{result['mean_expected']:.4f}, recommended "
@@ -350,6 +363,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "trials": args.trials,
             "hebo_trials": args.hebo_trials,
             "hebo_seeds": args.hebo_seeds,
+            "hebo_cached": args.hebo_cached,
             "merit-hetero": HETERO,
             "noise": {"low": LOW_NOISE, "high": HIGH_NOISE, "border": BORDER},
         },
