@@ -14,7 +14,7 @@ from tests.docs._blocks import REPO, pages
 
 _LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 LOCAL_HOSTS = {"127.0.0.1", "localhost"}
-RESULTS_FILES_MAX = 30  # one folder or a few files per benchmark
+RESULTS_FILES_MAX = 32  # one folder or a few files per benchmark (16 benchmarks)
 RESULTS_BYTES_MAX = 3 * 1024 * 1024
 
 
