@@ -117,7 +117,13 @@ def exact_superposition_q_var(gp: GaussianProcess, z: np.ndarray, r: float) -> f
     level=st.integers(0, 6),
 )
 def test_bounds_hold_over_the_ball(seed: int, d: int, n: int, noise: float, level: int) -> None:
-    gp = random_gp(seed, n, d, amplitude=0.7, noise=noise)
+    check_bounds_over_the_ball(random_gp(seed, n, d, amplitude=0.7, noise=noise), seed, level)
+
+
+def check_bounds_over_the_ball(gp: GaussianProcess, seed: int, level: int) -> None:
+    """Checks the Eq. 2 bounds of ball `level` around a random point against the exact
+    superposition and numeric Hessians at points inside it (also test_noise's check)."""
+    d = gp.Y.shape[1]
     terms = BoundTerms(gp, 0.5)
     rng = np.random.default_rng(seed)
     z = rng.random(d) * 3
@@ -150,7 +156,13 @@ def test_data_free_curvature_bounds_hold(seed: int, d: int, n: int, kernel: str)
     rng = np.random.default_rng(seed)
     Y = rng.random((n, d)) * rng.choice([0.2, 3.0])  # sometimes nearly duplicate points
     t = rng.standard_normal(n)
-    gp = GaussianProcess.condition(Y, t, 0.9, 0.02, kernel_name=kernel)
+    check_data_free_curvature(GaussianProcess.condition(Y, t, 0.9, 0.02, kernel_name=kernel), rng)
+
+
+def check_data_free_curvature(gp: GaussianProcess, rng: np.random.Generator) -> None:
+    """Checks -σ'' ≤ q_std_global and |μ''| ≤ q_mean_global by central differences along ten
+    random directions at random points (also test_noise's check)."""
+    d = gp.Y.shape[1]
     terms = BoundTerms(gp, 0.5)
     for _ in range(10):
         z = rng.random(d) * 3

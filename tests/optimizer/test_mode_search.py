@@ -32,6 +32,19 @@ def test_merit_never_decreases_along_any_trajectory(
     amplitude = rng.uniform(0.3, 3.0)
     gp = GaussianProcess.condition(Y, t, amplitude, noise, kernel_name=kernel)
     starts = np.vstack([Y[:10], rng.random((4, d)) * upper])
+    check_merit_never_decreases(gp, starts, upper, kappa, expansions)
+
+
+def check_merit_never_decreases(
+    gp: GaussianProcess,
+    starts: np.ndarray,
+    upper: np.ndarray,
+    kappa: float,
+    expansions: int,
+) -> None:
+    """Checks that a mode search from `starts` in the box [0, upper] never lowers any start's
+    merit, stays in the box, and reports the merit of the modes it ends at (also
+    test_noise's check)."""
     history: list[np.ndarray] = []
     modes = mode_search(
         gp,
@@ -49,7 +62,9 @@ def test_merit_never_decreases_along_any_trajectory(
     assert np.all((modes.z >= 0.0) & (modes.z <= upper))
     mean, var = gp.mean_var(modes.z)
     # Two ways to the variance (cho_solve, triangular solve) agree to round-off of a².
-    np.testing.assert_allclose(modes.merit, mean + kappa * np.sqrt(var), atol=1e-8 * amplitude**2)
+    np.testing.assert_allclose(
+        modes.merit, mean + kappa * np.sqrt(var), atol=1e-8 * gp.amplitude**2
+    )
 
 
 @pytest.mark.parametrize("kernel", ["gaussian", "matern52"])

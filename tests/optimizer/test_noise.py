@@ -14,10 +14,10 @@ from hypothesis import strategies as st
 from app.optimizer import Optimizer, Settings
 from app.optimizer._fit import negative_log_likelihood
 from app.optimizer._gp import GaussianProcess
-from app.optimizer._mode_search import BoundTerms, mode_search
 from app.optimizer._noise import NOISE_AMPLITUDE, fit_noise
 
-from .test_bounds import exact_superposition_q_var, numeric_hessians
+from .test_bounds import check_bounds_over_the_ball, check_data_free_curvature
+from .test_mode_search import check_merit_never_decreases
 
 
 def _two_level_data(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -130,23 +130,7 @@ def _hetero_gp(seed: int, n: int, d: int, kernel: str = "gaussian") -> GaussianP
 def test_bounds_hold_over_the_ball_with_a_noise_level_per_point(
     seed: int, d: int, n: int, level: int
 ) -> None:
-    gp = _hetero_gp(seed, n, d)
-    terms = BoundTerms(gp, 0.5)
-    rng = np.random.default_rng(seed)
-    z = rng.random(d) * 3
-    g = gp.gradients(z[None])
-    lv = np.array([level])
-    b = terms.bounds(g.sq_dist, g.var, np.linalg.norm(g.grad_var, axis=1), lv)
-    r = float(terms.radius(lv)[0])
-    assert b.q_var[0] >= exact_superposition_q_var(gp, z, r) * (1 - 1e-9)
-    assert b.p_var[0] > 0.0
-    directions = rng.normal(size=(12, d))
-    inside = z + directions / np.linalg.norm(directions, axis=1)[:, None] * rng.random((12, 1)) * r
-    for x in np.vstack([z, inside]):
-        Hm, Hv = numeric_hessians(gp, x)
-        assert np.linalg.norm(Hm, 2) <= b.q_mean[0] * (1 + 1e-6) + 1e-6
-        assert np.linalg.norm(Hv, 2) <= b.q_var[0] * (1 + 1e-6) + 1e-6
-        assert gp.mean_var(x[None])[1][0] >= b.p_var[0] * (1 - 1e-9)
+    check_bounds_over_the_ball(_hetero_gp(seed, n, d), seed, level)
 
 
 @settings(max_examples=25, deadline=None)
@@ -159,19 +143,7 @@ def test_bounds_hold_over_the_ball_with_a_noise_level_per_point(
 def test_data_free_curvature_bounds_hold_with_a_noise_level_per_point(
     seed: int, d: int, n: int, kernel: str
 ) -> None:
-    gp = _hetero_gp(seed, n, d, kernel)
-    terms = BoundTerms(gp, 0.5)
-    rng = np.random.default_rng(seed + 1)
-    for _ in range(10):
-        z = rng.random(d) * 3
-        e = rng.normal(size=d)
-        e /= np.linalg.norm(e)
-        h = 1e-3
-        mean, var = gp.mean_var(np.vstack([z - h * e, z, z + h * e]))
-        std = np.sqrt(var)
-        assert (std[0] - 2 * std[1] + std[2]) / h**2 >= -terms.q_std_global * (1 + 1e-3) - 1e-3
-        mu2 = (mean[0] - 2 * mean[1] + mean[2]) / h**2
-        assert abs(mu2) <= terms.q_mean_global * (1 + 1e-3) + 1e-3
+    check_data_free_curvature(_hetero_gp(seed, n, d, kernel), np.random.default_rng(seed + 1))
 
 
 @settings(max_examples=30, deadline=None)
@@ -196,22 +168,7 @@ def test_merit_never_decreases_along_any_trajectory_under_the_noise_model(
     model = fit_noise(Y, t, amplitude, noise, kernel=kernel, min_noise=1e-5)
     gp = GaussianProcess.condition(Y, t, amplitude, noise, model.stored, kernel)
     starts = np.vstack([Y[:10], rng.random((4, d)) * upper])
-    history: list[np.ndarray] = []
-    modes = mode_search(
-        gp,
-        starts,
-        upper,
-        kappa=kappa,
-        max_step=0.5,
-        tolerance=1e-4,
-        max_iterations=40,
-        expansions=expansions,
-        record=history,
-    )
-    assert np.all(np.diff(np.array(history), axis=0) >= 0.0)
-    assert np.all((modes.z >= 0.0) & (modes.z <= upper))
-    mean, var = gp.mean_var(modes.z)
-    np.testing.assert_allclose(modes.merit, mean + kappa * np.sqrt(var), atol=1e-8 * amplitude**2)
+    check_merit_never_decreases(gp, starts, upper, kappa, expansions)
 
 
 def test_ask_and_tell_at_200_trials_in_8_dimensions_with_the_noise_model() -> None:
