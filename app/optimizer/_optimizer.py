@@ -202,8 +202,10 @@ class Optimizer:
         self._told = np.empty(0)  # the values told, maximised (nan: a failed trial)
         self._P = np.empty((0, self._D))
         self._cached: tuple[tuple[int, bytes, int | None], _Model] | None = None
-        self._told_gp: tuple[tuple[int, float, float, bytes], GaussianProcess] | None = None
-        self._told_noise: NoiseModel | None = None  # the noise model of _told_gp's GP
+        # (key, the GP on the told trials, its noise model: noise_model "heteroscedastic")
+        self._told_gp: (
+            tuple[tuple[int, float, float, bytes], GaussianProcess, NoiseModel | None] | None
+        ) = None
         self._repeat_check: tuple[int, bool] | None = None  # (n_told, _deterministic())
         self._stall_check: tuple[tuple[int, bytes], int] | None = None  # (key, _stalled())
         self._stagnation_check: tuple[tuple[int, float, float, bytes], int] | None = None
@@ -372,7 +374,7 @@ class Optimizer:
             return 0
         self._model()  # builds the GP on the told trials alone (no believers): _told_gp
         assert self._told_gp is not None
-        key, gp = self._told_gp
+        key, gp, _ = self._told_gp
         if self._stagnation_check is not None and self._stagnation_check[0] == key:
             return self._stagnation_check[1]
         if gp.n == self.n_told:
@@ -825,14 +827,16 @@ class Optimizer:
         """Gives the map of rewards to model units: unchanged, or (``standardize``) warped when
         the fit chose the warp, then shifted by the prior mean (the lowest or the mean told
         reward) and divided by their spread."""
+        return model_targets(r, warped=warped, **self._target_options())
+
+    def _target_options(self) -> dict[str, Any]:
+        """Gives `model_targets`'s options from the settings (all but the rewards and warped)."""
         s = self.settings
-        return model_targets(
-            r,
-            standardize=s.standardize,
-            prior_mean=s.prior_mean,
-            tail=s.warping == "tail",
-            warped=warped,
-        )
+        return {
+            "standardize": s.standardize,
+            "prior_mean": s.prior_mean,
+            "tail": s.warping == "tail",
+        }
 
     def _posterior(
         self, model: _Model, mean: NDArray[np.float64], var: NDArray[np.float64]
@@ -949,11 +953,7 @@ class Optimizer:
             fit,
             U,
             r,
-            targets={
-                "standardize": s.standardize,
-                "prior_mean": s.prior_mean,
-                "tail": s.warping == "tail",
-            },
+            targets=self._target_options(),
             **{k: v for k, v in options.items() if k not in ("noise", "rng", "restarts")},
         )
 
@@ -981,27 +981,31 @@ class Optimizer:
             # Every pick of a batch, and every ask while no trial is told, reuses this one.
             s = self.settings
             kernel = s.kernel
-            noise_var = None
-            self._told_noise = None
+            noise: NoiseModel | None = None
             if s.noise_model == "heteroscedastic" and t.size:
                 # σs(x) from the second GP (_noise), bounded as a fitted σs is (_fit).
-                self._told_noise = fit_noise(
+                noise = fit_noise(
                     Y, t, hyper.amplitude, hyper.noise, kernel=kernel, min_noise=s.min_noise
                 )
-                noise_var = self._told_noise.stored
             self._told_gp = (
                 key,
                 GaussianProcess.condition(
-                    Y, t, hyper.amplitude, hyper.noise, noise_var, kernel_name=kernel
+                    Y,
+                    t,
+                    hyper.amplitude,
+                    hyper.noise,
+                    None if noise is None else noise.stored,
+                    kernel_name=kernel,
                 ),
+                noise,
             )
-        gp = self._told_gp[1]
+        _, gp, noise = self._told_gp
         if self._P.shape[0]:
             Yp = self._P / hyper.widths  # (P, d)
             believed, _ = gp.mean_var(Yp)  # GP-BUCB: a pending point's target is its own mean
             # The told trials' factor grows by the believers' block: O(N² P), not O(N³).
             gp = gp.extend(Yp, believed, np.full(len(Yp), (BELIEVER_NOISE * hyper.noise) ** 2))
-        return _Model(gp=gp, hyper=hyper, targets=targets, stored=stored, noise=self._told_noise)
+        return _Model(gp=gp, hyper=hyper, targets=targets, stored=stored, noise=noise)
 
     def _starts(self, model: _Model, rng: np.random.Generator) -> NDArray[np.float64]:
         """Gives the mode-search starts (S, d) in the unit box.
