@@ -40,9 +40,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from benchmarks._common import environment, git_revision, say, stream, write_json
+from benchmarks.peers import paired_difference
 
 METHODS = ("merit", "merit-hetero", "hebo")
 HETERO = {"noise_model": "heteroscedastic"}
@@ -218,13 +218,14 @@ def _hebo_version() -> str:
 
 
 def paired(a: Sequence[float], b: Sequence[float]) -> dict[str, float]:
-    """Gives the mean of a - b, its standard error and the paired t-test's two-sided p."""
-    diff = np.asarray(a) - np.asarray(b)
-    test = stats.ttest_rel(a, b)
+    """Gives the mean of a - b, its standard error and the paired t-test's two-sided p
+    (`benchmarks.peers.paired_difference`, as every benchmark's), with the seeds won and lost."""
+    test = paired_difference(a, b)
+    diff = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
     return {
-        "mean_difference": float(diff.mean()),
-        "stderr": float(diff.std(ddof=1) / np.sqrt(diff.size)),
-        "p": float(test.pvalue),
+        "mean_difference": float(test["difference"]),
+        "stderr": float(test["se"]),
+        "p": float(test["p_value"]),
         "wins": int(np.sum(diff > 0)),
         "losses": int(np.sum(diff < 0)),
     }
