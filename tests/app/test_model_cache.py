@@ -33,8 +33,8 @@ def _data(X: np.ndarray) -> TrialData:
     return TrialData(told=told, pending=(), max_trial_id=len(X))
 
 
-def _fresh(X: np.ndarray) -> Optimizer:
-    fresh = Optimizer(list(VIEW.bounds), seed=VIEW.seed)
+def _fresh(X: np.ndarray, blas_threads: int = 1) -> Optimizer:
+    fresh = Optimizer(list(VIEW.bounds), seed=VIEW.seed, blas_threads=blas_threads)
     for x in X:
         fresh.tell(x, float(np.sin(4 * x).sum()))
     return fresh
@@ -120,7 +120,8 @@ def test_every_study_shares_the_servers_blas_cap_and_fit_cache() -> None:
     two = cache.optimizer(dataclasses.replace(VIEW, id=2), _data(X))
     assert one._blas is two._blas and one._blas.threads == 2
     assert one.fits.cache is two.fits.cache and one.fits is not two.fits
-    assert one.hyperparameters == two.hyperparameters == _fresh(X).hyperparameters
+    # (BLAS on two threads may sum in another order than on one: the same cap, the same bits)
+    assert one.hyperparameters == two.hyperparameters == _fresh(X, 2).hyperparameters
     assert _ChildState(3).cache._blas_threads == 3  # a model process's, from the server's
     flags = {"db": "sqlite:///m.db", "token": None, "lease_seconds": None, "model_processes": None}
     args = argparse.Namespace(**flags, blas_threads=4)
