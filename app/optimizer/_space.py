@@ -238,7 +238,13 @@ class ParameterSpace:
         one-hot; the identity on plain float parameters."""
         if self._plain:
             return U
-        return np.clip(self.to_unit(self.from_unit(U)), 0.0, 1.0)
+        snapped = np.clip(self.to_unit(self.from_unit(U)), 0.0, 1.0)
+        for p, cols in zip(self.parameters, self._slices, strict=True):
+            if p.kind == "float":
+                # A float is runnable anywhere in the box: left as it was, since the round trip
+                # through the user's units (an exp and a log on a log scale) may move it an ulp.
+                snapped[:, cols] = np.clip(U[:, cols], 0.0, 1.0)
+        return snapped
 
     def neighbours(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """Gives the runnable points (m, D) that differ from the runnable point u (D,) in one
