@@ -51,7 +51,7 @@ except ImportError as error:  # pragma: no cover - the extra is missing
     ) from error
 
 from app.integrations._columns import Column
-from app.optimizer import Optimizer, Settings
+from app.optimizer import BlasThreads, Optimizer, Settings
 
 ATTR_PREFIX = "merit:"
 
@@ -92,6 +92,8 @@ class MeritSampler(BaseSampler):
         independent_sampler: for parameters Merit does not model; RandomSampler(seed) if None.
         warn_independent_sampling: log when a parameter falls back to it after the first
             trial of a study.
+        blas_threads: the BLAS threads Merit's optimizer computes on (1 by default: its
+            matrices are small; None leaves BLAS alone; `Optimizer(blas_threads=...)`).
     """
 
     def __init__(
@@ -101,8 +103,10 @@ class MeritSampler(BaseSampler):
         settings: Mapping[str, Any] | Settings | None = None,
         independent_sampler: BaseSampler | None = None,
         warn_independent_sampling: bool = True,
+        blas_threads: int | None = 1,
     ) -> None:
         self._seed = _fresh_seed() if seed is None else int(seed)
+        self._blas = BlasThreads(blas_threads)  # ValueError unless None or 1…64
         self._settings = Settings.coerce(settings)
         self._independent_sampler = independent_sampler or RandomSampler(seed=seed)
         self._warn_independent_sampling = warn_independent_sampling
@@ -226,6 +230,7 @@ class MeritSampler(BaseSampler):
                 seed=self._seed,
                 settings=self._settings,
                 direction=direction,
+                blas_threads=self._blas,
             )
             self._fitted = _Fitted(key, optimizer, columns)
         return self._fitted

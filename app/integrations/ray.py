@@ -50,7 +50,7 @@ except ImportError as error:  # pragma: no cover - the extra is missing
 import numpy as np
 
 from app.integrations._columns import Column
-from app.optimizer import Optimizer, Settings
+from app.optimizer import BlasThreads, Optimizer, Settings
 
 
 def _column(name: str, domain: Domain) -> Column:
@@ -90,6 +90,8 @@ class MeritSearch(Searcher):
         seed: seeds Merit's optimizer.
         settings: Merit's settings (docs: settings), the defaults if None.
         points_to_evaluate: configurations to run first (demonstrations, a known good policy).
+        blas_threads: the BLAS threads Merit's optimizer computes on (1 by default: its
+            matrices are small; None leaves BLAS alone; `Optimizer(blas_threads=...)`).
     """
 
     def __init__(
@@ -100,9 +102,11 @@ class MeritSearch(Searcher):
         seed: int = 0,
         settings: Mapping[str, Any] | Settings | None = None,
         points_to_evaluate: list[dict[str, Any]] | None = None,
+        blas_threads: int | None = 1,
     ) -> None:
         super().__init__(metric=metric, mode=mode)
         self._seed = int(seed)
+        self._blas = BlasThreads(blas_threads)  # ValueError unless None or 1…64
         self._settings = Settings.coerce(settings).to_dict()
         self._queue = [dict(p) for p in (points_to_evaluate or [])]
         self._space: dict[str, Any] | None = None
@@ -230,6 +234,7 @@ class MeritSearch(Searcher):
                 seed=self._seed,
                 settings=self._settings,
                 direction="minimize" if self._mode == "min" else "maximize",
+                blas_threads=self._blas,
             )
         return self._optimizer
 

@@ -106,3 +106,14 @@ def test_a_study_started_with_another_sampler_warm_starts_merit() -> None:
     assert study.best_value <= before and study.best_value < 1e-3
     xs = np.array([t.params["x"] for t in study.trials[15:]])
     assert np.all(np.abs(xs - 1.0) < 1.5)  # no new initial design: it starts from the data
+
+
+def test_blas_threads_reach_the_optimizer_and_bad_counts_are_refused() -> None:
+    sampler = MeritSampler(seed=3, settings=QUICK, blas_threads=2)
+    study = optuna.create_study(sampler=sampler)
+    study.optimize(_objective, n_trials=3)
+    assert sampler._fitted is not None and sampler._fitted.optimizer._blas.threads == 2
+    assert MeritSampler(blas_threads=None)._blas.threads is None  # BLAS left alone
+    for bad in (0, 65, 1.5):
+        with pytest.raises(ValueError, match="blas_threads"):
+            MeritSampler(blas_threads=bad)  # type: ignore[arg-type]

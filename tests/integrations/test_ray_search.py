@@ -111,3 +111,10 @@ def test_a_tune_run_of_pd_episodes_survives_an_interruption(tmp_path: Path) -> N
     assert all(after.get(k) == v for k, v in before.items())  # none lost
     rewards = [d["reward"] for d in done]
     assert max(rewards) > max(rewards[:10])
+
+
+def test_blas_threads_reach_the_optimizer_and_bad_counts_are_refused() -> None:
+    assert _searcher(blas_threads=2).optimizer._blas.threads == 2
+    assert _searcher().optimizer._blas.threads == 1  # one thread by default
+    with pytest.raises(ValueError, match="blas_threads"):
+        _searcher(blas_threads=0)
