@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import json
 import os
 import resource
 import shlex
@@ -66,6 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--dims", default="1,6,8", help="dimensions d (default: %(default)s)")
     parser.add_argument(
         "--repeats", type=int, default=5, help="timed ask + tell rounds per case (median)"
+    )
+    parser.add_argument(
+        "--merit-settings",
+        type=_settings_json,
+        default={},
+        help="Merit's settings for a variant, a JSON object such as "
+        '\'{"noise_model": "heteroscedastic"}\' (default: Merit\'s defaults)',
     )
     parser.add_argument(
         "--blas-threads",
@@ -158,13 +166,30 @@ def _measure(make_step: Callable[[], Callable[[], None]], repeats: int) -> dict[
     }
 
 
-def merit_case(n: int, d: int, seed: int, repeats: int) -> dict[str, Any]:
-    """Gives Merit's timings after n stored trials in d dimensions."""
+def _settings_json(text: str) -> dict[str, Any]:
+    """Gives the Merit settings of a JSON object, or argparse's error saying what is wrong."""
+    from app.optimizer import Settings
+
+    try:
+        settings = json.loads(text)
+        Settings.from_dict(settings)
+    except ValueError as error:  # json.JSONDecodeError is one
+        raise argparse.ArgumentTypeError(f"not valid Merit settings: {error}") from None
+    if not isinstance(settings, dict):
+        raise argparse.ArgumentTypeError(f"a JSON object is needed, got {text!r}")
+    return settings
+
+
+def merit_case(
+    n: int, d: int, seed: int, repeats: int, settings: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Gives Merit's timings after n stored trials in d dimensions (with `settings`, else its
+    defaults)."""
     from app.optimizer import Optimizer
 
     def make() -> Callable[[], None]:
         X, y = stored_trials(n, d, seed)
-        opt = Optimizer([(0.0, 1.0)] * d, seed=seed)
+        opt = Optimizer([(0.0, 1.0)] * d, seed=seed, settings=settings)
         for x, r in zip(X, y, strict=True):
             opt.tell(x, float(r))
 
@@ -520,7 +545,7 @@ def main(argv: list[str]) -> int:
             "dims": dims,
             "repeats": args.repeats,
             "blas_threads": args.blas_threads,
-            "optimizer_settings": "defaults",
+            "optimizer_settings": args.merit_settings or "defaults",
         },
         "environment": {**environment(), "load_average_at_start": os.getloadavg()},
         "goals_s": GOALS,
@@ -529,7 +554,8 @@ def main(argv: list[str]) -> int:
     say(f"latency: Merit at N in {sizes} x d in {dims}, seed {args.seed}, {args.repeats} repeats")
     with threadpool_limits(args.blas_threads):
         for n, d in tqdm(merit_cases, desc="merit", unit="case"):
-            result["merit"].append({"n": n, "d": d, **merit_case(n, d, args.seed, args.repeats)})
+            timings = merit_case(n, d, args.seed, args.repeats, args.merit_settings)
+            result["merit"].append({"n": n, "d": d, **timings})
         if args.peers:
             result["peers"] = _run_peers(args, peer_sizes)
         if args.compare_starts:

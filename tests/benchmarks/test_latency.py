@@ -62,3 +62,18 @@ def test_a_tiny_large_run_measures_the_subset_against_the_exact_gp(tmp_path: Pat
         "ask_tell_under_2_s_cpu",
         "process_under_1_gib",
     }
+
+
+def test_a_settings_variant_is_timed_and_recorded_and_bad_settings_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    variant = {"noise_model": "heteroscedastic"}
+    argv = ["--sizes", "12", "--dims", "2", "--repeats", "1", "--out", str(tmp_path)]
+    assert latency.main([*argv, "--merit-settings", json.dumps(variant)]) == 0
+    result = json.loads((tmp_path / "latency.json").read_text())
+    assert result["settings"]["optimizer_settings"] == variant
+    assert result["merit"][0]["median_ask_tell_s"] > 0
+    for bad in ('{"noise_model": "wobbly"}', "[1]", "{"):
+        with pytest.raises(SystemExit):
+            latency.main([*argv, "--merit-settings", bad])
+        assert "--merit-settings" in capsys.readouterr().err
