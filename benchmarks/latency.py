@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
-import json
 import os
 import resource
 import shlex
@@ -41,6 +40,7 @@ import numpy as np
 from tqdm import tqdm
 
 from benchmarks._common import environment, save_figure, say, stream, write_json
+from benchmarks.peer_adapters import parse_merit_settings
 
 PEER_NAMES = ("optuna-gp", "optuna-tpe", "skopt-gp", "bayes-opt")
 GOALS = {"200x8": 0.05, "1000x8": 0.5, "2000x8": 1.0}
@@ -168,16 +168,10 @@ def _measure(make_step: Callable[[], Callable[[], None]], repeats: int) -> dict[
 
 def _settings_json(text: str) -> dict[str, Any]:
     """Gives the Merit settings of a JSON object, or argparse's error saying what is wrong."""
-    from app.optimizer import Settings
-
     try:
-        settings = json.loads(text)
-        Settings.from_dict(settings)
+        return parse_merit_settings(text)
     except ValueError as error:  # json.JSONDecodeError is one
         raise argparse.ArgumentTypeError(f"not valid Merit settings: {error}") from None
-    if not isinstance(settings, dict):
-        raise argparse.ArgumentTypeError(f"a JSON object is needed, got {text!r}")
-    return settings
 
 
 def merit_case(

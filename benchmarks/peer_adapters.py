@@ -61,16 +61,27 @@ def merit_settings() -> dict[str, Any]:
     return settings
 
 
-def set_merit_settings(text: str) -> None:
-    """Makes Merit run with the settings of a JSON object (`--merit-settings`), or with its
-    defaults when text is empty; raises ValueError when they are not valid Merit settings."""
+def parse_merit_settings(text: str) -> dict[str, Any]:
+    """Gives the Merit settings of a JSON object (`--merit-settings`), {} when text is empty;
+    raises ValueError when they are not valid Merit settings."""
     if not text:
-        os.environ.pop(MERIT_SETTINGS_ENV, None)
-        return
+        return {}
     from app.optimizer import Settings
 
     variant = json.loads(text)  # json.JSONDecodeError is a ValueError
+    if not isinstance(variant, dict):
+        raise ValueError(f"settings must be a JSON object, got {text!r}")
     Settings.from_dict(variant)
+    return variant
+
+
+def set_merit_settings(text: str) -> None:
+    """Makes Merit run with the settings of a JSON object (`--merit-settings`), or with its
+    defaults when text is empty; raises ValueError when they are not valid Merit settings."""
+    variant = parse_merit_settings(text)
+    if not variant:
+        os.environ.pop(MERIT_SETTINGS_ENV, None)
+        return
     os.environ[MERIT_SETTINGS_ENV] = json.dumps(variant)
 
 
