@@ -92,10 +92,6 @@ class _ProcessCap:
                     _release_control()
                     self._limiter = None
 
-    def holders(self) -> int:
-        """How many computations hold the cap now."""
-        return self._holders
-
 
 # The process's cap: process state by nature (see _ProcessCap), so kept here, once.
 _PROCESS_CAP = _ProcessCap()
