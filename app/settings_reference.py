@@ -93,6 +93,10 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
         "≥ 0.05, or null",
         "fitted widths stay at most this many box lengths; null: min(1, √(d/6)), the RMS distance between two random points of the box (Optimizer.max_width gives the cap in use)",
     ),
+    "noiseless_max_width": (
+        "≥ 0.05, or null",
+        'a fit that finds the rewards noise-free (noise_prior "adaptive" kept the flat prior) may take widths up to the larger of this and max_width, box lengths; null: max_width. Exact rewards can show a long width along a valley that noisy ones cannot; measured better on BBOB in 2-D (exploration)',
+    ),
     "min_noise": (
         "> 0 and ≤ 1",
         "a fitted σs stays at least this times the root-mean-square of the targets in model units: a floor for the arithmetic, so a deterministic reward is not blurred",

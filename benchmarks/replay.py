@@ -67,7 +67,7 @@ def objective(
 def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | None:
     """Gives the fit's objective at its own hyperparameters and its profile over each width,
     on the inputs of the fit the model uses; None when nothing is fitted (all fixed)."""
-    from app.optimizer._fit import FLAT_NOISE_PRIOR, NOISE_PRIOR, fit_hyperparameters
+    from app.optimizer._fit import FLAT_NOISE_PRIOR, NOISE_PRIOR, fit_hyperparameters, noiseless_cap
 
     current = optimizer.fits.current()
     if current is None:
@@ -80,11 +80,13 @@ def width_profile(optimizer: Any, grid: tuple[float, ...]) -> dict[str, Any] | N
         return None  # the widths are fixed by the settings: nothing to profile
     fitted = call()
     options.pop("choose_noise", None)
+    noiseless_max_width = options.pop("noiseless_max_width", None)
     # The profile is of the objective the kept fit minimised: under the flat noise prior where
-    # `noise_prior` "adaptive" chose it.
+    # `noise_prior` "adaptive" chose it, with that fit's widths' cap.
     options["noise_prior"] = FLAT_NOISE_PRIOR if fitted.flat_noise else NOISE_PRIOR
     if fitted.flat_noise:  # that fit started from the log-normal one, not the defaults
         options["start"] = fitted
+        options["max_width"] = noiseless_cap(options["max_width"], noiseless_max_width)
     if "prior_mean" in options:  # warping: the args are rewards; profile the targets it chose
         from app.optimizer._warp import fit_warp, make_targets
 

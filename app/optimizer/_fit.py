@@ -333,6 +333,7 @@ def choose_noise_prior(
     amplitude: float | None,
     seconds: float | None = None,
     cache: FitCache | None = None,
+    noiseless_max_width: float | None = None,
 ) -> Hyperparameters:
     """Gives ``hyper`` (fitted under the log-normal noise prior) or the fit under the flat one
     where the rewards look noise-free: it explains the targets t better by more than
@@ -344,7 +345,9 @@ def choose_noise_prior(
     The log-normal prior keeps σs within a factor of 3 of 0.14 of the signal: right for a
     robot's returns, wrong for a simulator whose rewards have no noise, where it blurs every
     difference below that level and the search cannot refine its best trials. The flat fit
-    starts from ``hyper`` (one L-BFGS-B run, no restarts).
+    starts from ``hyper`` (one L-BFGS-B run, no restarts); its widths stay at most
+    ``noiseless_max_width`` box lengths (`noiseless_cap`: the larger of it and ``max_width``;
+    None: ``max_width``), since exact rewards can show a long width that noisy ones cannot.
     """
     distinct = np.unique(np.column_stack([U, t]), axis=0)  # a point told twice counts once
     if np.unique(distinct[:, -1]).size < distinct.shape[0]:
@@ -357,7 +360,7 @@ def choose_noise_prior(
         widths=widths,
         rng=np.random.default_rng(0),
         restarts=0,
-        max_width=max_width,
+        max_width=noiseless_cap(max_width, noiseless_max_width),
         kernel=kernel,
         min_noise=min_noise,
         seconds=seconds,
@@ -373,6 +376,12 @@ def choose_noise_prior(
     return hyper
 
 
+def noiseless_cap(max_width: float, noiseless_max_width: float | None) -> float:
+    """Gives the widths' cap of a fit under the flat noise prior: the larger of the two caps
+    (setting ``noiseless_max_width``), ``max_width`` where that is None."""
+    return max_width if noiseless_max_width is None else max(max_width, noiseless_max_width)
+
+
 def time_left(seconds: float | None, started: float) -> float | None:
     """Gives what is left of a fit's ``seconds`` since ``started`` (time.monotonic), at least
     a millisecond; None: no limit."""
@@ -385,6 +394,7 @@ def noise_chosen(
     hyper: Hyperparameters,
     fit: Mapping[str, Any],
     started: float,
+    noiseless_max_width: float | None = None,
 ) -> Hyperparameters:
     """Gives `choose_noise_prior` for ``hyper``, fitted to t with `fit_hyperparameters`'s
     options ``fit`` from ``started`` on (its ``seconds`` count from there): ``hyper`` itself
@@ -402,14 +412,19 @@ def noise_chosen(
         amplitude=fit.get("amplitude"),
         seconds=time_left(fit.get("seconds"), started),
         cache=fit.get("cache"),
+        noiseless_max_width=noiseless_max_width,
     )
 
 
 def fit_choosing_noise(
-    U: NDArray[np.float64], t: NDArray[np.float64], **fit: Any
+    U: NDArray[np.float64],
+    t: NDArray[np.float64],
+    noiseless_max_width: float | None = None,
+    **fit: Any,
 ) -> Hyperparameters:
     """Gives `fit_hyperparameters` (U, t, **fit) under the log-normal noise prior, or under the
     flat one where it explains t clearly better (`noise_chosen`; setting ``noise_prior``
-    "adaptive")."""
+    "adaptive"), its widths capped by `noiseless_cap`."""
     started = time.monotonic()
-    return noise_chosen(U, t, fit_hyperparameters(U, t, **fit), fit, started)
+    hyper = fit_hyperparameters(U, t, **fit)
+    return noise_chosen(U, t, hyper, fit, started, noiseless_max_width)

@@ -42,7 +42,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._fit import LARGEST_NOISE, Hyperparameters, fit_hyperparameters, time_left
+from ._fit import (
+    LARGEST_NOISE,
+    Hyperparameters,
+    fit_hyperparameters,
+    noiseless_cap,
+    time_left,
+)
 from ._gp import GaussianProcess, solve_lower
 from ._warp import model_targets
 
@@ -123,6 +129,7 @@ def fit_heteroscedastic(
     kernel: str,
     min_noise: float,
     seconds: float | None = None,
+    noiseless_max_width: float | None = None,
     **options: Any,
 ) -> Hyperparameters:
     """Gives the hyperparameters of ``fit()`` (the homoscedastic fit on the unit-box points
@@ -130,12 +137,16 @@ def fit_heteroscedastic(
     of that fit (`fit_noise`) fixes each trial's noise variance, σs² shape_j, and one L-BFGS-B
     run from the first fit's values fits the rest again (Kersting et al. alternate the two).
     Without it, the widths are those that explain the noisiest region's scatter, everywhere.
-    ``targets`` are `model_targets`'s options; ``options`` the rest of `fit_hyperparameters`'s.
+    ``targets`` are `model_targets`'s options; ``options`` the rest of `fit_hyperparameters`'s
+    (a fit under the flat noise prior keeps its widths' cap, `noiseless_cap`).
     """
     started = time.monotonic()
     hyper = fit()
     if r.size < 2:
         return hyper
+    if hyper.flat_noise:
+        cap = noiseless_cap(options.get("max_width", 20.0), noiseless_max_width)
+        options = {**options, "max_width": cap}
     t = model_targets(r, warped=hyper.warped, **targets).to_model(r)
     noise = fit_noise(
         U / hyper.widths, t, hyper.amplitude, hyper.noise, kernel=kernel, min_noise=min_noise

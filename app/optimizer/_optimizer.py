@@ -928,13 +928,18 @@ class Optimizer:
                 prior_mean=s.prior_mean,
                 tail=s.warping == "tail",
                 choose_noise=choose_noise,
+                noiseless_max_width=s.noiseless_max_width,
                 **options,
             )
             return self._heteroscedastic(warp_fit, U, r, options)
-        fit = fit_choosing_noise if choose_noise else fit_hyperparameters
-        return self._heteroscedastic(
-            functools.partial(fit, U, self._targets(r).to_model(r), **options), U, r, options
-        )
+        t = self._targets(r).to_model(r)
+        if choose_noise:
+            fit = functools.partial(
+                fit_choosing_noise, U, t, noiseless_max_width=s.noiseless_max_width, **options
+            )
+        else:
+            fit = functools.partial(fit_hyperparameters, U, t, **options)
+        return self._heteroscedastic(fit, U, r, options)
 
     def _heteroscedastic(
         self,
@@ -954,6 +959,7 @@ class Optimizer:
             U,
             r,
             targets=self._target_options(),
+            noiseless_max_width=s.noiseless_max_width,
             **{k: v for k, v in options.items() if k not in ("noise", "rng", "restarts")},
         )
 

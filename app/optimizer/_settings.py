@@ -18,8 +18,9 @@ from ._warp import WARPINGS
 # settings resolved at creation, with this number, so a change of defaults never changes a study
 # that exists: 1 until the exploration defaults (kappa_growth, face_starts, no_repeats), 2 from
 # them, 3 from the reward warp (warping "tail"), 4 from the noise prior chosen by the evidence
-# (noise_prior "adaptive"); docs: exploration.
-SETTINGS_VERSION = 4
+# (noise_prior "adaptive"), 5 from the longer widths' cap of a noise-free fit
+# (noiseless_max_width); docs: exploration.
+SETTINGS_VERSION = 5
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
 KAPPA_CLOCKS = ("trials", "stagnation")
@@ -39,7 +40,9 @@ class Settings:
     false (the paper: prior mean zero, returns in [0, 1]) and in units of the told rewards'
     standard deviation when it is true. ``widths`` are the kernel's length scales ℓ in the unit
     box (W = diag(ℓ⁻²)); fitted ones stay at most ``max_width`` box lengths, by default
-    ``default_max_width(d)`` = min(1, √(d/6)) (20 in the paper presets). ``max_step`` (m)
+    ``default_max_width(d)`` = min(1, √(d/6)) (20 in the paper presets); a fit that finds the
+    rewards noise-free (``noise_prior`` "adaptive" kept the flat prior) may take widths up to
+    the larger of that and ``noiseless_max_width`` (1 box length; None: no more). ``max_step`` (m)
     is in widths. A fitted ``noise`` stays at least ``min_noise`` times the root-mean-square of
     the targets in model units: a floor for the arithmetic (1e-5), low enough that a
     deterministic reward is not blurred, so the data decide the noise. ``prior_mean`` says
@@ -85,6 +88,7 @@ class Settings:
     noise_model: str = "homoscedastic"  # one σs, or σs(x) from a second GP (_noise.py)
     kernel: str = "matern52"  # Matérn 5/2, or the paper's "gaussian" (see _kernels.py)
     max_width: float | None = None  # fitted widths ≤ this (box lengths); None: default_max_width
+    noiseless_max_width: float | None = 1.0  # the cap of a fit finding the rewards noise-free
     min_noise: float = MIN_NOISE  # fitted σs ≥ this × the targets' rms (model units): 1e-5
     expansions: int = 6  # step doublings per Eq. 2 step (0: the paper's step exactly)
     merge_radius: float = 0.01  # a start this close (widths) behind another stops (0: never)
@@ -271,6 +275,12 @@ def _check(s: Settings) -> None:
     _number("max_width", s.max_width, allow_none=True)
     if s.max_width is not None and s.max_width < 0.05:
         raise ValueError(f"setting 'max_width' must be >= 0.05 box lengths, got {s.max_width!r}")
+    _number("noiseless_max_width", s.noiseless_max_width, allow_none=True)
+    if s.noiseless_max_width is not None and s.noiseless_max_width < 0.05:
+        raise ValueError(
+            "setting 'noiseless_max_width' must be >= 0.05 box lengths, got "
+            f"{s.noiseless_max_width!r}"
+        )
     _number("min_noise", s.min_noise)
     if s.min_noise > 1.0:
         raise ValueError(f"setting 'min_noise' must be <= 1, got {s.min_noise!r}")

@@ -231,6 +231,7 @@ def fit_choosing_warp(
     tail: bool = False,
     seconds: float | None = None,
     choose_noise: bool = False,
+    noiseless_max_width: float | None = None,
     **fit: Any,
 ) -> Hyperparameters:
     """Gives the fitted hyperparameters of the GP on the plain or on the warped rewards,
@@ -239,7 +240,8 @@ def fit_choosing_warp(
     per trial (the warped GP of Snelson et al. 2004, its warp chosen between two candidates).
     A cost of huge range is explained far better warped; noisy rewards of even spread are not,
     and keep the plain GP (docs: exploration). With ``choose_noise``, the noise prior of the
-    GP kept is chosen next (`choose_noise_prior`)."""
+    GP kept is chosen next (`choose_noise_prior`, its flat fit's widths capped by
+    ``noiseless_max_width``: `noiseless_cap`)."""
     started = time.monotonic()
     plain = make_targets(r, prior_mean)
     t = plain.to_model(r)
@@ -248,7 +250,9 @@ def fit_choosing_warp(
     options = {**fit, "kernel": kernel, "seconds": seconds}
 
     def chosen(targets: NDArray[np.float64], kept: Hyperparameters) -> Hyperparameters:
-        return noise_chosen(U, targets, kept, options, started) if choose_noise else kept
+        if not choose_noise:
+            return kept
+        return noise_chosen(U, targets, kept, options, started, noiseless_max_width)
 
     warp = fit_warp(r, tail=tail)
     if warp is None:

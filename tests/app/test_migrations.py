@@ -112,8 +112,9 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
     pd_preset = {"amplitude": 0.7071067811865476, "standardize": False, "max_width": 20.0}
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
         got = {n: api.get(f"/v1/studies/{n}").json() for n in before}
-        # Revisions 0010 (version 3's warp) and 0011 (version 4's noise prior) for old studies.
-        unwarped = {"warping": "none", "noise_prior": "lognormal"}
+        # Revisions 0010 (version 3's warp), 0012 (version 4's noise prior) and 0013 (version
+        # 5's widths' cap of a noise-free fit) for old studies.
+        unwarped = {"warping": "none", "noise_prior": "lognormal", "noiseless_max_width": None}
         assert got["defaults"]["settings"] == {**version_1, **before["defaults"], **unwarped}
         assert got["leased"]["settings"] == {**version_1, **before["leased"], **unwarped}
         assert got["pd"]["settings"] == {
@@ -154,7 +155,9 @@ def test_revision_0010_keeps_old_studies_unwarped_and_new_ones_get_the_warp(db_u
 
     upgrade_database(db_url, "0009")
     version_2 = {
-        k: v for k, v in Settings().to_dict().items() if k not in ("warping", "noise_prior")
+        k: v
+        for k, v in Settings().to_dict().items()
+        if k not in ("warping", "noise_prior", "noiseless_max_width")
     }
     _insert_studies(db_url, {"old": version_2, "chose": {**version_2, "warping": "power"}})
     upgrade_database(db_url)
@@ -218,7 +221,11 @@ def test_revision_0012_keeps_old_studies_on_the_lognormal_noise_prior(db_url: st
     from app.optimizer import SETTINGS_VERSION, Settings
 
     upgrade_database(db_url, "0011")
-    version_3 = {k: v for k, v in Settings().to_dict().items() if k != "noise_prior"}
+    version_3 = {
+        k: v
+        for k, v in Settings().to_dict().items()
+        if k not in ("noise_prior", "noiseless_max_width")
+    }
     _insert_studies(db_url, {"old": version_3, "chose": {**version_3, "noise_prior": "adaptive"}})
     upgrade_database(db_url)
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
@@ -373,3 +380,27 @@ def _insert_studies(db_url: str, studies: dict[str, dict]) -> None:
                 {"name": name, "params": params, "settings": json.dumps(settings)},
             )
     db.dispose()
+
+
+def test_revision_0013_keeps_old_studies_on_one_widths_cap(db_url: str) -> None:
+    from app.optimizer import SETTINGS_VERSION, Settings
+
+    upgrade_database(db_url, "0012")
+    version_4 = {k: v for k, v in Settings().to_dict().items() if k != "noiseless_max_width"}
+    _insert_studies(db_url, {"old": version_4, "chose": {**version_4, "noiseless_max_width": 3.0}})
+    upgrade_database(db_url)
+    with TestClient(create_app(ServerSettings(db=db_url))) as api:
+        assert api.get("/v1/studies/old").json()["settings"]["noiseless_max_width"] is None
+        assert api.get("/v1/studies/chose").json()["settings"]["noiseless_max_width"] == 3.0
+        made = api.post(
+            "/v1/studies",
+            json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]},
+        )
+        assert made.json()["settings"]["noiseless_max_width"] == 1.0
+        assert made.json()["settings_version"] == SETTINGS_VERSION >= 5
+        for name in ("old", "new"):
+            assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200
+    _downgrade(db_url, "0012")
+    decoded = _stored_settings(db_url)
+    assert all("noiseless_max_width" not in s for s in decoded.values())  # 0012 refuses it
+    assert decoded["old"] == version_4

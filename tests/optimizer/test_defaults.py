@@ -55,13 +55,18 @@ def test_a_warped_gp_returns_to_the_worst_told_reward_far_from_the_data() -> Non
 
 
 def test_fitted_widths_stop_at_max_width() -> None:
-    # The reward ignores x1 and x2: the likelihood wants their widths unbounded.
+    # The reward ignores x1 and x2: the likelihood wants their widths unbounded. It has no
+    # noise, so the fit is made under the flat noise prior, whose own cap is taken out here
+    # (noiseless_max_width null) but for the last line.
     rng = np.random.default_rng(1)
+    points = rng.random((30, 3))
 
-    def fitted(max_width: float | None) -> np.ndarray:
-        settings = {} if max_width is None else {"max_width": max_width}
+    def fitted(max_width: float | None, **more: object) -> np.ndarray:
+        settings: dict[str, object] = {"noiseless_max_width": None, **more}
+        if max_width is not None:
+            settings["max_width"] = max_width
         opt = Optimizer([(0.0, 1.0)] * 3, seed=1, settings=settings)
-        for x in rng.random((30, 3)):
+        for x in points:
             opt.tell(x, float(np.sin(4 * x[0])))
         return np.array(opt.hyperparameters["widths"])
 
@@ -71,6 +76,8 @@ def test_fitted_widths_stop_at_max_width() -> None:
     assert np.all(default[1:] >= cap - 0.01)  # the irrelevant dimensions sit at the cap
     assert np.all(fitted(0.5)[1:] == pytest.approx(0.5))
     assert np.all(fitted(20.0)[1:] > 1.5)  # the paper presets' bound lets them run on
+    exact = fitted(None, noiseless_max_width=1.0)  # the default: one box length when exact
+    assert np.all(exact <= 1.0 + 1e-12) and np.all(exact[1:] > cap + 0.05)
 
 
 def test_the_paper_presets_keep_their_wide_width_bound() -> None:
@@ -115,6 +122,9 @@ def test_every_start_climbs_to_its_end_only_in_the_paper_presets() -> None:
         ({"min_noise": float("inf")}, "min_noise"),
         ({"noise_prior": "flat"}, "'noise_prior' must be one of"),
         ({"noise_prior": None}, "'noise_prior' must be one of"),
+        ({"noiseless_max_width": 0.01}, "noiseless_max_width"),
+        ({"noiseless_max_width": float("inf")}, "noiseless_max_width"),
+        ({"noiseless_max_width": "long"}, "noiseless_max_width"),
     ],
 )
 def test_bad_prior_mean_or_max_width_raise_a_clear_value_error(
@@ -150,3 +160,25 @@ def test_a_noise_free_bowl_is_refined_far_below_what_the_lognormal_noise_prior_a
     best_lognormal, noise_lognormal = _bowl_best({"noise_prior": "lognormal"})
     assert noise_adaptive < 0.1 * noise_lognormal
     assert best_adaptive < 1e-5 < best_lognormal
+
+
+def _valley_widths(settings: dict[str, object]) -> np.ndarray:
+    """Runs 30 trials on a noise-free cost along a long valley in 2-D (nearly flat along x0)
+    and gives the widths of the fit in use, in box lengths."""
+    opt = Optimizer([(0.0, 1.0)] * 2, seed=3, settings=settings)
+    for _ in range(30):
+        x = np.asarray(opt.ask())
+        opt.tell(x, -(0.3 * x[0] + 8.0 * (x[1] - 0.3 - 0.1 * x[0]) ** 2))
+    assert opt.hyperparameters["noise_prior"] == "flat"
+    return np.asarray(opt.hyperparameters["widths"])
+
+
+@pytest.mark.parametrize("noise_model", ["homoscedastic", "heteroscedastic"])
+def test_a_noise_free_fit_takes_the_long_width_its_rewards_show(noise_model: str) -> None:
+    """2-D caps widths at 0.58 box lengths; exact rewards may show one up to a box length
+    (setting noiseless_max_width), and null keeps them at the cap."""
+    assert Optimizer([(0.0, 1.0)] * 2).max_width == pytest.approx(0.5774, abs=1e-4)
+    longer = _valley_widths({"noise_model": noise_model})
+    capped = _valley_widths({"noise_model": noise_model, "noiseless_max_width": None})
+    assert 0.6 < longer[0] <= 1.0
+    assert np.all(capped <= 0.5774 + 1e-9)

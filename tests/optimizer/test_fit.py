@@ -110,6 +110,42 @@ def test_a_given_noise_is_not_chosen_again() -> None:
     assert given.noise == 0.1
 
 
+def _valley(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A noise-free cost along a long, gentle valley: nearly flat along x0, steep across."""
+    rng = np.random.default_rng(seed)
+    U = rng.random((n, 2))
+    t = -(0.3 * U[:, 0] + 8.0 * (U[:, 1] - 0.3 - 0.1 * U[:, 0]) ** 2)
+    return U, (t - t.min()) / t.std()
+
+
+def test_a_noise_free_fit_may_take_a_width_beyond_the_cap_up_to_its_own() -> None:
+    """Exact rewards that change little along x0 ask for a width there beyond the noisy cap
+    (0.58 box lengths in 2-D); a fit under the flat noise prior may take it, up to its own cap,
+    and without a cap of its own it is the same fit as before, exactly."""
+    U, t = _valley(30, 7)
+    capped = fit_choosing_noise(U, t, **_capped())
+    assert capped.flat_noise and capped.widths[0] == pytest.approx(0.58)
+    assert _same(fit_choosing_noise(U, t, noiseless_max_width=None, **_capped()), capped)
+    assert _same(fit_choosing_noise(U, t, noiseless_max_width=0.3, **_capped()), capped)
+    longer = fit_choosing_noise(U, t, noiseless_max_width=2.0, **_capped())
+    assert longer.flat_noise and 0.58 * 1.05 < longer.widths[0] <= 2.0
+    assert np.all(longer.widths <= 2.0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_noisy_rewards_are_fitted_the_same_whatever_the_noiseless_cap(seed: int) -> None:
+    U, t = _valley(30, seed)
+    noisy = t + 0.3 * np.random.default_rng(seed + 10).standard_normal(t.size)
+    kept = fit_choosing_noise(U, noisy, **_capped())
+    assert not kept.flat_noise
+    assert _same(fit_choosing_noise(U, noisy, noiseless_max_width=5.0, **_capped()), kept)
+
+
+def _capped() -> dict:
+    """Gives _options with the noisy widths' cap of 2-D (a fresh rng each time)."""
+    return {**_options(), "max_width": 0.58}
+
+
 def _same(a: Hyperparameters, b: Hyperparameters) -> bool:
     return (a.amplitude, a.noise, a.warped, a.flat_noise) == (
         b.amplitude,
