@@ -12,6 +12,7 @@ Notation (unit box, not whitened, since the widths are what is fitted):
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Mapping
@@ -57,6 +58,15 @@ NOISELESS_GAIN_PER_TRIAL = 0.2
 # drop it 10 to 1000 times; noisy ones, where the flat prior can still gain a little, by at most
 # 2.5 times.
 NOISELESS_DROP = 0.1
+# A log-normal fit whose σs is this fraction of the targets' rms or less (log σs² seven prior
+# standard deviations below the prior's location, -4 - 7) found them noise-free on its own: the
+# flat fit, its widths' cap the longer one, is then kept whenever it explains them no worse.
+# Without this rule, a long run on an exact reward went back to the log-normal fit once that
+# fit's σs had fallen to the flat one's (the drop above no longer held; docs: exploration). A
+# smooth exact reward drives σs far below it (branin: 0.05 % of the rms after 44 trials); a
+# rugged one the GP cannot resolve leaves a misfit that looks like noise of about 1 % (levy10
+# in 10-D after 90 trials), and stays on the log-normal fit.
+EXACT_NOISE = math.exp(-5.5)
 _AMPLITUDE_PRIOR_VARIANCE = 1.0
 _MAX_ITERATIONS = 60
 _CACHE_SIZE = 128
@@ -371,9 +381,20 @@ def choose_noise_prior(
     gain = negative_log_posterior(U, t, hyper, kernel, None) - negative_log_posterior(
         U, t, flat, kernel, None
     )
-    if gain > NOISELESS_GAIN_PER_TRIAL * t.size and flat.noise <= NOISELESS_DROP * hyper.noise:
+    dropped = flat.noise <= NOISELESS_DROP * hyper.noise
+    clearly = gain > NOISELESS_GAIN_PER_TRIAL * t.size and dropped
+    if clearly or (gain >= 0.0 and exact_already(hyper, t)):
         return Hyperparameters(flat.amplitude, flat.noise, flat.widths, hyper.warped, True)
     return hyper
+
+
+def exact_already(hyper: Hyperparameters, t: NDArray[np.float64]) -> bool:
+    """Gives whether a fit under the log-normal noise prior found the targets t noise-free
+    itself: its σs is EXACT_NOISE times their root-mean-square or less, where the data pushed
+    it seven prior standard deviations below the prior's location (many trials of a smooth
+    exact reward do, and then the flat prior has nothing left to gain)."""
+    mean_square = float(np.mean(t**2))
+    return mean_square > 0.0 and hyper.noise <= EXACT_NOISE * math.sqrt(mean_square)
 
 
 def noiseless_cap(max_width: float, noiseless_max_width: float | None) -> float:

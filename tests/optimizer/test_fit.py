@@ -7,10 +7,13 @@ import pytest
 from scipy.optimize import approx_fprime
 
 from app.optimizer._fit import (
+    EXACT_NOISE,
     FLAT_NOISE_PRIOR,
     NOISE_PRIOR,
+    NOISELESS_DROP,
     NOISELESS_GAIN_PER_TRIAL,
     Hyperparameters,
+    exact_already,
     fit_choosing_noise,
     fit_hyperparameters,
     negative_log_likelihood,
@@ -38,7 +41,8 @@ def test_likelihood_gradient_matches_finite_differences(
 
 def _fit(U: np.ndarray, t: np.ndarray, **options: object) -> Hyperparameters:
     kwargs: dict = {"amplitude": None, "noise": None, "widths": None, "restarts": 2}
-    kwargs.update(options, rng=np.random.default_rng(0), kernel="matern52", max_width=1.0)
+    kwargs.update(rng=np.random.default_rng(0), kernel="matern52", max_width=1.0)
+    kwargs.update(options)
     return fit_hyperparameters(U, t, **kwargs)
 
 
@@ -144,6 +148,26 @@ def test_noisy_rewards_are_fitted_the_same_whatever_the_noiseless_cap(seed: int)
 def _capped() -> dict:
     """Gives _options with the noisy widths' cap of 2-D (a fresh rng each time)."""
     return {**_options(), "max_width": 0.58}
+
+
+def test_a_long_exact_run_stays_on_the_flat_noise_prior() -> None:
+    """120 exact rewards, half of them near the optimum as a long search leaves them: the
+    log-normal fit's σs has fallen five prior deviations on its own, so the flat fit no longer
+    drops it tenfold, and is kept because the log-normal fit found the rewards exact itself."""
+    rng = np.random.default_rng(7)
+    U = rng.random((120, 2))
+    U[60:] = np.clip(0.3 + 0.05 * rng.standard_normal((60, 2)), 0.0, 1.0)
+    t = -((U[:, 0] - 0.3) ** 2 + 3.0 * (U[:, 1] - 0.3) ** 2)
+    t = (t - t.min()) / t.std()
+    lognormal = _fit(U, t, max_width=0.58)
+    flat = _fit(U, t, max_width=0.58, noise_prior=FLAT_NOISE_PRIOR, start=lognormal, restarts=0)
+    assert flat.noise > NOISELESS_DROP * lognormal.noise  # the tenfold drop does not hold
+    assert lognormal.noise <= EXACT_NOISE * np.sqrt(np.mean(t**2))
+    assert exact_already(lognormal, t)
+    assert fit_choosing_noise(U, t, **_capped()).flat_noise
+    noisy = t + 0.2 * np.random.default_rng(8).standard_normal(t.size)
+    assert not exact_already(_fit(U, noisy, max_width=0.58), noisy)
+    assert not fit_choosing_noise(U, noisy, **_capped()).flat_noise
 
 
 def _same(a: Hyperparameters, b: Hyperparameters) -> bool:
