@@ -14,9 +14,8 @@ Create Date: 2026-12-14
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
-from app.migration_tools import rewrite_study_settings
+from app.migration_tools import drop_key, pin_where_missing
 
 revision: str = "0005"
 down_revision: str | None = "0004"
@@ -27,25 +26,11 @@ MIN_NOISE = "min_noise"
 PINNED = 1e-3
 
 
-def _pin(settings: dict[str, Any]) -> bool:
-    if MIN_NOISE in settings:
-        return False
-    settings[MIN_NOISE] = PINNED
-    return True
-
-
-def _unpin(settings: dict[str, Any]) -> bool:
-    if MIN_NOISE not in settings:
-        return False
-    # Revision 0004's optimizer has no such setting (it would refuse the key) and its floor is
-    # fixed at 1e-3: the pin goes, and so does any other floor, which it cannot honour.
-    del settings[MIN_NOISE]
-    return True
-
-
 def upgrade() -> None:
-    rewrite_study_settings(_pin)
+    pin_where_missing(MIN_NOISE, PINNED)
 
 
 def downgrade() -> None:
-    rewrite_study_settings(_unpin)
+    # Revision 0004's optimizer has no such setting (it would refuse the key) and its floor is
+    # fixed at 1e-3: the pin goes, and so does any other floor, which it cannot honour.
+    drop_key(MIN_NOISE)

@@ -17,9 +17,8 @@ Create Date: 2026-12-17
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
-from app.migration_tools import rewrite_study_settings
+from app.migration_tools import drop_key, pin_where_missing
 
 revision: str = "0010"
 down_revision: str | None = "0009"
@@ -29,23 +28,9 @@ depends_on: str | Sequence[str] | None = None
 WARPING = "warping"
 
 
-def _pin(settings: dict[str, Any]) -> bool:
-    if WARPING in settings:
-        return False
-    settings[WARPING] = "none"
-    return True
-
-
-def _unpin(settings: dict[str, Any]) -> bool:
-    if WARPING not in settings:
-        return False
-    del settings[WARPING]
-    return True
-
-
 def upgrade() -> None:
-    rewrite_study_settings(_pin)
+    pin_where_missing(WARPING, "none")
 
 
 def downgrade() -> None:
-    rewrite_study_settings(_unpin)
+    drop_key(WARPING)

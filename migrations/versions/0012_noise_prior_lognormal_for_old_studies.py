@@ -17,9 +17,8 @@ Create Date: 2026-12-17
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
-from app.migration_tools import rewrite_study_settings
+from app.migration_tools import drop_key, pin_where_missing
 
 revision: str = "0012"
 down_revision: str | None = "0011"
@@ -29,23 +28,9 @@ depends_on: str | Sequence[str] | None = None
 NOISE_PRIOR = "noise_prior"
 
 
-def _pin(settings: dict[str, Any]) -> bool:
-    if NOISE_PRIOR in settings:
-        return False
-    settings[NOISE_PRIOR] = "lognormal"
-    return True
-
-
-def _unpin(settings: dict[str, Any]) -> bool:
-    if NOISE_PRIOR not in settings:
-        return False
-    del settings[NOISE_PRIOR]
-    return True
-
-
 def upgrade() -> None:
-    rewrite_study_settings(_pin)
+    pin_where_missing(NOISE_PRIOR, "lognormal")
 
 
 def downgrade() -> None:
-    rewrite_study_settings(_unpin)
+    drop_key(NOISE_PRIOR)

@@ -17,9 +17,8 @@ Create Date: 2026-12-18
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
-from app.migration_tools import rewrite_study_settings
+from app.migration_tools import drop_key, pin_where_missing
 
 revision: str = "0013"
 down_revision: str | None = "0012"
@@ -29,23 +28,9 @@ depends_on: str | Sequence[str] | None = None
 NOISELESS_MAX_WIDTH = "noiseless_max_width"
 
 
-def _pin(settings: dict[str, Any]) -> bool:
-    if NOISELESS_MAX_WIDTH in settings:
-        return False
-    settings[NOISELESS_MAX_WIDTH] = None
-    return True
-
-
-def _unpin(settings: dict[str, Any]) -> bool:
-    if NOISELESS_MAX_WIDTH not in settings:
-        return False
-    del settings[NOISELESS_MAX_WIDTH]
-    return True
-
-
 def upgrade() -> None:
-    rewrite_study_settings(_pin)
+    pin_where_missing(NOISELESS_MAX_WIDTH, None)
 
 
 def downgrade() -> None:
-    rewrite_study_settings(_unpin)
+    drop_key(NOISELESS_MAX_WIDTH)
