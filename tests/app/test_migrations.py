@@ -217,34 +217,6 @@ def test_revision_0011_takes_blas_threads_out_of_the_studies_settings(db_url: st
     assert {decoded[n]["blas_threads"] for n in ("old", "four", "new")} == {1}
 
 
-def test_revision_0012_keeps_old_studies_on_the_lognormal_noise_prior(db_url: str) -> None:
-    from app.optimizer import SETTINGS_VERSION, Settings
-
-    upgrade_database(db_url, "0011")
-    version_3 = {
-        k: v
-        for k, v in Settings().to_dict().items()
-        if k not in ("noise_prior", "noiseless_max_width")
-    }
-    _insert_studies(db_url, {"old": version_3, "chose": {**version_3, "noise_prior": "adaptive"}})
-    upgrade_database(db_url)
-    with TestClient(create_app(ServerSettings(db=db_url))) as api:
-        assert api.get("/v1/studies/old").json()["settings"]["noise_prior"] == "lognormal"
-        assert api.get("/v1/studies/chose").json()["settings"]["noise_prior"] == "adaptive"
-        made = api.post(
-            "/v1/studies",
-            json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]},
-        )
-        assert made.json()["settings"]["noise_prior"] == "adaptive"
-        assert made.json()["settings_version"] == SETTINGS_VERSION >= 4
-        for name in ("old", "new"):
-            assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200
-    _downgrade(db_url, "0011")
-    decoded = _stored_settings(db_url)
-    assert all("noise_prior" not in settings for settings in decoded.values())  # 0011 refuses it
-    assert decoded["old"] == version_3
-
-
 def test_revision_0007_keeps_old_failures_released_as_they_ran(db_url: str) -> None:
     upgrade_database(db_url, "0006")
     _insert_studies(db_url, {"old": {"kappa": 1.0}})
@@ -382,25 +354,59 @@ def _insert_studies(db_url: str, studies: dict[str, dict]) -> None:
     db.dispose()
 
 
-def test_revision_0013_keeps_old_studies_on_one_widths_cap(db_url: str) -> None:
+# A revision that pins a new setting's old default into the studies made before it: the
+# revision, the one before (whose code refuses the key), the key, what old studies get, a value
+# a study chose, today's default, the settings version that brought it, and the keys that
+# revision's studies did not have yet (its own and later ones).
+PIN_REVISIONS = [
+    (
+        "0012",
+        "0011",
+        "noise_prior",
+        "lognormal",
+        "adaptive",
+        "adaptive",
+        4,
+        ("noise_prior", "noiseless_max_width"),
+    ),
+    ("0013", "0012", "noiseless_max_width", None, 3.0, 1.0, 5, ("noiseless_max_width",)),
+]
+
+
+@pytest.mark.parametrize(
+    ("revision", "before", "key", "pinned", "chosen", "default", "version", "later"),
+    PIN_REVISIONS,
+    ids=["0012-lognormal-noise-prior", "0013-one-widths-cap"],
+)
+def test_a_revision_keeps_old_studies_on_the_default_they_ran_with(
+    db_url: str,
+    revision: str,
+    before: str,
+    key: str,
+    pinned: object,
+    chosen: object,
+    default: object,
+    version: int,
+    later: tuple[str, ...],
+) -> None:
     from app.optimizer import SETTINGS_VERSION, Settings
 
-    upgrade_database(db_url, "0012")
-    version_4 = {k: v for k, v in Settings().to_dict().items() if k != "noiseless_max_width"}
-    _insert_studies(db_url, {"old": version_4, "chose": {**version_4, "noiseless_max_width": 3.0}})
+    upgrade_database(db_url, before)
+    old = {k: v for k, v in Settings().to_dict().items() if k not in later}
+    _insert_studies(db_url, {"old": old, "chose": {**old, key: chosen}})
     upgrade_database(db_url)
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
-        assert api.get("/v1/studies/old").json()["settings"]["noiseless_max_width"] is None
-        assert api.get("/v1/studies/chose").json()["settings"]["noiseless_max_width"] == 3.0
+        assert api.get("/v1/studies/old").json()["settings"][key] == pinned
+        assert api.get("/v1/studies/chose").json()["settings"][key] == chosen
         made = api.post(
             "/v1/studies",
             json={"name": "new", "parameters": [{"name": "x", "low": 0, "high": 1}]},
         )
-        assert made.json()["settings"]["noiseless_max_width"] == 1.0
-        assert made.json()["settings_version"] == SETTINGS_VERSION >= 5
+        assert made.json()["settings"][key] == default
+        assert made.json()["settings_version"] == SETTINGS_VERSION >= version
         for name in ("old", "new"):
             assert api.post(f"/v1/studies/{name}/ask", json={}).status_code == 200
-    _downgrade(db_url, "0012")
+    _downgrade(db_url, before)
     decoded = _stored_settings(db_url)
-    assert all("noiseless_max_width" not in s for s in decoded.values())  # 0012 refuses it
-    assert decoded["old"] == version_4
+    assert all(key not in settings for settings in decoded.values())  # `before` refuses it
+    assert decoded["old"] == old
