@@ -33,6 +33,7 @@ import json
 import os
 import time
 import traceback
+import warnings
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -345,6 +346,15 @@ def _functions(text: str) -> list[int]:
     return out
 
 
+def _per_dim(items: Sequence[str]) -> dict[int, list[int]]:
+    """Gives {dim: [values]} of "DIM:A,B" items; raises ValueError on another form."""
+    out: dict[int, list[int]] = {}
+    for item in items:
+        dim, values = item.split(":")
+        out[int(dim)] = [int(v) for v in values.split(",")]
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Gives the command line of `merit bench bbob`."""
     parser = argparse.ArgumentParser(
@@ -373,6 +383,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=[20, 50],
         help="budgets in evaluations per dimension (default 20 50); the largest is run",
     )
+    parser.add_argument(
+        "--dim-budgets",
+        nargs="*",
+        default=[],
+        metavar="DIM:B,C",
+        help="budgets for one dimension instead of --budgets, e.g. 10:20 (a costly one)",
+    )
     parser.add_argument("--optimizers", nargs="+", default=list(OPTIMIZERS))
     parser.add_argument(
         "--skip",
@@ -388,6 +405,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--merit-settings",
         default="",
         help="a JSON object of Merit settings for a variant (default: Merit's defaults)",
+    )
+    parser.add_argument(
+        "--cocopp",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also write the runs in COCO's data format and COCO's cocopp pages under DIR "
+        "(hundreds of files: keep DIR outside git), and cocopp's ECDF figure as "
+        "OUT/bbob-cocopp.png",
     )
     parser.add_argument("--quiet", action="store_true", help="do not print the tables")
     parser.add_argument(
@@ -414,12 +440,17 @@ def main(argv: list[str]) -> int:
         return 2
     skip = {tuple(s.split(":")) for s in args.skip}
     try:
-        by_dim = {
-            int(dim): [int(i) for i in ids.split(",")]
-            for dim, ids in (item.split(":") for item in args.dim_instances)
-        }
+        by_dim = _per_dim(args.dim_instances)
+        budgets_by_dim = _per_dim(args.dim_budgets)
     except ValueError:
-        say(f"--dim-instances takes DIM:I,J pairs, got {args.dim_instances}")
+        say(
+            "--dim-instances and --dim-budgets take DIM:I,J pairs, got "
+            f"{args.dim_instances} and {args.dim_budgets}"
+        )
+        return 2
+    budgets = {d: sorted(budgets_by_dim.get(d, args.budgets)) for d in args.dims}
+    if min(min(b) for b in budgets.values()) < 1:
+        say(f"budgets must be at least 1 evaluation per dimension, got {budgets}")
         return 2
     specs = [
         RunSpec(
@@ -427,7 +458,7 @@ def main(argv: list[str]) -> int:
             d,
             f,
             i,
-            max(args.budgets) * d,
+            max(budgets[d]) * d,
             checkpoint_path(args.cache, name, args.merit_settings, d, f, i),
             args.merit_settings,
         )
@@ -440,6 +471,7 @@ def main(argv: list[str]) -> int:
     if not args.summarise_only:
         run_all(specs, args.jobs)
     results: dict[str, Any] = {}
+    measured: dict[str, list[dict[str, Any]]] = {}  # every dimension's compared runs
     for d in args.dims:
         by_name: dict[str, list[dict[str, Any]]] = {}
         for spec in specs:
@@ -459,7 +491,9 @@ def main(argv: list[str]) -> int:
             name: [r for r in runs if (r["function"], r["instance"]) in common]
             for name, runs in by_name.items()
         }
-        for multiple in sorted(args.budgets):
+        for name, runs in by_name.items():
+            measured.setdefault(name, []).extend(runs)
+        for multiple in budgets[d]:
             budget = multiple * d
             summary = summarise(by_name, d, budget)
             results[f"d{d}-{multiple}d"] = {
@@ -484,7 +518,7 @@ def main(argv: list[str]) -> int:
             "dims": args.dims,
             "functions": args.functions,
             "instances": {str(d): by_dim.get(d, args.instances) for d in args.dims},
-            "budgets_per_dim": args.budgets,
+            "budgets_per_dim": {str(d): budgets[d] for d in args.dims},
             "optimizers": args.optimizers,
             "skipped": sorted(":".join(s) for s in skip),
             "seed": "1000 * function + instance (shared initial design, Sobol)",
@@ -500,4 +534,31 @@ def main(argv: list[str]) -> int:
     if results:
         plot(results, args.out / "bbob-ecdf.png")
     say(f"wrote {args.out / 'bbob.json'}")
+    if args.cocopp is not None and measured:
+        return _cocopp(measured, args.cocopp, args.out)
+    return 0
+
+
+def _cocopp(records: dict[str, list[dict[str, Any]]], folder: Path, out: Path) -> int:
+    """Writes the runs in COCO's format and cocopp's pages under folder, and cocopp's ECDF
+    figures, side by side, as out/bbob-cocopp.png."""
+    from benchmarks import coco_export
+
+    try:
+        with warnings.catch_warnings():  # cocopp looks for COCO's online archive on import
+            warnings.simplefilter("ignore")
+            import cocopp  # noqa: F401
+    except ImportError:
+        say("--cocopp needs cocopp: pip install -e '.[peers]'")
+        return 2
+    say(f"writing the runs in COCO's data format under {folder / 'exdata'}")
+    data = coco_export.export_runs(records, folder)
+    say("running cocopp (COCO's post-processing; a minute or two)")
+    pages = coco_export.run_cocopp(list(data.values()), folder / "cocopp")
+    figures = coco_export.ecdf_figures(pages)
+    if not figures:
+        say(f"cocopp wrote no ECDF figure; see {folder / 'cocopp' / 'cocopp.log'}")
+        return 1
+    coco_export.combine(figures, out / "bbob-cocopp.png")
+    say(f"wrote {pages / 'index.html'} and {out / 'bbob-cocopp.png'}")
     return 0

@@ -36,6 +36,15 @@ def test_ecdf_rises_to_the_share_of_targets_reached() -> None:
     assert curve[-1] == pytest.approx((4 / 8 + 1.0) / 2)
 
 
+def test_bench_bbob_refuses_malformed_per_dimension_options(tmp_path: Path) -> None:
+    pytest.importorskip("cocoex", reason="merit bench bbob needs the peers extra (cocoex)")
+    out = ["--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache"), "--quiet"]
+    assert bbob.main(["--dims", "2", "--dim-budgets", "2:ten", *out]) == 2
+    assert bbob.main(["--dims", "2", "--dim-instances", "2", *out]) == 2
+    assert bbob.main(["--dims", "2", "--dim-budgets", "2:0", *out]) == 2
+    assert not (tmp_path / "cache").exists()  # nothing ran
+
+
 def test_groups_cover_the_24_functions_once() -> None:
     members = sorted(f for group in bbob.GROUPS.values() for f in group)
     assert members == list(range(1, 25))
@@ -44,12 +53,14 @@ def test_groups_cover_the_24_functions_once() -> None:
 
 def test_bench_bbob_runs_resumes_and_writes_its_summary(tmp_path: Path) -> None:
     pytest.importorskip("cocoex", reason="merit bench bbob needs the peers extra (cocoex)")
-    argv = ["--dims", "2", "--functions", "1,5", "--instances", "1", "--budgets", "5", "10",
-            "--optimizers", "merit", "random", "--jobs", "1", "--quiet",
+    # --dim-budgets overrides --budgets for its dimension.
+    argv = ["--dims", "2", "--functions", "1,5", "--instances", "1", "--budgets", "7",
+            "--dim-budgets", "2:10,5", "--optimizers", "merit", "random", "--jobs", "1", "--quiet",
             "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache")]  # fmt: skip
     assert bbob.main(argv) == 0
     data = json.loads((tmp_path / "out" / "bbob.json").read_text())
     assert set(data["results"]) == {"d2-5d", "d2-10d"}
+    assert data["settings"]["budgets_per_dim"] == {"2": [5, 10]}
     entry = data["results"]["d2-10d"]
     assert entry["budget"] == 20
     assert set(entry["optimizers"]) == {"merit", "random"}
@@ -85,3 +96,45 @@ def test_the_boundary_family_has_its_optimum_on_a_bound(name: str) -> None:
         assert values.min() >= 0.0 and values.max() <= 1.0
         # The plateau: at least a fifth of the box sits on the floor.
         assert np.mean(values <= values.min() + 1e-12) > 0.2
+
+
+def test_bench_bbob_hands_its_runs_to_coco_and_cocopp(tmp_path: Path) -> None:
+    pytest.importorskip("cocoex", reason="merit bench bbob needs the peers extra (cocoex)")
+    pytest.importorskip("cocopp", reason="--cocopp needs the peers extra (cocopp)")
+    argv = ["--dims", "2", "--functions", "1,5", "--instances", "1", "2", "--budgets", "5",
+            "--optimizers", "merit", "random", "--jobs", "2", "--quiet",
+            "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache"),
+            "--cocopp", str(tmp_path / "coco")]  # fmt: skip
+    assert bbob.main(argv) == 0
+    for name in ("merit", "random"):
+        data = tmp_path / "coco" / "exdata" / name
+        infos = sorted(p.name for p in data.glob("*.info"))
+        assert infos == ["bbobexp_f1.info", "bbobexp_f5.info"], infos
+        # COCO's index names both instances and the 10 evaluations of each run.
+        text = (data / "bbobexp_f5.info").read_text()
+        assert "DIM = 2" in text and "1:10|" in text and "2:10|" in text, text
+    pages = [p for p in (tmp_path / "coco" / "cocopp").iterdir() if p.is_dir()]
+    assert len(pages) == 1 and (pages[0] / "index.html").exists()
+    assert (pages[0] / "pprldmany_02D_noiselessall.svg").stat().st_size > 0
+    assert (tmp_path / "out" / "bbob-cocopp.png").stat().st_size > 0
+
+
+def test_the_coco_export_refuses_a_run_whose_values_it_cannot_reproduce(tmp_path: Path) -> None:
+    pytest.importorskip("cocoex", reason="the export needs the peers extra (cocoex)")
+    import cocoex
+
+    from benchmarks import coco_export
+
+    problem = cocoex.BareProblem("bbob", 3, 2, 1)
+    x = [[0.5, -1.0], [2.0, 2.0]]
+    f_opt = float(problem.best_value())
+    precision = [float(problem(np.array(p))) - f_opt for p in x]
+    good = {"dim": 2, "function": 3, "instance": 1, "f_opt": f_opt, "x": x,
+            "precision": precision}  # fmt: skip
+    written = coco_export.export_runs({"merit": [good]}, tmp_path)
+    assert (written["merit"] / "bbobexp_f3.info").exists()
+    # A record whose value was changed (a changed suite, a hand-edited cache) is an error, not a
+    # silently wrong COCO file.
+    bad = {**good, "precision": [precision[0], precision[1] + 1e-3]}
+    with pytest.raises(coco_export.ExportMismatchError, match="f3 i1 d2"):
+        coco_export.export_runs({"merit": [bad]}, tmp_path)
