@@ -551,6 +551,9 @@ def _cocopp(records: dict[str, list[dict[str, Any]]], folder: Path, out: Path) -
     except ImportError:
         say("--cocopp needs cocopp: pip install -e '.[peers]'")
         return 2
+    if folder.exists() and not folder.is_dir():
+        say(f"--cocopp takes a folder; {folder} is a file")
+        return 2
     say(f"writing the runs in COCO's data format under {folder / 'exdata'}")
     data = coco_export.export_runs(records, folder)
     say("running cocopp (COCO's post-processing; a minute or two)")

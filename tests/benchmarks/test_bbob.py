@@ -117,6 +117,11 @@ def test_bench_bbob_hands_its_runs_to_coco_and_cocopp(tmp_path: Path) -> None:
     assert len(pages) == 1 and (pages[0] / "index.html").exists()
     assert (pages[0] / "pprldmany_02D_noiselessall.svg").stat().st_size > 0
     assert (tmp_path / "out" / "bbob-cocopp.png").stat().st_size > 0
+    # A file where the folder should be is refused before anything is written.
+    (tmp_path / "afile").write_text("")
+    at_file = [*argv[: argv.index("--cocopp")], "--cocopp", str(tmp_path / "afile")]
+    assert bbob.main([*at_file, "--summarise-only"]) == 2
+    assert (tmp_path / "afile").read_text() == ""
 
 
 def test_the_coco_export_refuses_a_run_whose_values_it_cannot_reproduce(tmp_path: Path) -> None:
