@@ -14,7 +14,8 @@ from tests.docs._blocks import REPO, pages
 
 _LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 LOCAL_HOSTS = {"127.0.0.1", "localhost"}
-RESULTS_FILES_MAX = 32  # one folder or a few files per benchmark (16 benchmarks)
+# One folder or a few files per benchmark (16 benchmarks; bbob also keeps COCO's cocopp figure).
+RESULTS_FILES_MAX = 33
 RESULTS_BYTES_MAX = 3 * 1024 * 1024
 
 
