@@ -33,7 +33,6 @@ import json
 import os
 import time
 import traceback
-import warnings
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -545,9 +544,7 @@ def _cocopp(records: dict[str, list[dict[str, Any]]], folder: Path, out: Path) -
     from benchmarks import coco_export
 
     try:
-        with warnings.catch_warnings():  # cocopp looks for COCO's online archive on import
-            warnings.simplefilter("ignore")
-            import cocopp  # noqa: F401
+        coco_export.import_cocopp()
     except ImportError:
         say("--cocopp needs cocopp: pip install -e '.[peers]'")
         return 2

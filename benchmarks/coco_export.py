@@ -83,14 +83,20 @@ def _replay(suite: Any, observer: Any, name: str, record: dict[str, Any]) -> Non
         problem.free()  # COCO's observer may watch one problem at a time
 
 
-def run_cocopp(folders: Sequence[Path], out: Path) -> Path:
-    """Gives the folder of cocopp's pages for the COCO data folders, written under out (cocopp's
-    output, a timestamped folder, replaces what out held). cocopp's log goes to out/cocopp.log."""
-    with warnings.catch_warnings():  # cocopp looks for COCO's online archive on import
+def import_cocopp() -> Any:
+    """Gives the cocopp module, imported without the warnings of its look for COCO's online
+    archive (there is no network here); raises ImportError where it is not installed."""
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         import cocopp
         import cocopp.genericsettings
+    return cocopp
 
+
+def run_cocopp(folders: Sequence[Path], out: Path) -> Path:
+    """Gives the folder of cocopp's pages for the COCO data folders, written under out (cocopp's
+    output, a timestamped folder, replaces what out held). cocopp's log goes to out/cocopp.log."""
+    cocopp = import_cocopp()
     out = Path(out).resolve()
     if out.exists():
         shutil.rmtree(out)
