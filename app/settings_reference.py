@@ -57,6 +57,10 @@ SETTING_NOTES: dict[str, tuple[str, str]] = {
         "true, false",
         "once repeats have shown the rewards are deterministic (a point told twice gave the same reward), a mode on a told point is replaced by the best point that is none (other modes, rings around it); noisy rewards may still be asked again where the merit says so",
     ),
+    "no_pending_repeats": (
+        "true, false",
+        "a mode on a pending point (asked, not yet told; a batch's earlier picks included) is replaced by the best point that is none (other modes, rings around it), so parallel workers run different points: the pending point's reward is on its way",
+    ),
     "n_initial": (
         "integer 0…1000, or null",
         "size of the initial design; null: 4 in 1-D, else min(10, 2d + 2)",

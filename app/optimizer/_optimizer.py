@@ -57,7 +57,8 @@ DIRECTIONS = ("maximize", "minimize")
 # Moves of the discrete ascent after the relaxed mode search (integers and choices).
 DISCRETE_PASSES = 8
 EXPLOITING = "exploiting one mode"
-# With no_repeats, a mode within SAME_MODE widths of a told point is not asked: the best
+# With no_repeats (no_pending_repeats), a mode within SAME_MODE widths of a told (pending) point is
+# not asked: the best
 # different point is sought on rings of these radii (widths) around it (_distinct).
 SAME_MODE = 1e-3
 RING_RADII = (0.01, 0.03, 0.1, 0.3)
@@ -577,6 +578,12 @@ class Optimizer:
                             candidates = np.vstack([best[None, :], candidates[1:]])
                             chosen = chosen[:0]  # a new search: its best mode is the pick
                         u, candidates = self._pick(model, candidates, chosen)
+                        if chosen.shape[0] and self.settings.no_pending_repeats:
+                            # A reclimb can end beside an earlier pick (a near-repeat on a
+                            # flat top): move it off, as a first pick is (_distinct).
+                            u = self._distinct(
+                                model, np.vstack([u[None, :], candidates]), self._rng()
+                            )
                         if not self.space.plain:
                             u = self._runnable(
                                 model, np.vstack([u[None, :], candidates]), self._rng()
@@ -743,22 +750,24 @@ class Optimizer:
     def _distinct(
         self, model: _Model, modes: NDArray[np.float64], rng: np.random.Generator
     ) -> NDArray[np.float64]:
-        """Gives the first of the modes (S, d), best first, unless it repeats a told point
-        (``no_repeats``): then the best, by merit, of the other modes and of the points on
+        """Gives the first of the modes (S, d), best first, unless it repeats a point it must
+        not (`_avoided`): then the best, by merit, of the other modes and of the points on
         rings of RING_RADII widths around it (axis and random directions, clipped to the box)
         that repeat none.
 
-        A mode within SAME_MODE widths of a told point is a repeat. A repeat is avoided only
-        once the rewards have shown that it teaches nothing (`_deterministic`): on noisy
-        rewards, asking the best point again is how the merit refines its mean there. A failed
-        point (`fail`) is always avoided, whatever the settings: trying it again would fail
-        again, and a study whose every episode fails must still move on.
+        A mode within SAME_MODE widths of such a point is a repeat. A told point is avoided
+        only once the rewards have shown that a repeat teaches nothing (``no_repeats``,
+        `_deterministic`): on noisy rewards, asking the best point again is how the merit
+        refines its mean there. A pending point is avoided while it runs
+        (``no_pending_repeats``): its reward is on its way, and a second worker on the same
+        point would learn it twice at once. A failed point (`fail`) is always avoided,
+        whatever the settings: trying it again would fail again, and a study whose every
+        episode fails must still move on.
         """
-        repeats = self.settings.no_repeats and self._deterministic()
-        if not repeats and self.n_failed == 0:
+        avoided = self._avoided()
+        if avoided.shape[0] == 0:
             return modes[0]
         widths = model.hyper.widths
-        avoided = self._U if repeats else self._U[np.isnan(self._told)]
         told = avoided / widths  # (N, d) whitened
 
         def fresh(points: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -782,6 +791,19 @@ class Optimizer:
             return modes[0]
         mean, var = model.gp.mean_var(candidates / widths)
         return candidates[int(np.argmax(merit(mean, np.sqrt(var), self.kappa)))]
+
+    def _avoided(self) -> NDArray[np.float64]:
+        """Gives the points (M, d) in the unit box that a mode must not repeat (`_distinct`):
+        the told ones once the rewards look deterministic (``no_repeats``), else the failed
+        ones; and the pending ones (``no_pending_repeats``), a batch's earlier picks included."""
+        s = self.settings
+        if s.no_repeats and self._deterministic():
+            told = self._U
+        else:
+            told = self._U[np.isnan(self._told)]
+        if not s.no_pending_repeats or self._P.shape[0] == 0:
+            return told
+        return np.vstack([told, self._P])
 
     # ---- Algorithm 1's pieces ----------------------------------------------------------
 

@@ -19,8 +19,9 @@ from ._warp import WARPINGS
 # that exists: 1 until the exploration defaults (kappa_growth, face_starts, no_repeats), 2 from
 # them, 3 from the reward warp (warping "tail"), 4 from the noise prior chosen by the evidence
 # (noise_prior "adaptive"), 5 from the longer widths' cap of a noise-free fit
-# (noiseless_max_width); docs: exploration.
-SETTINGS_VERSION = 5
+# (noiseless_max_width), 6 from pending points not asked again (no_pending_repeats); docs:
+# exploration.
+SETTINGS_VERSION = 6
 INITIAL_DESIGNS = ("sobol", "equispaced")
 PRIOR_MEANS = ("worst", "mean")
 KAPPA_CLOCKS = ("trials", "stagnation")
@@ -54,7 +55,8 @@ class Settings:
     κ grows slowly with the told trials (``kappa_growth``, GP-UCB's growing β_t), the mode
     search also starts on the box's faces beside the best trial (``face_starts``), and a told
     point is not asked again once repeats have shown the rewards are deterministic
-    (``no_repeats``). The paper presets turn all three off. ``kappa_clock`` "stagnation" counts
+    (``no_repeats``), nor a pending one while it runs (``no_pending_repeats``: parallel workers
+    get different points). The paper presets turn these off. ``kappa_clock`` "stagnation" counts
     that growth from the last told trial that raised the best posterior mean, not from the
     design's end. ``kappa_stall`` (off by default) grows κ further while the search stalls on
     one mode where the box could still be covered. ``warping`` "tail" (with ``standardize``)
@@ -79,6 +81,7 @@ class Settings:
     kappa_stall: float = 0.0  # κ grows while the search stalls on one mode (Optimizer.kappa)
     face_starts: bool = True  # mode-search starts on the box's faces beside the best trial
     no_repeats: bool = True  # never ask a told point again once repeats gave the same reward
+    no_pending_repeats: bool = True  # never ask a pending point (asked, not told) again
     n_initial: int | None = None  # None: 4 in 1-D, else min(10, 2d + 2) Sobol points
     initial_design: str = "sobol"
     standardize: bool = True
@@ -251,8 +254,9 @@ def _check(s: Settings) -> None:
         raise ValueError(f"setting 'kappa_stall' must be >= 0, got {s.kappa_stall!r}")
     if not isinstance(s.face_starts, bool):
         raise ValueError(f"setting 'face_starts' must be true or false, got {s.face_starts!r}")
-    if not isinstance(s.no_repeats, bool):
-        raise ValueError(f"setting 'no_repeats' must be true or false, got {s.no_repeats!r}")
+    for name in ("no_repeats", "no_pending_repeats"):
+        if not isinstance(getattr(s, name), bool):
+            raise ValueError(f"setting {name!r} must be true or false, got {getattr(s, name)!r}")
     _integer("n_initial", s.n_initial, 0, allow_none=True)
     if s.initial_design not in INITIAL_DESIGNS:
         raise ValueError(
@@ -315,6 +319,7 @@ _PAPER_SEARCH: dict[str, Any] = {
     "kappa_stall": 0.0,
     "face_starts": False,
     "no_repeats": False,
+    "no_pending_repeats": False,
     "warping": "none",
     "noise_prior": "lognormal",
 }

@@ -112,9 +112,15 @@ def test_studies_store_their_resolved_settings_and_old_ones_get_the_version_1_de
     pd_preset = {"amplitude": 0.7071067811865476, "standardize": False, "max_width": 20.0}
     with TestClient(create_app(ServerSettings(db=db_url))) as api:
         got = {n: api.get(f"/v1/studies/{n}").json() for n in before}
-        # Revisions 0010 (version 3's warp), 0012 (version 4's noise prior) and 0013 (version
-        # 5's widths' cap of a noise-free fit) for old studies.
-        unwarped = {"warping": "none", "noise_prior": "lognormal", "noiseless_max_width": None}
+        # Revisions 0010 (version 3's warp), 0012 (version 4's noise prior), 0013 (version
+        # 5's widths' cap of a noise-free fit) and 0014 (version 6's pending points) for old
+        # studies.
+        unwarped = {
+            "warping": "none",
+            "noise_prior": "lognormal",
+            "noiseless_max_width": None,
+            "no_pending_repeats": False,
+        }
         assert got["defaults"]["settings"] == {**version_1, **before["defaults"], **unwarped}
         assert got["leased"]["settings"] == {**version_1, **before["leased"], **unwarped}
         assert got["pd"]["settings"] == {
@@ -157,7 +163,7 @@ def test_revision_0010_keeps_old_studies_unwarped_and_new_ones_get_the_warp(db_u
     version_2 = {
         k: v
         for k, v in Settings().to_dict().items()
-        if k not in ("warping", "noise_prior", "noiseless_max_width")
+        if k not in ("warping", "noise_prior", "noiseless_max_width", "no_pending_repeats")
     }
     _insert_studies(db_url, {"old": version_2, "chose": {**version_2, "warping": "power"}})
     upgrade_database(db_url)
@@ -367,16 +373,26 @@ PIN_REVISIONS = [
         "adaptive",
         "adaptive",
         4,
-        ("noise_prior", "noiseless_max_width"),
+        ("noise_prior", "noiseless_max_width", "no_pending_repeats"),
     ),
-    ("0013", "0012", "noiseless_max_width", None, 3.0, 1.0, 5, ("noiseless_max_width",)),
+    (
+        "0013",
+        "0012",
+        "noiseless_max_width",
+        None,
+        3.0,
+        1.0,
+        5,
+        ("noiseless_max_width", "no_pending_repeats"),
+    ),
+    ("0014", "0013", "no_pending_repeats", False, True, True, 6, ("no_pending_repeats",)),
 ]
 
 
 @pytest.mark.parametrize(
     ("revision", "before", "key", "pinned", "chosen", "default", "version", "later"),
     PIN_REVISIONS,
-    ids=["0012-lognormal-noise-prior", "0013-one-widths-cap"],
+    ids=["0012-lognormal-noise-prior", "0013-one-widths-cap", "0014-pending-repeats"],
 )
 def test_a_revision_keeps_old_studies_on_the_default_they_ran_with(
     db_url: str,

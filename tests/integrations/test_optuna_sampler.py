@@ -73,19 +73,15 @@ def test_the_same_seed_gives_the_same_trials() -> None:
     assert runs[0] == runs[1]
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known weakness: on some CPUs (their BLAS kernels) the later picks of a batch on this "
-    "noise-free bowl land within 1e-7 of each other (0.5000213, 0.5000212, 0.5000207): believers "
-    "collapse σ at a pick, but a deterministic reward's repeat rule (no_repeats) does not yet "
-    "treat running trials as told ones",
-)
 def test_running_trials_are_believers_so_parallel_asks_spread_out() -> None:
     study = optuna.create_study(direction="maximize", sampler=MeritSampler(seed=2))
     study.optimize(lambda t: -((t.suggest_float("x", 0, 1) - 0.5) ** 2), n_trials=12)
     asked = [study.ask() for _ in range(4)]  # four trials running at once
     xs = [t.suggest_float("x", 0, 1) for t in asked]
-    assert len({round(x, 6) for x in xs}) == 4
+    # Believers collapse σ at each running trial, and no_pending_repeats keeps a mode on one
+    # from being asked again: on this noise-free bowl, without it, the later picks landed
+    # within 1e-7 of each other on some CPUs.
+    assert min(abs(a - b) for i, a in enumerate(xs) for b in xs[:i]) > 1e-4
 
 
 def test_failed_trials_are_known_and_a_failing_region_is_left() -> None:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from app.optimizer import Optimizer
+from app.optimizer._optimizer import SAME_MODE
 
 
 def _told(d: int = 3, n: int = 40, seed: int = 0, settings: dict | None = None) -> Optimizer:
@@ -101,3 +102,41 @@ def test_a_batch_larger_than_the_candidates_runs_another_search() -> None:
 def test_a_bad_batch_size_raises_a_clear_value_error(k: object) -> None:
     with pytest.raises(ValueError, match="k must be an integer >= 1"):
         _told().suggest_batch(k)  # type: ignore[arg-type]
+
+
+def _converged_bowl(**settings: object) -> Optimizer:
+    """A noise-free bowl after 30 sequential asks: the merit's top is one flat, narrow hill,
+    where believers alone leave the later picks of a batch a hair from the first."""
+    opt = Optimizer([(0.0, 1.0)] * 2, seed=2, settings=settings)
+    for _ in range(30):
+        x = opt.ask()
+        opt.tell(x, -float(np.sum((x - 0.5) ** 2)))
+    return opt
+
+
+def _gaps_in_widths(opt: Optimizer, points: np.ndarray) -> np.ndarray:
+    """Gives the distances between every two of the points, in the model's widths."""
+    widths = np.asarray(opt.model_hyperparameters().widths)
+    z = np.asarray(points) / widths
+    gaps = np.linalg.norm(z[:, None, :] - z[None, :, :], axis=2)
+    return gaps[np.triu_indices(len(points), 1)]
+
+
+def test_no_pick_of_a_batch_repeats_an_earlier_pick_or_a_pending_point() -> None:
+    opt = _converged_bowl()
+    running = opt.ask()
+    opt.set_pending([running])
+    batch = np.array([s.x for s in opt.suggest_batch(6)])
+    assert np.min(_gaps_in_widths(opt, np.vstack([running, batch]))) > SAME_MODE
+    # Successive asks with the earlier ones pending (an Optuna study's running trials) too.
+    asked = [opt.ask() for _ in range(4)]
+    assert np.min(_gaps_in_widths(opt, np.vstack([running, *asked]))) > SAME_MODE
+    # Still near the optimum: moved off a pending point by rings of 0.01 widths and up.
+    assert np.max(np.abs(batch - 0.5)) < 0.1
+
+
+def test_with_nothing_pending_no_pending_repeats_changes_nothing() -> None:
+    on, off = _converged_bowl(), _converged_bowl(no_pending_repeats=False)
+    np.testing.assert_array_equal(on.suggest().x, off.suggest().x)
+    np.testing.assert_array_equal(on.suggest_batch(1)[0].x, off.suggest_batch(1)[0].x)
+    np.testing.assert_array_equal(on.suggest_batch(3)[0].x, off.suggest_batch(3)[0].x)
