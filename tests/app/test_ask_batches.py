@@ -118,3 +118,20 @@ def test_a_failing_batch_fails_every_ask_in_it_and_the_next_ask_works(
     assert len(errors) == 3 and all("the model broke" in str(e) for e in errors)
     assert service.trials("queue", state="pending") == []  # nothing half-stored
     assert service.ask("queue", worker=None).trial_id > 0
+
+
+def test_trials_running_at_once_on_a_known_optimum_are_different_points(service: Service) -> None:
+    # Default settings on a noise-free bowl: after 12 trials the merit's top is one flat hill,
+    # where believers alone let the later asks land a hair from a running trial (seen: three
+    # of four within 1e-7). no_pending_repeats keeps every one 1e-3 widths from the others.
+    service.create_study(
+        StudyCreate(name="bowl", parameters=[Parameter(name="x", low=0.0, high=1.0)])
+    )
+    for _ in range(12):
+        answer = service.ask("bowl", worker="setup")
+        x = answer.params["x"]
+        service.tell("bowl", answer.trial_id, -((x - 0.5) ** 2), None)
+    running = [service.ask("bowl", worker=f"w{i}").params["x"] for i in range(4)]
+    gaps = [abs(a - b) for i, a in enumerate(running) for b in running[:i]]
+    assert min(gaps) > 1e-4, running
+    assert max(abs(x - 0.5) for x in running) < 0.05  # still at the optimum

@@ -125,6 +125,9 @@ def test_every_start_climbs_to_its_end_only_in_the_paper_presets() -> None:
         ({"noiseless_max_width": 0.01}, "noiseless_max_width"),
         ({"noiseless_max_width": float("inf")}, "noiseless_max_width"),
         ({"noiseless_max_width": "long"}, "noiseless_max_width"),
+        ({"no_repeats": "yes"}, "'no_repeats' must be true or false"),
+        ({"no_pending_repeats": 1}, "'no_pending_repeats' must be true or false"),
+        ({"no_pending_repeats": None}, "'no_pending_repeats' must be true or false"),
     ],
 )
 def test_bad_prior_mean_or_max_width_raise_a_clear_value_error(
@@ -132,6 +135,12 @@ def test_bad_prior_mean_or_max_width_raise_a_clear_value_error(
 ) -> None:
     with pytest.raises(ValueError, match=message):
         Settings.from_dict(settings)
+
+
+def test_pending_points_are_avoided_by_default_and_not_in_the_paper_presets() -> None:
+    assert Settings().no_pending_repeats is True
+    for name in ("paper-1d", "pd", "grasp", "quick"):
+        assert PRESETS[name].no_pending_repeats is False
 
 
 def test_the_noise_prior_is_chosen_by_default_and_fixed_in_the_paper_presets() -> None:
