@@ -797,10 +797,8 @@ class Optimizer:
         the told ones once the rewards look deterministic (``no_repeats``), else the failed
         ones; and the pending ones (``no_pending_repeats``), a batch's earlier picks included."""
         s = self.settings
-        if s.no_repeats and self._deterministic():
-            told = self._U
-        else:
-            told = self._U[np.isnan(self._told)]
+        repeats = s.no_repeats and self._deterministic()
+        told = self._U if repeats else self._U[np.isnan(self._told)]
         if not s.no_pending_repeats or self._P.shape[0] == 0:
             return told
         return np.vstack([told, self._P])
