@@ -16,7 +16,8 @@ _LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 LOCAL_HOSTS = {"127.0.0.1", "localhost"}
 # One folder or a few files per benchmark (16 benchmarks; bbob also keeps COCO's cocopp figure).
 RESULTS_FILES_MAX = 33
-RESULTS_BYTES_MAX = 3 * 1024 * 1024
+# The benchmarks' JSON keeps per-seed values and curves; figures are ~50-90 kB each.
+RESULTS_BYTES_MAX = 3.5 * 1024 * 1024
 
 
 def _links(path: Path) -> list[str]:
