@@ -57,9 +57,9 @@ DIRECTIONS = ("maximize", "minimize")
 # Moves of the discrete ascent after the relaxed mode search (integers and choices).
 DISCRETE_PASSES = 8
 EXPLOITING = "exploiting one mode"
-# With no_repeats (no_pending_repeats), a mode within SAME_MODE widths of a told (pending) point is
-# not asked: the best
-# different point is sought on rings of these radii (widths) around it (_distinct).
+# With no_repeats (no_pending_repeats), a mode within SAME_MODE widths of a told (pending)
+# point is not asked: the best different point is sought on rings of these radii (widths)
+# around it (_distinct).
 SAME_MODE = 1e-3
 RING_RADII = (0.01, 0.03, 0.1, 0.3)
 RING_DIRECTIONS = 16
