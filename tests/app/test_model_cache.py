@@ -54,7 +54,10 @@ def test_an_ask_does_not_wait_for_a_refit_and_the_refit_lands_afterwards(
         assert release.wait(60), "the test never released the fit"
         return fit_hyperparameters(*args, **kwargs)
 
-    monkeypatch.setattr("app.optimizer._optimizer.fit_hyperparameters", held_fit)
+    # Every module that calls it by its own name: the defaults fit through the warp's choice
+    # (_warp) and the noise prior's (_fit); without these the fit ran free and the test raced it.
+    for module in ("_optimizer", "_warp", "_fit"):
+        monkeypatch.setattr(f"app.optimizer.{module}.fit_hyperparameters", held_fit)
     # 48 told: the schedule wants the fit of the first 44, which now runs in the background.
     assert len(cache.suggest_batch(VIEW, _data(X), 2)) == 2
     waiting = cache.hyperparameters(VIEW, _data(X))
