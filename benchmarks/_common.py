@@ -74,8 +74,36 @@ def environment() -> dict[str, str]:
         "scipy": scipy.__version__,
         "machine": platform.machine(),
         "cpu": _cpu_model(),
+        "blas": _blas_kernels(),
+        "mujoco": _version_of("mujoco"),
         "system": platform.system(),
     }
+
+
+def _blas_kernels() -> str:
+    """Gives each loaded BLAS with the kernels it chose for this CPU (OpenBLAS's
+    "architecture"): two machines whose kernels differ round differently in the last bits, so
+    a chaotic run (a GP's, MuJoCo's) takes another path on each."""
+    try:
+        from threadpoolctl import threadpool_info
+    except ImportError:
+        return "unknown"
+    found = [
+        f"{info.get('internal_api')} {info.get('version')} {info.get('architecture', '')}".strip()
+        for info in threadpool_info()
+        if info.get("user_api") == "blas"
+    ]
+    return "; ".join(sorted(set(found))) or "unknown"
+
+
+def _version_of(package: str) -> str:
+    """Gives an installed package's version, or "not installed"."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return "not installed"
 
 
 def _cpu_model() -> str:
