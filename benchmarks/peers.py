@@ -491,7 +491,9 @@ def _carried(
     """Gives the summary of (problem, peer) in an earlier peers.json if it still stands: made
     by the peer's current version, over the same seeds and trials, on the problem as it is
     defined now (same initial design size and normaliser). Its checkpoints may be gone (a new
-    checkout), but rerunning would give the same trials: every run is seeded."""
+    checkout), but rerunning would give the same trials, every run being seeded, on a machine
+    whose CPU and BLAS kernels are those it was made on (`made_on`); on another, a GP peer's
+    runs take other paths, which `main` says (see _machine)."""
     if previous is None:
         return None
     settings = previous.get("settings", {})
@@ -512,7 +514,30 @@ def _carried(
     if kept.get("seeds") != list(range(seeds)):
         return None
     made_at = kept.get("carried_from") or previous.get("environment", {}).get("commit", "unknown")
-    return {**kept, "carried_from": made_at}
+    made_on = kept.get("made_on") or _machine(previous.get("environment", {}))
+    return {**kept, "carried_from": made_at, "made_on": made_on}
+
+
+def _machine(env: dict[str, Any]) -> dict[str, str]:
+    """Gives what decides whether two runs of the same seeded code are the same runs: the CPU
+    and the kernels its BLAS chose ("unknown" where an older result did not record them)."""
+    return {"cpu": str(env.get("cpu", "unknown")), "blas": str(env.get("blas", "unknown"))}
+
+
+def _other_machines(summary: dict[str, Any]) -> list[str]:
+    """Gives "problem/peer (cpu; blas)" for each carried summary made on another machine than
+    this run's (a known field that differs; an unknown one is not taken as a difference)."""
+    here = _machine(summary["environment"])
+    found = []
+    for problem, result in summary["problems"].items():
+        for peer in result.get("carried_over", []):
+            there = result["peers"][peer].get("made_on", {})
+            differs = [
+                k for k in ("cpu", "blas") if "unknown" not in (there.get(k, "unknown"), here[k])
+            ]
+            if any(there[k] != here[k] for k in differs):
+                found.append(f"{problem}/{peer} ({there.get('cpu')}; {there.get('blas')})")
+    return found
 
 
 def _previous(out: Path) -> dict[str, Any] | None:
@@ -697,6 +722,15 @@ def main(argv: list[str]) -> int:
         say(
             f"summaries of {', '.join(carried)} kept from the earlier peers.json (no checkpoints "
             "here; same peer versions, seeds and trials): see carried_over per problem"
+        )
+    elsewhere = _other_machines(summary)
+    if elsewhere:
+        say(
+            f"warning: {len(elsewhere)} carried summaries were made on another machine than "
+            f"this run ({summary['environment'].get('cpu')}; {summary['environment'].get('blas')})"
+            f": {', '.join(elsewhere)}. A GP method's runs differ between CPUs whose BLAS "
+            "kernels differ, so paired verdicts against them mix machines; rerun those peers "
+            "here (--rerun NAME) to compare within one machine"
         )
     say(f"wrote {args.out / 'peers.json'} and {len(problems)} figure(s) peers-*.png")
     return 0

@@ -362,3 +362,33 @@ def test_a_merit_variant_runs_with_its_settings_and_is_kept_apart_by_version(
     assert "settings" not in default["version"] and variant["x"][6:] != default["x"][6:]
     assert peers.main([*argv, "--merit-settings", '{"kappa": -1}']) == 2
     assert peers.main([*argv, "--merit-settings", "not json"]) == 2
+
+
+def test_a_summary_carried_from_another_machine_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["--problems", "branin", "--peers", "optuna-tpe", "--seeds", "2"]
+    argv += ["--trials", "12", "--out", str(tmp_path), "--jobs", "1"]
+    assert peers.main(argv) == 0
+    first = json.loads((tmp_path / "peers.json").read_text())
+    shutil.rmtree(tmp_path / "peers-runs")  # a new checkout: the summary is carried over
+    assert peers.main([*argv, "--summarise-only"]) == 0
+    same = json.loads((tmp_path / "peers.json").read_text())["problems"]["branin"]
+    made_on = same["peers"]["optuna-tpe"]["made_on"]
+    assert made_on == {"cpu": first["environment"]["cpu"], "blas": first["environment"]["blas"]}
+    assert "another machine" not in capsys.readouterr().err
+    # The same file as if made on another CPU: still carried, and the run says it mixes machines.
+    other = json.loads((tmp_path / "peers.json").read_text())
+    other["environment"]["cpu"] = "Some Other CPU"
+    del other["problems"]["branin"]["peers"]["optuna-tpe"]["made_on"]
+    (tmp_path / "peers.json").write_text(json.dumps(other))
+    assert peers.main([*argv, "--summarise-only"]) == 0
+    carried = json.loads((tmp_path / "peers.json").read_text())["problems"]["branin"]
+    assert carried["carried_over"] == ["optuna-tpe"]
+    assert carried["peers"]["optuna-tpe"]["made_on"]["cpu"] == "Some Other CPU"
+    out = capsys.readouterr().err  # the benchmark speaks on stderr (stdout is its tables)
+    assert "made on another machine" in out and "branin/optuna-tpe (Some Other CPU" in out
+    # Carried again, the summary keeps the machine it was made on, not the file's last one.
+    assert peers.main([*argv, "--summarise-only"]) == 0
+    again = json.loads((tmp_path / "peers.json").read_text())["problems"]["branin"]
+    assert again["peers"]["optuna-tpe"]["made_on"]["cpu"] == "Some Other CPU"
