@@ -531,12 +531,9 @@ def _other_machines(summary: dict[str, Any]) -> list[str]:
     found = []
     for problem, result in summary["problems"].items():
         for peer in result.get("carried_over", []):
-            there = result["peers"][peer].get("made_on", {})
-            differs = [
-                k for k in ("cpu", "blas") if "unknown" not in (there.get(k, "unknown"), here[k])
-            ]
-            if any(there[k] != here[k] for k in differs):
-                found.append(f"{problem}/{peer} ({there.get('cpu')}; {there.get('blas')})")
+            there = _machine(result["peers"][peer].get("made_on", {}))
+            if any(there[k] != here[k] and "unknown" not in (there[k], here[k]) for k in here):
+                found.append(f"{problem}/{peer} ({there['cpu']}; {there['blas']})")
     return found
 
 

@@ -59,14 +59,13 @@ def test_the_service_headline_is_the_stored_run():
 def test_the_bbob_headline_is_the_stored_run():
     results = json.loads((RESULTS / "bbob" / "bbob.json").read_text())["results"]
     row = _row("bbob")
-    for key in results:
+    for key in ("d2-20d", "d2-50d", "d10-20d"):  # the cells the headline quotes
         optimizers = results[key]["optimizers"]
         merit = optimizers["merit"]["all"]["targets_reached"]
         best_other = max(
             o["all"]["targets_reached"] for name, o in optimizers.items() if name != "merit"
         )
-        if key in ("d2-20d", "d2-50d", "d10-20d"):  # the cells the headline quotes
-            assert f"{merit:.3f} against {best_other:.3f}" in row, key
+        assert f"{merit:.3f} against {best_other:.3f}" in row, key
 
 
 def test_the_gym_headline_is_the_stored_run():
