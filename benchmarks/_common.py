@@ -80,6 +80,19 @@ def environment() -> dict[str, str]:
     }
 
 
+def machine(env: dict[str, Any]) -> dict[str, str]:
+    """Gives what decides whether two runs of the same seeded code are the same runs: the CPU
+    and the kernels its BLAS chose ("unknown" where an older result did not record them)."""
+    return {"cpu": str(env.get("cpu", "unknown")), "blas": str(env.get("blas", "unknown"))}
+
+
+def other_machine(there: dict[str, Any], here: dict[str, Any]) -> bool:
+    """Tells whether two results' machines (`machine`) differ: a known field that differs (an
+    unknown one is not taken as a difference)."""
+    a, b = machine(there), machine(here)
+    return any(a[k] != b[k] and "unknown" not in (a[k], b[k]) for k in a)
+
+
 def _blas_kernels() -> str:
     """Gives each loaded BLAS with the kernels it chose for this CPU (OpenBLAS's
     "architecture"): two machines whose kernels differ round differently in the last bits, so

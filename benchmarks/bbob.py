@@ -42,7 +42,15 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._common import environment, save_figure, say, stream, write_json
+from benchmarks._common import (
+    environment,
+    machine,
+    other_machine,
+    save_figure,
+    say,
+    stream,
+    write_json,
+)
 from benchmarks.peer_adapters import make_peer, merit_settings, peer_version, set_merit_settings
 from benchmarks.peers import COLOURS, paired_difference
 from benchmarks.problems import n_initial_for, sobol_design
@@ -510,6 +518,9 @@ def main(argv: list[str]) -> int:
                         f"(p = {verdict['p_value']:.2g}, {verdict['verdict']})"
                     )
     set_merit_settings(args.merit_settings)
+    here = environment()
+    carried = _carry(args.out / "bbob.json", results, merit_settings(), here)
+    results = dict(sorted(results.items(), key=lambda item: (item[1]["dim"], item[1]["budget"])))
     data = {
         "benchmark": "bbob",
         "command": "merit bench bbob " + " ".join(argv),
@@ -525,17 +536,64 @@ def main(argv: list[str]) -> int:
             "merit_settings": merit_settings(),
             "versions": {name: peer_version(name) for name in args.optimizers},
         },
-        "environment": environment(),
+        "environment": here,
         "results": results,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(args.out / "bbob.json", data)
+    for key in carried:
+        kept = results[key]["carried"]
+        say(f"{key} kept from the earlier bbob.json ({kept['command']}): not run here")
+        if other_machine(kept["made_on"], here):
+            say(
+                f"warning: {key} was made on another machine ({kept['made_on']['cpu']}; "
+                f"{kept['made_on']['blas']}) than this run: a GP method's runs differ between "
+                "CPUs whose BLAS kernels differ; rerun that cell here to compare within one machine"
+            )
+        if kept["versions"].get("merit") not in (None, peer_version("merit")):
+            say(
+                f"{key}: made with Merit {kept['versions']['merit']}, not this "
+                f"{peer_version('merit')}: rerun it (its --dims and --dim-budgets) to refresh it"
+            )
     if results:
         plot(results, args.out / "bbob-ecdf.png")
     say(f"wrote {args.out / 'bbob.json'}")
     if args.cocopp is not None and measured:
         return _cocopp(measured, args.cocopp, args.out)
     return 0
+
+
+def _carry(
+    path: Path, results: dict[str, Any], settings: dict[str, Any], here: dict[str, str]
+) -> list[str]:
+    """Keeps in `results` each (dimension, budget) cell of the earlier OUT/bbob.json that this
+    run did not measure, with what it was made by (`carried`: command, versions, machine), so
+    that a run of one costly cell does not erase the others; gives the keys kept. Nothing is
+    kept from a file of another Merit variant (--merit-settings), or when this run measured
+    nothing (a typo in --dims is no reason to rewrite the file)."""
+    if not path.exists() or not results:
+        return []
+    try:
+        previous = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    if previous.get("benchmark") != "bbob":
+        return []
+    old_settings = previous.get("settings", {})
+    if old_settings.get("merit_settings", {}) != settings:
+        return []
+    kept = []
+    for key, cell in previous.get("results", {}).items():
+        if key in results:
+            continue
+        carried = cell.get("carried") or {
+            "command": previous.get("command", "unknown"),
+            "versions": old_settings.get("versions", {}),
+            "made_on": machine(previous.get("environment", {})),
+        }
+        results[key] = {**cell, "carried": carried}
+        kept.append(key)
+    return kept
 
 
 def _cocopp(records: dict[str, list[dict[str, Any]]], folder: Path, out: Path) -> int:

@@ -43,7 +43,15 @@ from typing import Any
 import numpy as np
 import scipy.stats
 
-from benchmarks._common import environment, save_figure, say, stream, write_json
+from benchmarks._common import (
+    environment,
+    machine,
+    other_machine,
+    save_figure,
+    say,
+    stream,
+    write_json,
+)
 from benchmarks.peer_adapters import (
     PEERS,
     Peer,
@@ -493,7 +501,7 @@ def _carried(
     defined now (same initial design size and normaliser). Its checkpoints may be gone (a new
     checkout), but rerunning would give the same trials, every run being seeded, on a machine
     whose CPU and BLAS kernels are those it was made on (`made_on`); on another, a GP peer's
-    runs take other paths, which `main` says (see _machine)."""
+    runs take other paths, which `main` says (see machine)."""
     if previous is None:
         return None
     settings = previous.get("settings", {})
@@ -514,25 +522,18 @@ def _carried(
     if kept.get("seeds") != list(range(seeds)):
         return None
     made_at = kept.get("carried_from") or previous.get("environment", {}).get("commit", "unknown")
-    made_on = kept.get("made_on") or _machine(previous.get("environment", {}))
+    made_on = kept.get("made_on") or machine(previous.get("environment", {}))
     return {**kept, "carried_from": made_at, "made_on": made_on}
-
-
-def _machine(env: dict[str, Any]) -> dict[str, str]:
-    """Gives what decides whether two runs of the same seeded code are the same runs: the CPU
-    and the kernels its BLAS chose ("unknown" where an older result did not record them)."""
-    return {"cpu": str(env.get("cpu", "unknown")), "blas": str(env.get("blas", "unknown"))}
 
 
 def _other_machines(summary: dict[str, Any]) -> list[str]:
     """Gives "problem/peer (cpu; blas)" for each carried summary made on another machine than
     this run's (a known field that differs; an unknown one is not taken as a difference)."""
-    here = _machine(summary["environment"])
     found = []
     for problem, result in summary["problems"].items():
         for peer in result.get("carried_over", []):
-            there = _machine(result["peers"][peer].get("made_on", {}))
-            if any(there[k] != here[k] and "unknown" not in (there[k], here[k]) for k in here):
+            there = machine(result["peers"][peer].get("made_on", {}))
+            if other_machine(there, summary["environment"]):
                 found.append(f"{problem}/{peer} ({there['cpu']}; {there['blas']})")
     return found
 

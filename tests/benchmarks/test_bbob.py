@@ -82,6 +82,41 @@ def test_bench_bbob_runs_resumes_and_writes_its_summary(tmp_path: Path) -> None:
     assert checkpoint.stat().st_mtime_ns == before
 
 
+def test_a_run_of_one_cell_keeps_the_other_cells_of_the_earlier_summary(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("cocoex", reason="merit bench bbob needs the peers extra (cocoex)")
+    out = tmp_path / "out"
+    common = ["--functions", "1", "--instances", "1", "--optimizers", "merit", "random",
+              "--jobs", "1", "--quiet", "--out", str(out), "--cache", str(tmp_path / "cache")]  # fmt: skip
+    assert bbob.main(["--dims", "2", "--budgets", "5", *common]) == 0
+    first = json.loads((out / "bbob.json").read_text())
+    # As if that cell had been made on another CPU by another Merit.
+    first["environment"]["cpu"] = "Another CPU"
+    first["settings"]["versions"]["merit"] = "source-sha256:0000"
+    (out / "bbob.json").write_text(json.dumps(first))
+    capsys.readouterr()
+    assert bbob.main(["--dims", "3", "--budgets", "5", *common]) == 0
+    data = json.loads((out / "bbob.json").read_text())
+    assert list(data["results"]) == ["d2-5d", "d3-5d"]  # kept, then measured; by dimension
+    kept = data["results"]["d2-5d"]
+    assert kept["optimizers"] == first["results"]["d2-5d"]["optimizers"]
+    assert kept["carried"]["command"] == first["command"]
+    assert kept["carried"]["made_on"]["cpu"] == "Another CPU"
+    assert "carried" not in data["results"]["d3-5d"]
+    said = capsys.readouterr().err
+    assert "d2-5d kept from the earlier bbob.json" in said
+    assert "another machine (Another CPU" in said
+    assert "made with Merit source-sha256:0000" in said
+    # Measuring the kept cell again replaces it; a variant's file keeps nothing.
+    assert bbob.main(["--dims", "2", "--budgets", "5", *common]) == 0
+    again = json.loads((out / "bbob.json").read_text())
+    assert "carried" not in again["results"]["d2-5d"] and "d3-5d" in again["results"]
+    variant = ["--merit-settings", '{"kappa": 2.0}']
+    assert bbob.main(["--dims", "3", "--budgets", "5", *variant, *common]) == 0
+    assert list(json.loads((out / "bbob.json").read_text())["results"]) == ["d3-5d"]
+
+
 @pytest.mark.parametrize("name", ["boundary1d", "boundary2d"])
 def test_the_boundary_family_has_its_optimum_on_a_bound(name: str) -> None:
     for seed in range(12):
