@@ -87,8 +87,9 @@ def test_a_run_of_one_cell_keeps_the_other_cells_of_the_earlier_summary(
 ) -> None:
     pytest.importorskip("cocoex", reason="merit bench bbob needs the peers extra (cocoex)")
     out = tmp_path / "out"
+    cache = str(tmp_path / "cache")
     common = ["--functions", "1", "--instances", "1", "--optimizers", "merit", "random",
-              "--jobs", "1", "--quiet", "--out", str(out), "--cache", str(tmp_path / "cache")]  # fmt: skip
+              "--jobs", "1", "--quiet", "--out", str(out), "--cache", cache]  # fmt: skip
     assert bbob.main(["--dims", "2", "--budgets", "5", *common]) == 0
     first = json.loads((out / "bbob.json").read_text())
     # As if that cell had been made on another CPU by another Merit.
