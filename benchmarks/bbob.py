@@ -569,8 +569,8 @@ def _carry(
     """Keeps in `results` each (dimension, budget) cell of the earlier OUT/bbob.json that this
     run did not measure, with what it was made by (`carried`: command, versions, machine), so
     that a run of one costly cell does not erase the others; gives the keys kept. Nothing is
-    kept from a file of another Merit variant (--merit-settings), or when this run measured
-    nothing (a typo in --dims is no reason to rewrite the file)."""
+    kept from a file of another Merit variant (--merit-settings), nor when this run measured
+    nothing (its file then holds no cell, as before this rule)."""
     if not path.exists() or not results:
         return []
     try:
