@@ -517,6 +517,14 @@ def main(argv: list[str]) -> int:
                         f"{verdict['difference']:+.3f} ± {verdict['se']:.3f} "
                         f"(p = {verdict['p_value']:.2g}, {verdict['verdict']})"
                     )
+    if not results:
+        # A run that measured nothing (a --summarise-only on an empty cache, every run failed)
+        # must not replace an earlier summary with an empty one.
+        say(
+            f"no finished run in {args.cache} for these dimensions and optimizers: nothing to "
+            f"summarise, {args.out / 'bbob.json'} left as it was"
+        )
+        return 1
     set_merit_settings(args.merit_settings)
     here = environment()
     carried = _carry(args.out / "bbob.json", results, merit_settings(), here)
@@ -569,8 +577,8 @@ def _carry(
     """Keeps in `results` each (dimension, budget) cell of the earlier OUT/bbob.json that this
     run did not measure, with what it was made by (`carried`: command, versions, machine), so
     that a run of one costly cell does not erase the others; gives the keys kept. Nothing is
-    kept from a file of another Merit variant (--merit-settings), nor when this run measured
-    nothing (its file then holds no cell, as before this rule)."""
+    kept from a file of another Merit variant (--merit-settings). (A run that measured nothing
+    writes no file at all: main returns before this.)"""
     if not path.exists() or not results:
         return []
     try:

@@ -879,6 +879,13 @@ def main(argv: list[str]) -> int:
         run_all(specs, args.quiet)
     peer_version.cache_clear()
     summary = collect(args.cache, args.tasks, args.optimizers, seeds, args.episodes)
+    if not any(r["optimizers"] for r in summary.values()):
+        # Nothing measured (a --summarise-only on an empty cache): an earlier gym.json stays.
+        say(
+            f"no finished run in {args.cache} for these tasks, optimizers and seeds: nothing "
+            f"to summarise, {args.out / 'gym.json'} left as it was"
+        )
+        return 1
     result = {
         "benchmark": "gym",
         "command": "merit bench gym " + " ".join(argv),

@@ -116,6 +116,12 @@ def test_a_run_of_one_cell_keeps_the_other_cells_of_the_earlier_summary(
     variant = ["--merit-settings", '{"kappa": 2.0}']
     assert bbob.main(["--dims", "3", "--budgets", "5", *variant, *common]) == 0
     assert list(json.loads((out / "bbob.json").read_text())["results"]) == ["d3-5d"]
+    # A summary of an empty cache measures nothing and leaves the earlier file as it was.
+    before = (out / "bbob.json").read_bytes()
+    empty = [*common[: common.index("--cache")], "--cache", str(tmp_path / "empty")]
+    assert bbob.main(["--dims", "3", "--budgets", "5", *empty, "--summarise-only"]) == 1
+    assert (out / "bbob.json").read_bytes() == before
+    assert "nothing to summarise" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name", ["boundary1d", "boundary2d"])

@@ -83,3 +83,9 @@ def test_a_tiny_run_through_the_server_writes_its_summary_and_resumes(tmp_path: 
     stamps = {p: p.stat().st_mtime_ns for p in cache.rglob("*.json")}
     assert gym.main(argv) == 0
     assert {p: p.stat().st_mtime_ns for p in cache.rglob("*.json")} == stamps
+
+    # A summary of an empty cache measures nothing and leaves the earlier gym.json as it was.
+    before = (out / "gym.json").read_bytes()
+    empty = [*argv[: argv.index("--cache")], "--cache", str(tmp_path / "empty"), "--quiet"]
+    assert gym.main([*empty, "--summarise-only"]) == 1
+    assert (out / "gym.json").read_bytes() == before
