@@ -527,7 +527,7 @@ def main(argv: list[str]) -> int:
         return 1
     set_merit_settings(args.merit_settings)
     here = environment()
-    carried = _carry(args.out / "bbob.json", results, merit_settings(), here)
+    carried = _carry(args.out / "bbob.json", results, merit_settings())
     results = dict(sorted(results.items(), key=lambda item: (item[1]["dim"], item[1]["budget"])))
     data = {
         "benchmark": "bbob",
@@ -563,23 +563,20 @@ def main(argv: list[str]) -> int:
                 f"{key}: made with Merit {kept['versions']['merit']}, not this "
                 f"{peer_version('merit')}: rerun it (its --dims and --dim-budgets) to refresh it"
             )
-    if results:
-        plot(results, args.out / "bbob-ecdf.png")
+    plot(results, args.out / "bbob-ecdf.png")
     say(f"wrote {args.out / 'bbob.json'}")
     if args.cocopp is not None and measured:
         return _cocopp(measured, args.cocopp, args.out)
     return 0
 
 
-def _carry(
-    path: Path, results: dict[str, Any], settings: dict[str, Any], here: dict[str, str]
-) -> list[str]:
+def _carry(path: Path, results: dict[str, Any], settings: dict[str, Any]) -> list[str]:
     """Keeps in `results` each (dimension, budget) cell of the earlier OUT/bbob.json that this
     run did not measure, with what it was made by (`carried`: command, versions, machine), so
     that a run of one costly cell does not erase the others; gives the keys kept. Nothing is
     kept from a file of another Merit variant (--merit-settings). (A run that measured nothing
     writes no file at all: main returns before this.)"""
-    if not path.exists() or not results:
+    if not path.exists():
         return []
     try:
         previous = json.loads(path.read_text())
